@@ -1,0 +1,1 @@
+"""The legible-motion study server: participant pages, 3D viewer relay, storage, dashboard."""

@@ -1,0 +1,75 @@
+"""Command line: `python -m app serve` (later: simulate, export, backup)."""
+
+from __future__ import annotations
+
+import argparse
+import secrets
+import sys
+from pathlib import Path
+
+from pydantic import SecretStr, ValidationError
+
+from app.core.config import Settings
+
+GENERATED_PASSWORD_FILE = Path("data") / "admin-password"
+
+
+def _admin_password(settings: Settings) -> tuple[Settings, str]:
+    """Use STUDY_ADMIN_PASSWORD, else a generated one kept in data/admin-password."""
+    if settings.admin_password is not None:
+        return settings, "(from STUDY_ADMIN_PASSWORD)"
+    if GENERATED_PASSWORD_FILE.exists():
+        password = GENERATED_PASSWORD_FILE.read_text().strip()
+    else:
+        password = secrets.token_urlsafe(12)
+        GENERATED_PASSWORD_FILE.parent.mkdir(parents=True, exist_ok=True)
+        GENERATED_PASSWORD_FILE.write_text(password + "\n")
+        GENERATED_PASSWORD_FILE.chmod(0o600)
+    settings = settings.model_copy(update={"admin_password": SecretStr(password)})
+    return settings, f"{password}   (generated, kept in {GENERATED_PASSWORD_FILE})"
+
+
+def serve(args: argparse.Namespace) -> int:
+    """Apply migrations, then serve the study."""
+    import uvicorn
+
+    from app.core.migrate import upgrade_to_head
+    from app.main import create_app
+
+    overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
+    settings = Settings(**overrides) if overrides else Settings()
+    settings, password_note = _admin_password(settings)
+    upgrade_to_head(settings.database_url)
+    print("Database migrated:", settings.database_url, flush=True)
+    app = create_app(settings)
+    base = settings.base_url
+    print(
+        "\n"
+        f"  Participant link:  {base}/\n"
+        f"  Admin dashboard:   {base}/admin   user: admin   password: {password_note}\n"
+        f"  API docs:          {base}/docs\n",
+        flush=True,
+    )
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m app", description="Legible motion study server"
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_serve = sub.add_parser("serve", help="apply migrations and start the study server")
+    p_serve.add_argument("--host", help="bind address (default STUDY_HOST or 127.0.0.1)")
+    p_serve.add_argument("--port", type=int, help="port (default STUDY_PORT or 8000)")
+    p_serve.set_defaults(func=serve)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ValidationError as exc:
+        print(f"error: invalid setting: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""Experimenter API (HTTP Basic, user 'admin'): participants, schedules, plays and rankings."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from app import crud
+from app.api.deps import AdminDep, SessionDep
+from app.models import Participant
+
+router = APIRouter(prefix="/api/admin", tags=["admin"], dependencies=[AdminDep])
+
+
+def _iso(value: Any) -> str | None:
+    return value.isoformat() if value is not None else None
+
+
+def participant_record(participant: Participant) -> dict[str, Any]:
+    """A participant with their schedule, playbacks and rankings as plain data."""
+    return {
+        "token": participant.token,
+        "seed": participant.seed,
+        "study_hash": participant.study_hash,
+        "url_params": participant.url_params,
+        "step_index": participant.step_index,
+        "created_at": _iso(participant.created_at),
+        "completed_at": _iso(participant.completed_at),
+        "trials": [
+            {
+                "position": trial.position,
+                "setup": trial.setup,
+                "target_id": trial.target_id,
+                "planner": trial.planner,
+                "plays": [
+                    {
+                        "section": play.section,
+                        "requested_at": _iso(play.requested_at),
+                        "started_at": _iso(play.started_at),
+                        "ended_at": _iso(play.ended_at),
+                    }
+                    for play in trial.plays
+                ],
+                "rankings": [
+                    {
+                        "section": r.section,
+                        "ranking": r.ranking,
+                        "submitted_at": _iso(r.submitted_at),
+                        "response_time_ms": r.response_time_ms,
+                        "client_response_time_ms": r.client_response_time_ms,
+                    }
+                    for r in trial.rankings
+                ],
+            }
+            for trial in participant.trials
+        ],
+    }
+
+
+@router.get("/participants")
+def list_participants(session: SessionDep) -> dict[str, Any]:
+    """Every participant, newest first, with counts of enrolled and completed."""
+    enrolled, completed = crud.count_participants(session)
+    return {
+        "enrolled": enrolled,
+        "completed": completed,
+        "participants": [participant_record(p) for p in crud.list_participants(session)],
+    }

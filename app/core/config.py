@@ -1,0 +1,62 @@
+"""One typed Settings object; every field can be set by an environment variable prefixed STUDY_."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_SQLITE_PATH = Path("data") / "study.db"
+
+
+class Settings(BaseSettings):
+    """Server settings, e.g. STUDY_DATABASE_URL, STUDY_ADMIN_PASSWORD, STUDY_HOST, STUDY_PORT."""
+
+    model_config = SettingsConfigDict(env_prefix="STUDY_", extra="ignore")
+
+    database_url: str = Field(
+        default=f"sqlite:///./{DEFAULT_SQLITE_PATH.as_posix()}",
+        description="SQLAlchemy URL; SQLite (default) or postgresql+psycopg://...",
+    )
+    admin_password: SecretStr | None = Field(
+        default=None, description="Password of the admin dashboard (user 'admin')."
+    )
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    public_url: str | None = Field(
+        default=None, description="Base URL participants use, if behind a proxy."
+    )
+    viser_host: str = Field(default="127.0.0.1", description="Internal viser server host.")
+    viser_port: int = Field(default=0, ge=0, le=65535, description="0 picks a free port.")
+    viewer_enabled: bool = Field(default=True, description="Start the internal 3D server.")
+    require_viewer: bool = Field(
+        default=True, description="Hold each section until the participant's 3D view is attached."
+    )
+    playback_hz: float = Field(default=30.0, gt=0, le=120)
+    playback_speed: float = Field(
+        default=1.0, gt=0, le=100, description="Time scale of playback; >1 only for tests/demos."
+    )
+    mesh_ratio: float = Field(default=0.25, gt=0, le=1)
+    cache_dir: Path = Path("data") / "cache"
+
+    @field_validator("database_url")
+    @classmethod
+    def _known_backend(cls, value: str) -> str:
+        if not value.startswith(("sqlite", "postgresql")):
+            raise ValueError("STUDY_DATABASE_URL must be a sqlite:// or postgresql:// URL")
+        return value
+
+    @property
+    def base_url(self) -> str:
+        """Base URL printed for participants and experimenters."""
+        if self.public_url:
+            return self.public_url.rstrip("/")
+        return f"http://{self.host}:{self.port}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """Settings read once from the environment."""
+    return Settings()

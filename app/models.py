@@ -1,0 +1,136 @@
+"""Tables. The schema is created only by the Alembic migrations under migrations/."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    ForeignKey,
+    Integer,
+    String,
+    TypeDecorator,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utcnow() -> datetime:
+    """Timezone-aware now in UTC (all stored times are server times in UTC)."""
+    return datetime.now(UTC)
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """Timezone-aware UTC datetimes on every backend (SQLite forgets the zone on the way back)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Any) -> datetime | None:
+        if value is not None and value.tzinfo is None:
+            raise ValueError("naive datetimes are not stored; use app.models.utcnow()")
+        return value
+
+    def process_result_value(self, value: datetime | None, dialect: Any) -> datetime | None:
+        if value is not None and value.tzinfo is None:
+            return value.replace(tzinfo=UTC)
+        return value
+
+
+class Base(DeclarativeBase):
+    type_annotation_map = {datetime: UTCDateTime(), dict[str, Any]: JSON}
+
+
+class Participant(Base):
+    """One person taking the study, identified by an unguessable token."""
+
+    __tablename__ = "participants"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
+    seed: Mapped[int] = mapped_column(Integer)
+    study_hash: Mapped[str] = mapped_column(String(64))
+    url_params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    user_agent: Mapped[str | None] = mapped_column(String(512), default=None)
+    step_index: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    completed_at: Mapped[datetime | None] = mapped_column(default=None)
+
+    trials: Mapped[list[Trial]] = relationship(
+        back_populates="participant", order_by="Trial.position", cascade="all, delete-orphan"
+    )
+
+
+class Trial(Base):
+    """One scheduled (setup, target, planner) motion of a participant, stored at enrolment."""
+
+    __tablename__ = "trials"
+    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participants.id", ondelete="CASCADE"), index=True
+    )
+    position: Mapped[int] = mapped_column(Integer)
+    setup: Mapped[str] = mapped_column(String(64))
+    target_id: Mapped[int] = mapped_column(Integer)
+    planner: Mapped[str] = mapped_column(String(64))
+    is_practice: Mapped[bool] = mapped_column(Boolean, default=False)
+
+    participant: Mapped[Participant] = relationship(back_populates="trials")
+    plays: Mapped[list[SectionPlay]] = relationship(
+        back_populates="trial", order_by="SectionPlay.section", cascade="all, delete-orphan"
+    )
+    rankings: Mapped[list[Ranking]] = relationship(
+        back_populates="trial", order_by="Ranking.section", cascade="all, delete-orphan"
+    )
+
+
+class SectionPlay(Base):
+    """Playback of one section: requested, started once a viewer was attached, ended."""
+
+    __tablename__ = "section_plays"
+    __table_args__ = (UniqueConstraint("trial_id", "section"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id", ondelete="CASCADE"), index=True)
+    section: Mapped[int] = mapped_column(Integer)
+    requested_at: Mapped[datetime] = mapped_column(default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(default=None)
+    ended_at: Mapped[datetime | None] = mapped_column(default=None)
+
+    trial: Mapped[Trial] = relationship(back_populates="plays")
+
+
+class Ranking(Base):
+    """The participant's ranking of the objects after a section (rank 1 first)."""
+
+    __tablename__ = "rankings"
+    __table_args__ = (UniqueConstraint("trial_id", "section"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id", ondelete="CASCADE"), index=True)
+    section: Mapped[int] = mapped_column(Integer)
+    ranking: Mapped[list[int]] = mapped_column(JSON)
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+    response_time_ms: Mapped[int] = mapped_column(Integer)
+    client_response_time_ms: Mapped[int | None] = mapped_column(Integer, default=None)
+
+    trial: Mapped[Trial] = relationship(back_populates="rankings")
+
+
+class Event(Base):
+    """Timestamped log of what happened to a participant (playback, viewer, interruptions)."""
+
+    __tablename__ = "events"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participants.id", ondelete="CASCADE"), index=True
+    )
+    at: Mapped[datetime] = mapped_column(default=utcnow)
+    kind: Mapped[str] = mapped_column(String(64))
+    detail: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)

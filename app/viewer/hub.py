@@ -1,0 +1,284 @@
+"""Which 3D views belong to which participant, and one player thread that plays their sections.
+
+The server decides what plays. A participant asks for a section; it waits until one of their
+viewers is attached (when required), then one player thread indexes the section's samples by
+wall clock and pushes the arm pose to that participant's viewers only. Late ticks skip samples
+instead of slowing down, so one busy participant cannot stretch another's playback. Callbacks
+(storage) run on a single worker thread, never on the player thread or inside viser callbacks.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any, Protocol
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+class ClientView(Protocol):
+    """One connected 3D view (a browser tab) of a participant."""
+
+    def show_layout(self, layout: Any) -> None: ...
+
+    def set_arm(self, arm_wxyz: np.ndarray) -> None:
+        """Pose the 7 arm joint frames. Shape: (7, 4), w first."""
+
+
+class PlaybackListener(Protocol):
+    """Receives playback milestones (server wall-clock times, UTC)."""
+
+    def on_started(self, token: str, play_id: int, at: datetime) -> None: ...
+
+    def on_ended(self, token: str, play_id: int, at: datetime) -> None: ...
+
+    def on_aborted(self, token: str, play_id: int, at: datetime, reason: str) -> None: ...
+
+
+@dataclass(frozen=True)
+class ViewState:
+    """What a participant's view shows when nothing plays: a layout and the arm at rest."""
+
+    layout: Any
+    arm_wxyz: np.ndarray  # Shape: (7, 4)
+
+
+@dataclass
+class _Playback:
+    play_id: int
+    arm_wxyz: np.ndarray  # Shape: (S, 7, 4), the section's samples, first = rest pose
+    t0: float | None = None
+    last_index: int = -1
+
+
+@dataclass
+class _Participant:
+    view: ViewState
+    clients: list[ClientView] = field(default_factory=list)
+    playback: _Playback | None = None
+
+
+def _now_utc() -> datetime:
+    return datetime.now(UTC)
+
+
+class PlaybackHub:
+    """Registry of participants' views plus the player thread."""
+
+    def __init__(
+        self,
+        *,
+        rate_hz: float,
+        speed: float,
+        require_viewer: bool,
+        listener: PlaybackListener,
+        view_provider: Callable[[str], ViewState | None],
+    ) -> None:
+        if rate_hz <= 0:
+            raise ValueError("rate_hz must be positive")
+        if speed <= 0:
+            raise ValueError("speed must be positive")
+        self._rate_hz = rate_hz
+        self._speed = speed
+        self._require_viewer = require_viewer
+        self._listener = listener
+        self._view_provider = view_provider
+        self._lock = threading.RLock()
+        self._participants: dict[str, _Participant] = {}
+        self._callbacks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="playback-events")
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the player thread."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="player", daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the player thread and flush pending callbacks."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+            self._thread = None
+        self._callbacks.shutdown(wait=True)
+
+    # -- participants and viewers ----------------------------------------------------------
+    def _entry(self, token: str) -> _Participant | None:
+        entry = self._participants.get(token)
+        if entry is None:
+            view = self._view_provider(token)
+            if view is None:
+                return None
+            entry = self._participants[token] = _Participant(view=view)
+        return entry
+
+    def snapshot(self, token: str) -> tuple[ViewState, np.ndarray] | None:
+        """(view, current arm pose (7, 4)) to build a new viewer with, or None if unknown."""
+        with self._lock:
+            entry = self._entry(token)
+            if entry is None:
+                return None
+            return entry.view, self._current_pose(entry)
+
+    def attach(self, token: str, client: ClientView) -> None:
+        """Register a viewer built from `snapshot`; it gets the newest pose right away."""
+        with self._lock:
+            entry = self._entry(token)
+            if entry is None:
+                raise KeyError(f"unknown participant {token!r}")
+            entry.clients.append(client)
+            pose = self._current_pose(entry)
+        self._push([client], pose)
+        self._wake.set()
+
+    def detach(self, client: ClientView) -> None:
+        """Forget a viewer (its browser tab closed or reloaded)."""
+        with self._lock:
+            for entry in self._participants.values():
+                if client in entry.clients:
+                    entry.clients.remove(client)
+
+    def viewer_count(self, token: str) -> int:
+        """Number of attached viewers of this participant."""
+        with self._lock:
+            entry = self._participants.get(token)
+            return len(entry.clients) if entry else 0
+
+    def is_playing(self, token: str) -> bool:
+        """True while a section of this participant is queued or playing."""
+        with self._lock:
+            entry = self._participants.get(token)
+            return bool(entry and entry.playback)
+
+    def show(self, token: str, view: ViewState) -> None:
+        """Set what the participant's viewers show at rest (a new trial's table, say)."""
+        with self._lock:
+            entry = self._participants.get(token)
+            if entry is None:
+                self._participants[token] = _Participant(view=view)
+                return
+            changed = entry.view.layout != view.layout
+            entry.view = view
+            clients = list(entry.clients)
+            pose = self._current_pose(entry)
+        for client in clients:
+            if changed:
+                client.show_layout(view.layout)
+        self._push(clients, pose)
+
+    def play(self, token: str, *, play_id: int, view: ViewState, arm_wxyz: np.ndarray) -> None:
+        """Queue one section. Shape of arm_wxyz: (S, 7, 4); it starts at the rest pose."""
+        if arm_wxyz.ndim != 3 or arm_wxyz.shape[1:] != (7, 4) or len(arm_wxyz) < 2:
+            raise ValueError("arm_wxyz must have shape (S, 7, 4) with S >= 2")
+        with self._lock:
+            entry = self._participants.get(token)
+            if entry is not None and entry.playback is not None:
+                raise RuntimeError("a section is already playing for this participant")
+        self.show(token, view)
+        with self._lock:
+            self._participants[token].playback = _Playback(play_id=play_id, arm_wxyz=arm_wxyz)
+        self._wake.set()
+
+    def forget(self, token: str) -> None:
+        """Drop a participant's in-memory state (their viewers stay connected but idle)."""
+        with self._lock:
+            self._participants.pop(token, None)
+
+    # -- player ------------------------------------------------------------------------------
+    def _current_pose(self, entry: _Participant) -> np.ndarray:
+        playback = entry.playback
+        if playback is None or playback.last_index < 0:
+            return entry.view.arm_wxyz
+        return playback.arm_wxyz[playback.last_index]
+
+    def _push(self, clients: list[ClientView], arm_wxyz: np.ndarray) -> None:
+        for client in clients:
+            try:
+                client.set_arm(arm_wxyz)
+            except Exception:  # a closing connection must not stop everyone's playback
+                log.exception("viewer update failed; detaching it")
+                self.detach(client)
+
+    def _notify(self, fn: Callable[..., None], *args: Any) -> None:
+        def call() -> None:
+            try:
+                fn(*args)
+            except Exception:
+                log.exception("playback callback failed")
+
+        self._callbacks.submit(call)
+
+    def tick(self, now: float) -> None:
+        """Advance every playback to wall-clock time `now` (monotonic seconds)."""
+        updates: list[tuple[list[ClientView], np.ndarray]] = []
+        with self._lock:
+            for token, entry in self._participants.items():
+                playback = entry.playback
+                if playback is None:
+                    continue
+                attached = bool(entry.clients)
+                if playback.t0 is None:
+                    if attached or not self._require_viewer:
+                        playback.t0 = now
+                        playback.last_index = 0
+                        self._notify(self._listener.on_started, token, playback.play_id, _now_utc())
+                    continue
+                if self._require_viewer and not attached:
+                    # Nobody watches: the participant must see the whole section, so replay later.
+                    entry.playback = None
+                    self._notify(
+                        self._listener.on_aborted,
+                        token,
+                        playback.play_id,
+                        _now_utc(),
+                        "viewer disconnected during playback",
+                    )
+                    continue
+                last = len(playback.arm_wxyz) - 1
+                index = min(int((now - playback.t0) * self._rate_hz * self._speed), last)
+                if index != playback.last_index:
+                    playback.last_index = index
+                    updates.append((list(entry.clients), playback.arm_wxyz[index]))
+                if index == last:
+                    entry.view = ViewState(
+                        layout=entry.view.layout, arm_wxyz=playback.arm_wxyz[last]
+                    )
+                    entry.playback = None
+                    self._notify(self._listener.on_ended, token, playback.play_id, _now_utc())
+        for clients, pose in updates:
+            self._push(clients, pose)
+
+    def _has_work(self) -> bool:
+        with self._lock:
+            return any(entry.playback for entry in self._participants.values())
+
+    def _run(self) -> None:
+        period = 1.0 / (self._rate_hz * max(self._speed, 1.0))
+        next_tick = time.monotonic()
+        while not self._stop.is_set():
+            if not self._has_work():
+                self._wake.wait(timeout=0.5)
+                self._wake.clear()
+                next_tick = time.monotonic()
+                continue
+            try:
+                self.tick(time.monotonic())
+            except Exception:
+                log.exception("player tick failed")
+            next_tick += period
+            delay = next_tick - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+            else:
+                next_tick = time.monotonic()  # overloaded: skip ahead rather than burst

@@ -1,0 +1,84 @@
+"""Same-origin 3D view: viser's own client page and a websocket relay to the internal server.
+
+The participant page embeds `/viewer/{token}` in an iframe. viser's client derives its websocket
+URL from the page URL, so it connects back to `/viewer/{token}`; this relay checks the token at
+the handshake, echoes the client's `viser-v<version>` subprotocol (browsers refuse otherwise),
+and copies frames both ways to `ws://127.0.0.1:<port>/p/{token}`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from functools import lru_cache
+from pathlib import Path
+
+import viser
+import websockets
+from fastapi import WebSocket, WebSocketDisconnect
+from websockets.exceptions import ConnectionClosed
+
+VISER_CLIENT_HTML = Path(viser.__file__).parent / "client" / "build" / "index.html"
+VISER_SUBPROTOCOL = f"viser-v{viser.__version__}"
+# viser's client only retries a dropped websocket while document.hasFocus() is true, which is
+# false inside an iframe while the participant works in the parent page: make it always true.
+FOCUS_PATCH = "<script>Document.prototype.hasFocus = function () { return true; };</script>"
+CLOSE_UNKNOWN_TOKEN = 4404
+
+
+@lru_cache(maxsize=1)
+def viewer_html() -> bytes:
+    """viser's single-file client with the focus patch injected first in <head>."""
+    html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
+    head = html.index("<head>") + len("<head>")
+    return (html[:head] + FOCUS_PATCH + html[head:]).encode("utf-8")
+
+
+async def relay(websocket: WebSocket, upstream_url: str) -> None:
+    """Accept the browser websocket and pump frames to and from the internal viser server."""
+    offered = websocket.scope.get("subprotocols") or []
+    subprotocol = next((p for p in offered if p.startswith("viser-v")), None)
+    if subprotocol is None:
+        await websocket.close(code=1002, reason="expected a viser-v<version> subprotocol")
+        return
+    try:
+        upstream = await websockets.connect(
+            upstream_url, subprotocols=[subprotocol], max_size=None, compression=None
+        )
+    except OSError:
+        await websocket.close(code=1011, reason="3D server unavailable")
+        return
+    await websocket.accept(subprotocol=subprotocol)
+
+    async def browser_to_upstream() -> None:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("bytes")
+            await upstream.send(data if data is not None else message.get("text", ""))
+
+    async def upstream_to_browser() -> None:
+        async for data in upstream:
+            if isinstance(data, bytes):
+                await websocket.send_bytes(data)
+            else:
+                await websocket.send_text(data)
+
+    tasks = [
+        asyncio.create_task(browser_to_upstream()),
+        asyncio.create_task(upstream_to_browser()),
+    ]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        for task in tasks:
+            with contextlib.suppress(
+                asyncio.CancelledError, ConnectionClosed, WebSocketDisconnect, RuntimeError
+            ):
+                await task
+        await upstream.close()
+        with contextlib.suppress(RuntimeError):
+            await websocket.close()

@@ -1,0 +1,176 @@
+"""The player: wall-clock indexing, per-participant isolation, waiting for and losing viewers."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+import numpy as np
+import pytest
+
+from app.viewer.hub import PlaybackHub, ViewState
+
+
+class FakeClient:
+    def __init__(self) -> None:
+        self.poses: list[np.ndarray] = []
+        self.layouts: list[object] = []
+
+    def show_layout(self, layout: object) -> None:
+        self.layouts.append(layout)
+
+    def set_arm(self, arm_wxyz: np.ndarray) -> None:
+        self.poses.append(arm_wxyz.copy())
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.events: list[tuple[str, str, int]] = []
+
+    def on_started(self, token: str, play_id: int, at: datetime) -> None:
+        self.events.append(("started", token, play_id))
+
+    def on_ended(self, token: str, play_id: int, at: datetime) -> None:
+        self.events.append(("ended", token, play_id))
+
+    def on_aborted(self, token: str, play_id: int, at: datetime, reason: str) -> None:
+        self.events.append(("aborted", token, play_id))
+
+
+def samples(n: int, offset: float = 0.0) -> np.ndarray:
+    """n distinguishable arm poses; pose k has every entry equal to offset + k. Shape: (n, 7, 4)."""
+    return np.broadcast_to((offset + np.arange(n, dtype=float))[:, None, None], (n, 7, 4)).copy()
+
+
+def rest(value: float = -1.0) -> ViewState:
+    return ViewState(layout="row", arm_wxyz=np.full((7, 4), value))
+
+
+def make_hub(
+    recorder: Recorder, *, require_viewer: bool = True, rate_hz: float = 10.0
+) -> PlaybackHub:
+    return PlaybackHub(
+        rate_hz=rate_hz,
+        speed=1.0,
+        require_viewer=require_viewer,
+        listener=recorder,
+        view_provider=lambda token: rest() if token.startswith("known") else None,
+    )
+
+
+def flush(hub: PlaybackHub) -> None:
+    hub._callbacks.submit(lambda: None).result(timeout=5)
+
+
+def test_a_section_waits_for_a_viewer_then_plays_by_wall_clock() -> None:
+    recorder = Recorder()
+    hub = make_hub(recorder)
+    hub.play("known-a", play_id=7, view=rest(), arm_wxyz=samples(11))
+    hub.tick(0.0)
+    hub.tick(5.0)
+    flush(hub)
+    assert recorder.events == []  # nobody watches yet
+    client = FakeClient()
+    hub.attach("known-a", client)
+    assert client.poses[-1][0, 0] == -1.0  # new viewer starts at the rest pose
+    hub.tick(100.0)  # starts now
+    hub.tick(100.35)  # 10 Hz: sample 3
+    assert client.poses[-1][0, 0] == 3.0
+    hub.tick(100.38)  # same sample: nothing new is sent
+    n = len(client.poses)
+    hub.tick(100.39)
+    assert len(client.poses) == n
+    hub.tick(100.95)  # a late tick skips samples instead of slowing down
+    assert client.poses[-1][0, 0] == 9.0
+    hub.tick(101.5)
+    assert client.poses[-1][0, 0] == 10.0
+    flush(hub)
+    assert recorder.events == [("started", "known-a", 7), ("ended", "known-a", 7)]
+    assert not hub.is_playing("known-a")
+    late = FakeClient()
+    hub.attach("known-a", late)
+    assert late.poses[-1][0, 0] == 10.0  # a reload after the section shows where it stopped
+
+
+def test_only_the_participants_own_viewers_move() -> None:
+    hub = make_hub(Recorder())
+    a, b = FakeClient(), FakeClient()
+    hub.attach("known-a", a)
+    hub.attach("known-b", b)
+    hub.play("known-a", play_id=1, view=rest(), arm_wxyz=samples(5))
+    for t in (0.0, 0.1, 0.2, 0.3, 0.4):
+        hub.tick(t)
+    assert len(a.poses) == 6 and len(b.poses) == 1
+
+
+def test_losing_every_viewer_mid_section_aborts_it_for_a_replay() -> None:
+    recorder = Recorder()
+    hub = make_hub(recorder)
+    client = FakeClient()
+    hub.attach("known-a", client)
+    hub.play("known-a", play_id=3, view=rest(), arm_wxyz=samples(20))
+    hub.tick(0.0)
+    hub.tick(0.5)
+    hub.detach(client)
+    hub.tick(0.6)
+    flush(hub)
+    assert recorder.events == [("started", "known-a", 3), ("aborted", "known-a", 3)]
+    assert not hub.is_playing("known-a")
+    again = FakeClient()
+    hub.attach("known-a", again)
+    assert again.poses[-1][0, 0] == -1.0  # back at the section's start
+
+
+def test_without_required_viewer_a_section_plays_unwatched() -> None:
+    recorder = Recorder()
+    hub = make_hub(recorder, require_viewer=False)
+    hub.play("known-a", play_id=1, view=rest(), arm_wxyz=samples(3))
+    hub.tick(0.0)
+    hub.tick(1.0)
+    flush(hub)
+    assert [e[0] for e in recorder.events] == ["started", "ended"]
+
+
+def test_errors() -> None:
+    hub = make_hub(Recorder())
+    with pytest.raises(KeyError, match="unknown participant"):
+        hub.attach("stranger", FakeClient())
+    assert hub.snapshot("stranger") is None
+    with pytest.raises(ValueError, match="shape"):
+        hub.play("known-a", play_id=1, view=rest(), arm_wxyz=np.zeros((1, 7, 4)))
+    hub.play("known-a", play_id=1, view=rest(), arm_wxyz=samples(3))
+    with pytest.raises(RuntimeError, match="already playing"):
+        hub.play("known-a", play_id=2, view=rest(), arm_wxyz=samples(3))
+    with pytest.raises(ValueError, match="rate_hz"):
+        PlaybackHub(
+            rate_hz=0,
+            speed=1,
+            require_viewer=True,
+            listener=Recorder(),
+            view_provider=lambda t: None,
+        )
+
+
+def test_a_failing_viewer_is_dropped_without_stopping_playback() -> None:
+    class Broken(FakeClient):
+        def set_arm(self, arm_wxyz: np.ndarray) -> None:
+            raise ConnectionError("gone")
+
+    hub = make_hub(Recorder())
+    good = FakeClient()
+    hub.attach("known-a", good)
+    hub.attach("known-a", Broken())
+    assert hub.viewer_count("known-a") == 1
+    hub.play("known-a", play_id=1, view=rest(), arm_wxyz=samples(3))
+    hub.tick(0.0)
+    hub.tick(0.25)
+    assert good.poses[-1][0, 0] == 2.0
+
+
+def test_a_new_layout_is_sent_to_attached_viewers() -> None:
+    hub = make_hub(Recorder())
+    client = FakeClient()
+    hub.attach("known-a", client)
+    hub.show("known-a", ViewState(layout="clutter", arm_wxyz=np.zeros((7, 4))))
+    hub.show("known-a", ViewState(layout="clutter", arm_wxyz=np.ones((7, 4))))
+    assert client.layouts == ["clutter"]
+    assert client.poses[-1][0, 0] == 1.0

@@ -1,0 +1,50 @@
+"""Shared fixtures: a migrated database per test, app settings, an in-process client."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.core.config import Settings
+from app.core.migrate import upgrade_to_head
+from app.main import create_app
+
+ADMIN_PASSWORD = "test-admin-password"
+
+
+@pytest.fixture(scope="session")
+def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One database migrated to head; each test gets its own copy."""
+    path = tmp_path_factory.mktemp("template") / "study.db"
+    upgrade_to_head(f"sqlite:///{path}")
+    return path
+
+
+@pytest.fixture
+def database_url(tmp_path: Path, migrated_template: Path) -> str:
+    path = tmp_path / "study.db"
+    shutil.copy(migrated_template, path)
+    return f"sqlite:///{path}"
+
+
+@pytest.fixture
+def settings(database_url: str, tmp_path: Path) -> Settings:
+    """Fast settings without the 3D server: sections play 50x faster and need no viewer."""
+    return Settings(
+        database_url=database_url,
+        admin_password=ADMIN_PASSWORD,
+        viewer_enabled=False,
+        require_viewer=False,
+        playback_speed=50.0,
+        cache_dir=tmp_path / "cache",
+    )
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings)) as test_client:
+        yield test_client
