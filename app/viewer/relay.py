@@ -80,5 +80,5 @@ async def relay(websocket: WebSocket, upstream_url: str) -> None:
             ):
                 await task
         await upstream.close()
-        with contextlib.suppress(RuntimeError):
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect):
             await websocket.close()

@@ -89,7 +89,6 @@ class ViserClientView:
         client, assets = self.client, self._assets
         client.gui.configure_theme(show_logo=False, show_share_button=False)
         client.scene.set_up_direction("+z")
-        client.scene.world_axes.visible = False
         client.camera.position = CAMERA_POSITION
         client.camera.look_at = CAMERA_LOOK_AT
         client.camera.up_direction = (0.0, 0.0, 1.0)

@@ -57,6 +57,7 @@ class ViewerServer:
         self._views: dict[int, tuple[str, ViserClientView]] = {}
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server.scene.world_axes.visible = False
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 

@@ -289,3 +289,14 @@ def test_left_arm_rests_at_the_mirror_of_home(robot: bx.Baxter) -> None:
 def test_local_joint_poses_rejects_a_single_configuration(robot: bx.Baxter) -> None:
     with pytest.raises(ValueError, match=r"\(T, 7\)"):
         robot.local_joint_poses(Q_HOME_RIGHT)
+
+
+def test_fk_is_thread_safe(robot: bx.Baxter) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(2)
+    q = rng.uniform(robot.lower, robot.upper, size=(400, 7))
+    expected = robot.fk_batch(q)
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        got = np.array(list(pool.map(robot.fk, q)))
+    np.testing.assert_array_equal(got, expected)
