@@ -14,13 +14,18 @@ Frames
 Inverse kinematics
 ------------------
 Damped least squares on the full 6-D pose error ``e = log6(T_base_gripper^-1 T_target)``, with
-the frame Jacobian in the LOCAL (gripper) frame restricted to the seven right-arm columns::
+the frame Jacobian J in the LOCAL (gripper) frame restricted to the seven right-arm columns::
 
-    dq = J^T (J J^T + lambda^2 I)^-1 e  +  N k (q_home - q),   N = I - J^T (J J^T + lambda^2 I)^-1 J
+    dq = J^T (J J^T + lambda^2 I)^-1 e  +  n n^T k (q_home - q) / |n|^2
 
 Plain DLS drifts into odd elbow-up postures; the second term pulls toward ``Q_HOME_RIGHT`` inside
-the (one-dimensional) null space of the pose task.  Each step is scaled down to at most
-``IK_MAX_STEP`` rad on any joint and q is clipped to the joint limits after every iteration.
+the one-dimensional null space of the pose task, spanned by n, the signed 6x6 minors of J (exact:
+a damped projector would leak the pull into the task).  A joint at a limit that the step pushes
+further is locked and the step re-planned without it; the step is scaled to at most
+``IK_MAX_STEP`` rad on any joint, and q is clipped to the limits after every iteration.  When the
+direct solve misses a far target, ``ik`` walks there in ``IK_WALK_STEP`` Cartesian steps before
+giving up.  Targets are gripper-frame poses: with the gripper down, the fingertips are 2 cm above
+the frame, so a cube centre as target puts the fingers around the cube.
 
 Reachability of the published row (verified by ``tests/planners/test_baxter.py``)
 ---------------------------------------------------------------------------------
@@ -85,6 +90,7 @@ OBJECT_SIZE: float = 0.05
 # --- IK tuning ---------------------------------------------------------------------------------
 IK_DAMPING = 0.01  # lambda: keeps steps bounded near singularities
 IK_POSTURE_GAIN = 0.05  # null-space pull toward Q_HOME_RIGHT, per iteration
+IK_SINGULAR_MINORS = 1e-12  # squared norm of the null-space vector below which J is singular
 IK_MAX_STEP = 0.2  # rad, largest change of any joint in one iteration
 IK_MAX_ITERATIONS = 300
 IK_STOP_POSITION = 1e-5  # m: iterate until this tight error ...
@@ -96,12 +102,18 @@ IK_WALK_ANGLE = 0.1  # rad: its rotation step
 PATH_MAX_JOINT_STEP = 0.15  # rad: largest joint change allowed between consecutive path samples
 ROTATION_TOLERANCE = 1e-6  # orthonormality check of R_base_gripper inputs
 
+# Column selections and signs giving the null-space vector of a 6x7 Jacobian from its minors.
+_MINOR_COLUMNS = np.array([[c for c in range(7) if c != i] for i in range(7)])
+_MINOR_SIGNS = np.array([(-1.0) ** i for i in range(7)])
+_DAMPING_6 = IK_DAMPING**2 * np.eye(6)
+
 
 @dataclass(frozen=True)
 class Table:
     """Axis-aligned table top in the base frame (metres), in front of and right of the robot.
 
-    It lies under the published row (x = 0.58, y = -0.06 ... -0.86) with margin; ``top_z`` puts
+    It lies under the published row (x = 0.58, y = -0.06 ... -0.86) and the shifted one (x = 0.52)
+    with margin; ``top_z`` puts
     ``OBJECT_SIZE`` cubes centred at z = -0.15 on it (world height 0.749 m, a standard table).
     """
 
@@ -315,8 +327,6 @@ class Baxter:
     def _solve(self, T_target: pin.SE3, q: np.ndarray) -> tuple[np.ndarray, float, float, int]:
         """DLS iterations from q.  Returns (q, position error, orientation error, iterations)."""
         model, data, fid = self._model, self._data, self._gripper_id
-        eye6 = np.eye(6) * IK_DAMPING**2
-        eye7 = np.eye(7)
         p_target = T_target.translation
         for iteration in range(IK_MAX_ITERATIONS + 1):
             q_full = self._full_q(q)
@@ -324,24 +334,40 @@ class Baxter:
             pin.computeJointJacobians(model, data, q_full)
             oMf = pin.updateFramePlacement(model, data, fid)
             err = pin.log6(oMf.actInv(T_target)).vector
-            pos_err = float(np.linalg.norm(oMf.translation - p_target))
-            rot_err = float(np.linalg.norm(err[3:]))
+            d = oMf.translation - p_target
+            pos_err = math.sqrt(d @ d)
+            rot_err = math.sqrt(err[3:] @ err[3:])
             if pos_err < IK_STOP_POSITION and rot_err < IK_STOP_ORIENTATION:
                 break
             if iteration == IK_MAX_ITERATIONS:
                 break
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)[:, self._arm_v_idx]
-            JJt = J @ J.T
-            dq = J.T @ np.linalg.solve(JJt + eye6, err)
-            # Undamped projector: a damped one leaks the posture pull into the task and stalls
-            # convergence at a few 1e-5 m.
-            null = eye7 - J.T @ np.linalg.solve(JJt, J)
-            dq += null @ (IK_POSTURE_GAIN * (Q_HOME_RIGHT - q))
+            dq = self._step(J, err, q)
+            at_limit = ((q <= self._lower) & (dq < 0)) | ((q >= self._upper) & (dq > 0))
+            if at_limit.any():
+                # Clipping such a step would stall; re-plan it with those joints locked (<= 6
+                # free joints leave no null space for the posture pull).
+                free = ~at_limit
+                dq = np.zeros(7)
+                dq[free] = self._step(J[:, free], err, None)
             largest = np.abs(dq).max()
             if largest > IK_MAX_STEP:
                 dq *= IK_MAX_STEP / largest
             q = np.clip(q + dq, self._lower, self._upper)
         return q, pos_err, rot_err, iteration
+
+    def _step(self, J: np.ndarray, err: np.ndarray, q: np.ndarray | None) -> np.ndarray:
+        """DLS task step; with ``q``, plus the posture pull inside the task's null space."""
+        dq = J.T @ np.linalg.solve(J @ J.T + _DAMPING_6, err)
+        if q is None:
+            return dq
+        # The exact null space of a 6x7 Jacobian is spanned by its signed 6x6 minors (a damped
+        # projector would leak the posture pull into the task and stall convergence at ~1e-5 m).
+        n = _MINOR_SIGNS * np.linalg.det(J[:, _MINOR_COLUMNS].transpose(1, 0, 2))
+        nn = n @ n
+        if nn > IK_SINGULAR_MINORS:
+            dq += n * (n @ (IK_POSTURE_GAIN * (Q_HOME_RIGHT - q)) / nn)
+        return dq
 
     def ik(
         self, p_base_gripper: np.ndarray, R_base_gripper: np.ndarray, q_init: np.ndarray
@@ -349,8 +375,9 @@ class Baxter:
         """Right-arm joints placing the gripper frame at the given pose.
 
         Shape: p_base_gripper (3,), R_base_gripper (3, 3), q_init (7,) -> q (7,).
-        Raises IKError when, after ``IK_MAX_ITERATIONS``, the position error exceeds
-        ``IK_ACCEPT_POSITION`` or the orientation error ``IK_ACCEPT_ORIENTATION``.
+        Raises IKError when, after ``IK_MAX_ITERATIONS`` (and the fallback walk from q_init), the
+        position error exceeds ``IK_ACCEPT_POSITION`` or the orientation error
+        ``IK_ACCEPT_ORIENTATION``.  The result always lies within ``lower``/``upper``.
         """
         p = _check_vector(p_base_gripper, (3,), "p_base_gripper")
         R = _check_rotation(R_base_gripper, "R_base_gripper")

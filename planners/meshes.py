@@ -4,9 +4,10 @@ Every visual geometry of the Baxter URDF (example-robot-data) becomes one `Visua
 it hangs on, its placement in that joint's frame, and GLB bytes ready for `scene.add_glb`.
 
 Why 25 % by default: the shipped meshes are about 541k vertices / 413k faces, a 4.9 MB GLB whose
-first frame took 3.5-4.9 s on localhost. Merging vertices and quadric decimation to 25 % of the
-faces gives about 1.1 MB and a 2.4 s first frame while staying visually close to the original;
-10 % is smaller still but visibly faceted.
+first frame took 3.5-4.9 s on localhost; quadric decimation to a quarter of the faces roughly
+halves the first frame and, with crease-aware normals, looks like the original from the study
+camera. Lower ratios gain little here: open edges are kept (see DECIMATION_PRESERVE_BORDER), so
+10 % still keeps about a quarter of the faces, and it already looks faceted up close.
 
 Decimating takes seconds, so the result is built once, stored on disk (keyed by the source file
 hashes, the ratio, the library versions and this module's tuning constants) and then kept in
@@ -20,9 +21,12 @@ import hashlib
 import importlib.metadata
 import json
 import logging
+import math
+import numbers
 import os
 import struct
 import tempfile
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -39,8 +43,10 @@ DEFAULT_RATIO = 0.25
 # Submeshes below this face count (logos, screw heads, the screen quad) are kept as they are:
 # decimating them saves almost nothing and is where quadric decimation visibly breaks shapes.
 MIN_FACES_TO_DECIMATE = 300
-# fast-simplification's own default; lower is slower and keeps shape slightly better.
-DECIMATION_AGGRESSION = 7.0
+# Lower than fast-simplification's default of 7: with 7 the quadric placement threw 2-3 cm spikes
+# on the torso and elbows (with borders kept); 3 keeps every vertex within about 7 mm of the
+# original surface for under a second of extra build time.
+DECIMATION_AGGRESSION = 3.0
 # Keep open edges where they are. The DAE files split each link by material, so every colour
 # seam is an open edge; moving them opens cracks between red and grey, and the pedestal column
 # (an open tube) collapsed to a few slivers without this. Cost: border-heavy submeshes keep more
@@ -55,6 +61,12 @@ DEFAULT_ROUGHNESS = 0.5
 PRIMITIVE_RGBA = (40, 40, 40, 255)
 # Colour of a DAE submesh without any material when the URDF gives none either.
 FALLBACK_RGBA = (128, 128, 128, 255)
+# Without normals in the GLB three.js shades flat, and the decimated arm looked visibly faceted;
+# smooth normals everywhere blurred the machined edges. Smooth within CREASE_ANGLE_DEG, sharp
+# beyond, looks like the full meshes for about 1.9x the bytes of flat shading (normals, plus
+# vertices split at creases). SMOOTH_NORMALS = False gives the smaller, faceted variant.
+SMOOTH_NORMALS = True
+CREASE_ANGLE_DEG = 45.0
 CYLINDER_SECTIONS = 24
 SPHERE_SUBDIVISIONS = 2
 # The URDF declares the head's collision spheres as visuals too; the real robot shows nothing.
@@ -69,6 +81,7 @@ DEFAULT_CACHE_DIR = Path("data") / "cache"
 CACHE_FORMAT_VERSION = 1
 CACHE_FILE_MODE = 0o644
 _CACHE_LIBRARIES = ("trimesh", "fast-simplification", "pycollada", "numpy")
+_BUILD_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,18 +107,21 @@ class MeshSummary:
 
 
 # --- public API ---------------------------------------------------------------------------------
-def robot_visuals(*, ratio: float = DEFAULT_RATIO, cache_dir: str | os.PathLike[str] | None = None
-                  ) -> tuple[VisualMesh, ...]:
+def robot_visuals(
+    *, ratio: float = DEFAULT_RATIO, cache_dir: str | os.PathLike[str] | None = None
+) -> tuple[VisualMesh, ...]:
     """Baxter's visual meshes decimated to `ratio` of their faces (1.0 = untouched).
 
     Built once per (sources, ratio, library versions) and cached in `cache_dir` (default: the
     STUDY_CACHE_DIR environment variable, else ./data/cache), then kept in memory per process.
     """
-    if isinstance(ratio, bool) or not isinstance(ratio, int | float):
+    if isinstance(ratio, bool) or not isinstance(ratio, numbers.Real):
         raise ValueError(f"ratio must be a number in (0, 1], got {ratio!r}")
     if not (0.0 < ratio <= 1.0):  # also rejects NaN
         raise ValueError(f"ratio must be in (0, 1] (fraction of faces kept), got {ratio!r}")
-    return _cached_visuals(float(ratio), str(_resolve_cache_dir(cache_dir)))
+    # One build even when several viewer threads ask at once on the first connections.
+    with _BUILD_LOCK:
+        return _cached_visuals(float(ratio), str(_resolve_cache_dir(cache_dir)))
 
 
 def total_glb_bytes(visuals: Iterable[VisualMesh]) -> int:
@@ -186,9 +202,9 @@ def _cache_key(ratio: float, source_digest: str) -> str:
         "ratio": ratio,
         "libraries": {name: importlib.metadata.version(name) for name in _CACHE_LIBRARIES},
         "tuning": [MIN_FACES_TO_DECIMATE, DECIMATION_AGGRESSION, DECIMATION_PRESERVE_BORDER,
-                   METALLIC_FACTOR,
-                   DEFAULT_ROUGHNESS, PRIMITIVE_RGBA, FALLBACK_RGBA, CYLINDER_SECTIONS,
-                   SPHERE_SUBDIVISIONS, SKIPPED_NAME_PREFIX],
+                   METALLIC_FACTOR, DEFAULT_ROUGHNESS, SMOOTH_NORMALS, CREASE_ANGLE_DEG,
+                   PRIMITIVE_RGBA, FALLBACK_RGBA, CYLINDER_SECTIONS, SPHERE_SUBDIVISIONS,
+                   SKIPPED_NAME_PREFIX],
     }
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()
 
@@ -308,9 +324,8 @@ def _geometry_glb(obj: pin.GeometryObject, ratio: float, fallback: tuple[int, ..
     else:
         return _export(_dae_meshes(Path(obj.meshPath), np.asarray(obj.meshScale), ratio,
                                    fallback))
-    for mesh in meshes:
-        mesh.visual = _material_visual(PRIMITIVE_RGBA, DEFAULT_ROUGHNESS)
-    return _export(meshes)
+    return _export([_shaded_mesh(m.vertices, m.faces, PRIMITIVE_RGBA, DEFAULT_ROUGHNESS)
+                    for m in meshes])
 
 
 def _dae_meshes(path: Path, scale: np.ndarray, ratio: float,
@@ -337,9 +352,9 @@ def _dae_meshes(path: Path, scale: np.ndarray, ratio: float,
             target = max(1, round(ratio * len(mesh.faces)))
             vertices, faces = _decimate(mesh.vertices, mesh.faces, target)
             mesh = trimesh.Trimesh(vertices, faces, process=False)
+            mesh.update_faces(mesh.nondegenerate_faces())
             mesh.remove_unreferenced_vertices()
-        mesh.visual = _material_visual(rgba, roughness)
-        meshes.append(mesh)
+        meshes.append(_shaded_mesh(mesh.vertices, mesh.faces, rgba, roughness))
     if not meshes:
         raise ValueError(f"{path} contains no triangles")
     return meshes
@@ -384,8 +399,65 @@ def _material_visual(rgba: tuple[int, ...], roughness: float) -> trimesh.visual.
     return trimesh.visual.TextureVisuals(material=material)
 
 
+def _shaded_mesh(vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, ...],
+                 roughness: float) -> trimesh.Trimesh:
+    if SMOOTH_NORMALS:
+        vertices, faces, normals = _crease_normals(vertices, faces, CREASE_ANGLE_DEG)
+        mesh = trimesh.Trimesh(vertices, faces, vertex_normals=normals, process=False)
+    else:
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+    mesh.visual = _material_visual(rgba, roughness)
+    return mesh
+
+
+def _crease_normals(vertices: np.ndarray, faces: np.ndarray, crease_deg: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smooth vertex normals that stay sharp across edges bent more than `crease_deg`.
+
+    Each face corner averages (area-weighted) the normals of the faces around its vertex that
+    lie within `crease_deg` of its own face; vertices are then split once per distinct corner
+    normal. Returns (vertices, faces, unit normals) of the split mesh.
+    """
+    vertices = np.asarray(vertices, np.float64)
+    faces = np.asarray(faces, np.int64)
+    triangles = vertices[faces]
+    cross = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    length = np.linalg.norm(cross, axis=1)
+    unit = cross / np.where(length > 0.0, length, 1.0)[:, None]  # |cross| = 2 * area
+
+    # Every ordered pair of corners sharing a vertex: group corners by vertex, then expand
+    # each group of size k into its k * k pairs.
+    corner_vertex = faces.ravel()
+    corner_face = np.repeat(np.arange(len(faces)), 3)
+    order = np.argsort(corner_vertex, kind="stable")
+    sorted_vertex = corner_vertex[order]
+    starts = np.flatnonzero(np.r_[True, sorted_vertex[1:] != sorted_vertex[:-1]])
+    sizes = np.diff(np.r_[starts, len(sorted_vertex)])
+    group = np.repeat(np.arange(len(starts)), sizes)
+    pairs = sizes[group]
+    first = np.repeat(np.arange(len(sorted_vertex)), pairs)
+    rank = np.arange(len(first)) - np.repeat(np.cumsum(pairs) - pairs, pairs)
+    second = starts[group[first]] + rank
+    corner, other = order[first], order[second]
+
+    face, other_face = corner_face[corner], corner_face[other]
+    smooth = np.einsum("ij,ij->i", unit[face], unit[other_face]) >= math.cos(
+        math.radians(crease_deg))
+    normals = np.zeros((len(corner_vertex), 3))
+    np.add.at(normals, corner[smooth], cross[other_face[smooth]])
+    norm = np.linalg.norm(normals, axis=1)
+    normals = np.where(norm[:, None] > 0.0, normals / np.where(norm > 0.0, norm, 1.0)[:, None],
+                       unit[corner_face])
+
+    # Corners of one vertex with equal normals share one output vertex.
+    key = np.column_stack([corner_vertex, np.round(normals * 1e4).astype(np.int64)])
+    _, first_corner, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return (vertices[corner_vertex[first_corner]], inverse.reshape(faces.shape),
+            normals[first_corner])
+
+
 def _export(meshes: list[trimesh.Trimesh]) -> bytes:
-    return trimesh.Scene(meshes).export(file_type="glb")
+    return trimesh.Scene(meshes).export(file_type="glb", include_normals=SMOOTH_NORMALS)
 
 
 def _glb_counts(glb: bytes) -> tuple[int, int]:

@@ -273,8 +273,9 @@ def sample_path(
     bounds = [0, *(c.index for c in cuts), len(t) - 1]
     if any(b <= a for a, b in zip(bounds, bounds[1:], strict=False)):
         raise ValueError(
-            f"{len(t)} samples are too few for {n_sections} non-empty sections "
-            f"(cut samples {bounds[1:-1]}); raise rate_hz or lower peak_speed"
+            f"cut samples {bounds[1:-1]} of {len(t)} leave an empty section: too few samples "
+            f"for {n_sections} sections (raise rate_hz or lower peak_speed) or a section of "
+            "the path has no length"
         )
     return t, p, tuple(cuts)
 

@@ -22,16 +22,22 @@ VISER_CLIENT_HTML = Path(viser.__file__).parent / "client" / "build" / "index.ht
 VISER_SUBPROTOCOL = f"viser-v{viser.__version__}"
 # viser's client only retries a dropped websocket while document.hasFocus() is true, which is
 # false inside an iframe while the participant works in the parent page: make it always true.
-FOCUS_PATCH = "<script>Document.prototype.hasFocus = function () { return true; };</script>"
+# Participants see only the scene: viser's control panel (server URL, scene tree, camera reset)
+# and its notices are developer tools, hidden by their test ids (viser is pinned exactly).
+HEAD_PATCH = (
+    "<script>Document.prototype.hasFocus = function () { return true; };</script>"
+    "<style>[data-testid='floating-panel'], .mantine-Notifications-root"
+    " { display: none !important; }</style>"
+)
 CLOSE_UNKNOWN_TOKEN = 4404
 
 
 @lru_cache(maxsize=1)
 def viewer_html() -> bytes:
-    """viser's single-file client with the focus patch injected first in <head>."""
+    """viser's single-file client with HEAD_PATCH injected first in <head>."""
     html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
     head = html.index("<head>") + len("<head>")
-    return (html[:head] + FOCUS_PATCH + html[head:]).encode("utf-8")
+    return (html[:head] + HEAD_PATCH + html[head:]).encode("utf-8")
 
 
 async def relay(websocket: WebSocket, upstream_url: str) -> None:

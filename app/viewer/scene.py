@@ -22,8 +22,8 @@ TABLE_THICKNESS = 0.03
 TABLE_LEG = 0.04
 LABEL_HEIGHT_ABOVE_OBJECT = 0.035
 # Standing across the table, facing the robot (world frame, metres).
-CAMERA_POSITION = (2.05, -0.40, 1.55)
-CAMERA_LOOK_AT = (0.45, -0.40, 0.95)
+CAMERA_POSITION = (1.75, -0.45, 1.50)
+CAMERA_LOOK_AT = (0.45, -0.45, 0.90)
 
 
 @dataclass(frozen=True)

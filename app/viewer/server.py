@@ -6,6 +6,8 @@ checking the token, and this module reads the token back from the websocket requ
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import threading
 from collections.abc import Callable
@@ -56,8 +58,11 @@ class ViewerServer:
         self._on_viewer_event = on_viewer_event
         self._views: dict[int, tuple[str, ViserClientView]] = {}
         self._lock = threading.Lock()
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        # viser prints its own URL banner; browsers must not use that port, so keep it quiet.
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.world_axes.visible = False
+        log.info("internal 3D server on %s:%d (reached only through /viewer)", host, self.port)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 

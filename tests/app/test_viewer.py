@@ -100,7 +100,10 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
                 deadline = time.monotonic() + 60
                 while http.get(f"/api/participants/{token}").json()["viewers"] == 0:
                     assert time.monotonic() < deadline, "viewer never attached"
-                    received += len(await asyncio.wait_for(ws.recv(), 10))
+                    try:
+                        received += len(await asyncio.wait_for(ws.recv(), 0.5))
+                    except TimeoutError:
+                        pass
                 play = http.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
                 assert play.status_code == 202
                 while http.get(f"/api/participants/{token}").json()["step"]["kind"] == "play":

@@ -151,9 +151,7 @@ def test_ik_round_trip_near_home(delta: list[float], seed_offset: float) -> None
 
 
 @FAST
-@given(
-    x=st.floats(0.40, 0.60), y=st.floats(-0.80, 0.0), z=st.floats(OBJECT_Z, 0.10)
-)
+@given(x=st.floats(0.40, 0.60), y=st.floats(-0.80, 0.0), z=st.floats(OBJECT_Z, 0.10))
 def test_ik_round_trip_over_the_table(x: float, y: float, z: float) -> None:
     robot = load_baxter()
     R_home = robot.fk(Q_HOME_RIGHT)[:3, :3]
@@ -300,3 +298,9 @@ def test_fk_is_thread_safe(robot: bx.Baxter) -> None:
     with ThreadPoolExecutor(max_workers=4) as pool:
         got = np.array(list(pool.map(robot.fk, q)))
     np.testing.assert_array_equal(got, expected)
+
+
+def test_ik_path_checks_the_step_from_q_start(robot: bx.Baxter, T_home: np.ndarray) -> None:
+    q_start = Q_HOME_RIGHT + np.array([0.4, 0, 0, 0, 0, 0, 0])  # not where the path begins
+    with pytest.raises(IKError, match="path sample 0 of 1: joint right_"):
+        robot.ik_path(T_home[None, :3, 3], T_home[:3, :3], q_start)

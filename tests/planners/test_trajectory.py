@@ -31,6 +31,14 @@ finite = st.floats(-2.0, 2.0, allow_nan=False)
 points = st.lists(finite, min_size=3, max_size=3).map(np.array)
 
 
+def random_polyline(seed: int, n: int) -> np.ndarray:
+    """Segments 3-8 cm long in random directions: every section spans several samples."""
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(size=(n - 1, 3))
+    steps *= rng.uniform(0.03, 0.08, size=(n - 1, 1)) / np.linalg.norm(steps, axis=1, keepdims=True)
+    return np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+
+
 @pytest.fixture(scope="module")
 def robot():
     return load_baxter()
@@ -50,7 +58,10 @@ def reaches(robot, home):
     for target in load_layout("uncluttered-row").positions:
         path = plan_straight_line(p_home, target, N_WAYPOINTS)
         out.append(
-            (path, build_trajectory(path, baxter=robot, q_start=Q_HOME_RIGHT, R_base_gripper=R_home))
+            (
+                path,
+                build_trajectory(path, baxter=robot, q_start=Q_HOME_RIGHT, R_base_gripper=R_home),
+            )
         )
     return out
 
@@ -70,8 +81,9 @@ def test_straight_line_properties(start: np.ndarray, target: np.ndarray, n: int)
     np.testing.assert_array_equal(path[0], start)
     np.testing.assert_array_equal(path[-1], target)
     steps = np.diff(path, axis=0)
-    np.testing.assert_allclose(steps, np.broadcast_to((target - start) / (n - 1), steps.shape),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        steps, np.broadcast_to((target - start) / (n - 1), steps.shape), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize(
@@ -131,8 +143,7 @@ def test_last_sample_is_exactly_at_the_end() -> None:
     seed=st.integers(0, 2**31 - 1),
 )
 def test_cut_fractions_are_translation_invariant(offset: np.ndarray, n: int, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    path = np.cumsum(rng.uniform(-0.05, 0.05, size=(n, 3)), axis=0)
+    path = random_polyline(seed, n)
     t, _, cuts = sample_path(path)
     t2, _, cuts2 = sample_path(path + offset)
     np.testing.assert_allclose(t2, t, rtol=1e-9)
@@ -145,8 +156,7 @@ def test_cut_fractions_are_translation_invariant(offset: np.ndarray, n: int, see
 @FAST
 @given(n=st.integers(4, 60), seed=st.integers(0, 2**31 - 1), rate=st.sampled_from([10, 30, 60]))
 def test_sampled_path_respects_peak_speed_and_cuts_follow_waypoints(n, seed, rate) -> None:
-    rng = np.random.default_rng(seed)
-    path = np.cumsum(rng.uniform(-0.05, 0.05, size=(n, 3)), axis=0)
+    path = random_polyline(seed, n)
     t, p, cuts = sample_path(path, rate_hz=rate)
     assert np.all(np.diff(t) > 0) and t[0] == 0.0
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
@@ -160,10 +170,18 @@ def test_sampled_path_respects_peak_speed_and_cuts_follow_waypoints(n, seed, rat
 
 
 def test_duplicate_waypoints_are_harmless() -> None:
-    path = np.array([[0, 0, 0], [0, 0, 0], [0.1, 0, 0], [0.1, 0, 0], [0.2, 0, 0]], dtype=float)
+    x = [0.0, 0.05, 0.1, 0.1, 0.15, 0.2, 0.25]
+    path = np.column_stack([x, np.zeros(7), np.zeros(7)])
     t, p, cuts = sample_path(path)
     assert np.all(np.isfinite(p)) and np.all(np.diff(p[:, 0]) >= 0)
-    assert len(cuts) == 2
+    np.testing.assert_allclose([c.arc_fraction for c in cuts], [0.4, 0.6], atol=0.05)
+
+
+def test_a_section_without_motion_is_rejected() -> None:
+    # Waypoints 0 and 1 coincide, so the first third (waypoint 1) has zero arc length.
+    path = np.array([[0, 0, 0], [0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]], dtype=float)
+    with pytest.raises(ValueError, match="leave an empty section"):
+        sample_path(path)
 
 
 def test_one_section_has_no_cuts() -> None:
@@ -261,7 +279,7 @@ BAD_BUILDS = [
     ("rate_hz", "30", "rate_hz must be a number"),
     ("peak_speed", 0.0, "peak_speed must be finite and > 0"),
     ("peak_speed", float("inf"), "peak_speed must be finite and > 0"),
-    ("rate_hz", 1.0, "too few for 3 non-empty sections"),
+    ("rate_hz", 1.0, "too few samples for 3 sections"),
 ]
 
 
@@ -307,8 +325,10 @@ def _doc(reaches) -> dict:
         (lambda d: d["p_base_gripper"][3].__setitem__(0, float("nan")), "must be finite"),
         (lambda d: d.update(t=[x + 1.0 for x in d["t"]]), "must start at 0"),
         (lambda d: d["t"].__setitem__(5, d["t"][4]), "strictly increasing"),
-        (lambda d: d.update(t=[0.0], p_base_gripper=[[0, 0, 0]], q=[[0] * 7], cuts=[]),
-         "at least 2 samples"),
+        (
+            lambda d: d.update(t=[0.0], p_base_gripper=[[0, 0, 0]], q=[[0] * 7], cuts=[]),
+            "at least 2 samples",
+        ),
     ],
 )
 def test_from_dict_rejects(reaches, mutate, message) -> None:

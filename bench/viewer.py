@@ -1,0 +1,224 @@
+"""Viewer benchmark: robot bytes per client, server CPU with N live viewers, time to first frame.
+
+Starts `python -m app serve` on a scratch database, then
+1. one scripted viser client (tests/app/fake_viewer.py) counts the bytes it receives until its
+   scene is complete;
+2. N scripted clients watch all three sections of their own participant at the same time,
+   while the server process's CPU time is read from /proc;
+3. headless Chromium (if /usr/bin/chromium exists) opens a participant page and times how long
+   until the robot's red is on screen.
+
+    .venv/bin/python bench/viewer.py [--viewers 10] [--browser-runs 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import io
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tests.app import fake_viewer  # noqa: E402
+
+QUIET_S = 1.5  # no message for this long: the scene is complete
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
+    port = free_port()
+    env = os.environ | {
+        "STUDY_DATABASE_URL": f"sqlite:///{workdir / 'study.db'}",
+        "STUDY_ADMIN_PASSWORD": "bench",
+        "STUDY_PORT": str(port),
+        "STUDY_CACHE_DIR": str(ROOT / "data" / "cache"),
+    }
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app", "serve"],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 180
+    while True:
+        try:
+            if httpx.get(f"{base}/openapi.json", timeout=1).status_code == 200:
+                return proc, base
+        except httpx.HTTPError:
+            pass
+        if time.monotonic() > deadline or proc.poll() is not None:
+            raise SystemExit("server did not start")
+        time.sleep(0.2)
+
+
+async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
+    token = (await http.post("/api/participants", json={})).json()["token"]
+    t0 = time.perf_counter()
+    ws = await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{token}")
+    total, last = 0, time.perf_counter()
+    try:
+        while True:
+            try:
+                total += len(await asyncio.wait_for(ws.recv(), QUIET_S))
+                last = time.perf_counter()
+            except TimeoutError:
+                break
+    finally:
+        await ws.close()
+    return total, last - t0
+
+
+async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dict[str, float]:
+    tokens = [(await http.post("/api/participants", json={})).json()["token"] for _ in range(n)]
+    sockets = [
+        await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{t}") for t in tokens
+    ]
+    frames = [0] * n
+
+    async def drain(i: int) -> None:
+        try:
+            async for _ in sockets[i]:
+                frames[i] += 1
+        except Exception:
+            return
+
+    drains = [asyncio.create_task(drain(i)) for i in range(n)]
+
+    async def states() -> list[dict]:
+        responses = await asyncio.gather(*(http.get(f"/api/participants/{t}") for t in tokens))
+        return [r.json() for r in responses]
+
+    while any(s["viewers"] == 0 for s in await states()):
+        await asyncio.sleep(0.1)
+    await asyncio.sleep(QUIET_S)
+    busy_cpu = busy_wall = 0.0
+    start_frames = sum(frames)
+    for section in (1, 2, 3):
+        cpu0, wall0 = cpu_seconds(pid), time.perf_counter()
+        await asyncio.gather(
+            *(
+                http.post(f"/api/participants/{t}/play", json={"trial": 0, "section": section})
+                for t in tokens
+            )
+        )
+        while any(s["step"]["kind"] == "play" for s in await states()):
+            await asyncio.sleep(0.05)
+        busy_cpu += cpu_seconds(pid) - cpu0
+        busy_wall += time.perf_counter() - wall0
+        if section < 3:
+            await asyncio.gather(
+                *(
+                    http.post(
+                        f"/api/participants/{t}/rankings",
+                        json={"trial": 0, "section": section, "ranking": [1, 2, 3, 4, 5]},
+                    )
+                    for t in tokens
+                )
+            )
+    for ws in sockets:
+        await ws.close()
+    for task in drains:
+        task.cancel()
+    played = sum(frames) - start_frames
+    return {
+        "cpu_percent_of_one_core": 100 * busy_cpu / busy_wall,
+        "playing_seconds": busy_wall,
+        "frames_per_viewer_per_second": played / n / busy_wall,
+    }
+
+
+def first_frame_seconds(base: str, runs: int) -> list[float]:
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    args = [
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--enable-unsafe-swiftshader",
+    ]
+    results = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=args)
+        for _ in range(runs):
+            token = httpx.post(f"{base}/api/participants", json={}).json()["token"]
+            context = browser.new_context(viewport={"width": 1280, "height": 800})
+            page = context.new_page()
+            t0 = time.perf_counter()
+            page.goto(f"{base}/study/{token}")
+            frame = page.locator("#viewer")
+            while time.perf_counter() - t0 < 60:
+                image = Image.open(io.BytesIO(frame.screenshot())).convert("RGB").resize((160, 100))
+                red = sum(1 for r, g, b in image.getdata() if r > 150 and g < 80 and b < 80)
+                if red > 40:  # Baxter's red arm links are drawn
+                    results.append(time.perf_counter() - t0)
+                    break
+                time.sleep(0.05)
+            context.close()
+        browser.close()
+    return results
+
+
+async def protocol_figures(base: str, pid: int, viewers: int) -> None:
+    async with httpx.AsyncClient(base_url=base, timeout=30) as http:
+        total, seconds = await scene_bytes(base, http)
+        print(f"scene bytes per client (robot + table + objects): {total / 1e6:.2f} MB")
+        print(f"  received in {seconds:.2f} s over loopback")
+        figures = await watch_all(base, http, viewers, pid)
+        print(
+            f"{viewers} simultaneous viewers playing: server CPU "
+            f"{figures['cpu_percent_of_one_core']:.1f}% of one core over "
+            f"{figures['playing_seconds']:.1f} s; "
+            f"{figures['frames_per_viewer_per_second']:.1f} frames/s per viewer"
+        )
+
+
+def run(args: argparse.Namespace) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        proc, base = start_server(Path(tmp))
+        try:
+            asyncio.run(protocol_figures(base, proc.pid, args.viewers))
+            if args.browser_runs and Path("/usr/bin/chromium").exists():
+                times = first_frame_seconds(base, args.browser_runs)
+                shown = ", ".join(f"{t:.2f}" for t in times)
+                print(f"time to first robot frame (headless Chromium, software GL): {shown} s")
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--viewers", type=int, default=10)
+    parser.add_argument("--browser-runs", type=int, default=3)
+    run(parser.parse_args())
+
+
+if __name__ == "__main__":
+    main()
