@@ -25,6 +25,9 @@ from planners import (
 )
 
 STRAIGHT_LINE_WAYPOINTS = 60
+# Peak gripper speed of a study reach (m/s). Slower than the planners' default so that even the
+# shortest reach (0.37 m) gives sections of over a second to watch before each ranking.
+REACH_PEAK_SPEED = 0.15
 
 # planner name -> Cartesian path from start to target. Shape: (N, 3), base frame.
 PathPlanner = Callable[[np.ndarray, np.ndarray, Layout], np.ndarray]
@@ -101,6 +104,7 @@ def build_runtime(design: StudyDesign, *, rate_hz: float) -> StudyRuntime:
                     R_base_gripper=R_home,
                     n_sections=design.n_sections,
                     rate_hz=rate_hz,
+                    peak_speed=REACH_PEAK_SPEED,
                 )
                 motions[(setup.name, target, planner)] = Motion(
                     trajectory=trajectory, arm_wxyz=arm_rotations(baxter, trajectory.q)

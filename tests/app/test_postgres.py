@@ -1,0 +1,46 @@
+"""The same migrations and scripted participant on PostgreSQL (set STUDY_TEST_POSTGRES_URL).
+
+`.ci/run` starts a local PostgreSQL and sets the variable; elsewhere the test is skipped.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from alembic import command
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, text
+
+from app.core.config import Settings
+from app.core.migrate import alembic_config, upgrade_to_head
+from app.main import create_app
+from tests.app.bot import walk
+from tests.conftest import ADMIN_PASSWORD
+
+POSTGRES_URL = os.environ.get("STUDY_TEST_POSTGRES_URL")
+pytestmark = pytest.mark.skipif(not POSTGRES_URL, reason="STUDY_TEST_POSTGRES_URL is not set")
+
+
+def test_bot_walks_the_trial_on_postgresql(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    assert POSTGRES_URL is not None
+    command.downgrade(alembic_config(POSTGRES_URL), "base")
+    upgrade_to_head(POSTGRES_URL)
+    settings = Settings(
+        database_url=POSTGRES_URL,
+        admin_password=ADMIN_PASSWORD,
+        viewer_enabled=False,
+        require_viewer=False,
+        playback_speed=50.0,
+        cache_dir=tmp_path,
+    )
+    with TestClient(create_app(settings)) as client:
+        run = walk(client, url_params={"PROLIFIC_PID": "pg"})
+        assert len(run.rankings) == 2
+    engine = create_engine(POSTGRES_URL)
+    with engine.connect() as connection:
+        stored = connection.execute(text("SELECT ranking FROM rankings ORDER BY section")).all()
+        tz = connection.execute(text("SELECT submitted_at FROM rankings LIMIT 1")).scalar_one()
+    engine.dispose()
+    assert [row[0] for row in stored] == [r["ranking"] for r in run.rankings]
+    assert tz.tzinfo is not None
