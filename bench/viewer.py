@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import httpx
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -32,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 from tests.app import fake_viewer  # noqa: E402
 
 QUIET_S = 1.5  # no message for this long: the scene is complete
+POLL_S = 0.5  # state polling of the scripted viewers (the page polls at 0.4 s)
 
 
 def free_port() -> int:
@@ -95,12 +97,12 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
     sockets = [
         await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{t}") for t in tokens
     ]
-    frames = [0] * n
+    arrivals: list[list[float]] = [[] for _ in range(n)]
 
     async def drain(i: int) -> None:
         try:
             async for _ in sockets[i]:
-                frames[i] += 1
+                arrivals[i].append(time.perf_counter())
         except Exception:
             return
 
@@ -114,7 +116,7 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
         await asyncio.sleep(0.1)
     await asyncio.sleep(QUIET_S)
     busy_cpu = busy_wall = 0.0
-    start_frames = sum(frames)
+    rates: list[float] = []
     for section in (1, 2, 3):
         cpu0, wall0 = cpu_seconds(pid), time.perf_counter()
         await asyncio.gather(
@@ -124,9 +126,13 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
             )
         )
         while any(s["step"]["kind"] == "play" for s in await states()):
-            await asyncio.sleep(0.05)
+            await asyncio.sleep(POLL_S)
         busy_cpu += cpu_seconds(pid) - cpu0
         busy_wall += time.perf_counter() - wall0
+        for times in arrivals:
+            played = [t for t in times if t >= wall0]
+            if len(played) > 1:
+                rates.append((len(played) - 1) / (played[-1] - played[0]))
         if section < 3:
             await asyncio.gather(
                 *(
@@ -141,11 +147,11 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
         await ws.close()
     for task in drains:
         task.cancel()
-    played = sum(frames) - start_frames
     return {
         "cpu_percent_of_one_core": 100 * busy_cpu / busy_wall,
         "playing_seconds": busy_wall,
-        "frames_per_viewer_per_second": played / n / busy_wall,
+        "frames_per_viewer_per_second": sum(rates) / len(rates),
+        "slowest_viewer_frames_per_second": min(rates),
     }
 
 
@@ -174,9 +180,11 @@ def first_frame_seconds(base: str, runs: int) -> list[float]:
             page.goto(f"{base}/study/{token}")
             frame = page.locator("#viewer")
             while time.perf_counter() - t0 < 60:
-                image = Image.open(io.BytesIO(frame.screenshot())).convert("RGB").resize((160, 100))
-                red = sum(1 for r, g, b in image.getdata() if r > 150 and g < 80 and b < 80)
+                image = Image.open(io.BytesIO(frame.screenshot())).convert("RGB")
+                rgb = np.asarray(image.resize((160, 100)), dtype=int)
+                red = ((rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)).sum()
                 if red > 40:  # Baxter's red arm links are drawn
+                    # An upper bound: the frame was on screen when this screenshot returned.
                     results.append(time.perf_counter() - t0)
                     break
                 time.sleep(0.05)
@@ -195,7 +203,8 @@ async def protocol_figures(base: str, pid: int, viewers: int) -> None:
             f"{viewers} simultaneous viewers playing: server CPU "
             f"{figures['cpu_percent_of_one_core']:.1f}% of one core over "
             f"{figures['playing_seconds']:.1f} s; "
-            f"{figures['frames_per_viewer_per_second']:.1f} frames/s per viewer"
+            f"{figures['frames_per_viewer_per_second']:.1f} frames/s per viewer during motion "
+            f"(slowest {figures['slowest_viewer_frames_per_second']:.1f})"
         )
 
 

@@ -3,11 +3,12 @@
 Every visual geometry of the Baxter URDF (example-robot-data) becomes one `VisualMesh`: the joint
 it hangs on, its placement in that joint's frame, and GLB bytes ready for `scene.add_glb`.
 
-Why 25 % by default: the shipped meshes are about 541k vertices / 413k faces, a 4.9 MB GLB whose
-first frame took 3.5-4.9 s on localhost; quadric decimation to a quarter of the faces roughly
-halves the first frame and, with crease-aware normals, looks like the original from the study
-camera. Lower ratios gain little here: open edges are kept (see DECIMATION_PRESERVE_BORDER), so
-10 % still keeps about a quarter of the faces, and it already looks faceted up close.
+Why 25 % by default: the shipped meshes are about 541k vertices / 413k faces (a 4.9 MB GLB,
+3.5-4.9 s to the first frame in the prototype). A quarter of the faces, with crease-aware
+normals, looks like the original from the study camera and cuts what one viewer receives from
+7.1 MB to 2.8 MB on the wire (viser 1.1.1, headless Chromium). Lower ratios gain little: open
+edges are kept (see DECIMATION_PRESERVE_BORDER), so 10 % still keeps a quarter of the faces,
+and it looks faceted up close.
 
 Decimating takes seconds, so the result is built once, stored on disk (keyed by the source file
 hashes, the ratio, the library versions and this module's tuning constants) and then kept in
