@@ -20,6 +20,8 @@ from app.viewer.scene import RobotAssets, ViserClientView
 log = logging.getLogger(__name__)
 
 UPSTREAM_PATH_PREFIX = "/p/"
+# Key light above and behind the participant's viewpoint, shining toward the world origin.
+KEY_LIGHT_POSITION = (3.0, -2.0, 4.0)
 
 
 def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -> str:
@@ -39,6 +41,20 @@ def token_from_path(path: str) -> str | None:
         return None
     token = path[len(UPSTREAM_PATH_PREFIX) :].strip("/")
     return token or None
+
+
+def configure_lighting(scene: viser.SceneApi) -> None:
+    """Plain lights, no environment map and no shadows.
+
+    viser's default image-based lighting and shadow maps kept a software-rendered client busy
+    for 7-9 s before its first frame; plain lights draw it in about 2.5 s and look alike.
+    """
+    scene.configure_environment_map(hdri=None)
+    scene.configure_default_lights(enabled=False)
+    scene.add_light_hemisphere(
+        "/lights/sky", sky_color=(255, 255, 255), ground_color=(110, 100, 90), intensity=1.5
+    )
+    scene.add_light_directional("/lights/key", intensity=1.5, position=KEY_LIGHT_POSITION)
 
 
 class ViewerServer:
@@ -62,6 +78,7 @@ class ViewerServer:
         with contextlib.redirect_stdout(io.StringIO()):
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.world_axes.visible = False
+        configure_lighting(self.server.scene)
         log.info("internal 3D server on %s:%d (reached only through /viewer)", host, self.port)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
