@@ -20,6 +20,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check app planners tests bench
+	$(BIN)/ruff format --check app planners tests bench
 	$(BIN)/mypy app planners
 
 bench: $(STAMP)

@@ -39,8 +39,15 @@ def bench(ratio: float, cache_dir: str) -> dict[str, float]:
         raise RuntimeError("warm start returned different bytes")
 
     stats = meshes.summary(visuals)
-    return {"ratio": ratio, "mb": stats.glb_bytes / 1e6, "unique_mb": stats.unique_glb_bytes / 1e6,
-            "vertices": stats.vertices, "faces": stats.faces, "cold_s": cold, "warm_s": warm}
+    return {
+        "ratio": ratio,
+        "mb": stats.glb_bytes / 1e6,
+        "unique_mb": stats.unique_glb_bytes / 1e6,
+        "vertices": stats.vertices,
+        "faces": stats.faces,
+        "cold_s": cold,
+        "warm_s": warm,
+    }
 
 
 def main() -> None:
@@ -49,15 +56,19 @@ def main() -> None:
     parser.add_argument("--flat", action="store_true", help="GLBs without normals")
     args = parser.parse_args()
     meshes.SMOOTH_NORMALS = not args.flat  # part of the cache key
-    header = (f"{'ratio':>6} {'sent MB':>8} {'unique MB':>9} {'vertices':>9} {'faces':>8} "
-              f"{'cold s':>7} {'warm s':>7}")
+    header = (
+        f"{'ratio':>6} {'sent MB':>8} {'unique MB':>9} {'vertices':>9} {'faces':>8} "
+        f"{'cold s':>7} {'warm s':>7}"
+    )
     print(header)
     with tempfile.TemporaryDirectory(prefix="mesh_bench_") as cache_dir:
         for ratio in args.ratios:
             r = bench(ratio, cache_dir)
-            print(f"{r['ratio']:>6.2f} {r['mb']:>8.2f} {r['unique_mb']:>9.2f} "
-                  f"{r['vertices']:>9,d} {r['faces']:>8,d} {r['cold_s']:>7.2f} "
-                  f"{r['warm_s']:>7.3f}")
+            print(
+                f"{r['ratio']:>6.2f} {r['mb']:>8.2f} {r['unique_mb']:>9.2f} "
+                f"{r['vertices']:>9,d} {r['faces']:>8,d} {r['cold_s']:>7.2f} "
+                f"{r['warm_s']:>7.3f}"
+            )
 
 
 if __name__ == "__main__":

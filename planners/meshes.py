@@ -37,6 +37,8 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
+from planners.baxter import URDF_SUFFIX, find_baxter_urdf
+
 log = logging.getLogger(__name__)
 
 # --- tuning ---------------------------------------------------------------------------------
@@ -74,8 +76,6 @@ SPHERE_SUBDIVISIONS = 2
 SKIPPED_NAME_PREFIX = "collision_"
 
 # --- where things live ------------------------------------------------------------------------
-ROBOT_DISTRIBUTION = "example-robot-data"
-URDF_SUFFIX = "robots/baxter_description/urdf/baxter.urdf"
 CACHE_DIR_ENV = "STUDY_CACHE_DIR"
 DEFAULT_CACHE_DIR = Path("data") / "cache"
 # Bump when the pipeline changes in a way the constants above do not capture.
@@ -139,8 +139,9 @@ def summary(visuals: Iterable[VisualMesh]) -> MeshSummary:
         vertices += n_vertices
         faces += n_faces
     unique = {id(v.glb): len(v.glb) for v in visuals}
-    return MeshSummary(len(visuals), vertices, faces, total_glb_bytes(visuals),
-                       sum(unique.values()))
+    return MeshSummary(
+        len(visuals), vertices, faces, total_glb_bytes(visuals), sum(unique.values())
+    )
 
 
 # --- caching ------------------------------------------------------------------------------------
@@ -162,16 +163,8 @@ def _cached_visuals(ratio: float, cache_dir: str) -> tuple[VisualMesh, ...]:
     return visuals
 
 
-@functools.cache
 def _urdf_path() -> Path:
-    """Baxter's URDF inside the installed example-robot-data package (never the network)."""
-    dist = importlib.metadata.distribution(ROBOT_DISTRIBUTION)
-    for file in dist.files or ():
-        if PurePosixPath(file).as_posix().endswith(URDF_SUFFIX):
-            path = Path(dist.locate_file(file))
-            if path.is_file():
-                return path
-    raise FileNotFoundError(f"{URDF_SUFFIX} not found in the installed {ROBOT_DISTRIBUTION}")
+    return find_baxter_urdf()
 
 
 def _share_dir(urdf: Path) -> Path:
@@ -202,10 +195,20 @@ def _cache_key(ratio: float, source_digest: str) -> str:
         "sources": source_digest,
         "ratio": ratio,
         "libraries": {name: importlib.metadata.version(name) for name in _CACHE_LIBRARIES},
-        "tuning": [MIN_FACES_TO_DECIMATE, DECIMATION_AGGRESSION, DECIMATION_PRESERVE_BORDER,
-                   METALLIC_FACTOR, DEFAULT_ROUGHNESS, SMOOTH_NORMALS, CREASE_ANGLE_DEG,
-                   PRIMITIVE_RGBA, FALLBACK_RGBA, CYLINDER_SECTIONS, SPHERE_SUBDIVISIONS,
-                   SKIPPED_NAME_PREFIX],
+        "tuning": [
+            MIN_FACES_TO_DECIMATE,
+            DECIMATION_AGGRESSION,
+            DECIMATION_PRESERVE_BORDER,
+            METALLIC_FACTOR,
+            DEFAULT_ROUGHNESS,
+            SMOOTH_NORMALS,
+            CREASE_ANGLE_DEG,
+            PRIMITIVE_RGBA,
+            FALLBACK_RGBA,
+            CYLINDER_SECTIONS,
+            SPHERE_SUBDIVISIONS,
+            SKIPPED_NAME_PREFIX,
+        ],
     }
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()
 
@@ -221,8 +224,13 @@ def _read_cache(path: Path, key: str) -> tuple[VisualMesh, ...] | None:
                 return None
             blobs = [data[f"blob{i}"].tobytes() for i in range(meta["blobs"])]
         return tuple(
-            VisualMesh(name=m["name"], joint=m["joint"], wxyz=_frozen(m["wxyz"]),
-                       xyz=_frozen(m["xyz"]), glb=blobs[m["blob"]])
+            VisualMesh(
+                name=m["name"],
+                joint=m["joint"],
+                wxyz=_frozen(m["wxyz"]),
+                xyz=_frozen(m["xyz"]),
+                glb=blobs[m["blob"]],
+            )
             for m in meta["visuals"]
         )
     except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
@@ -239,18 +247,26 @@ def _write_cache(path: Path, key: str, visuals: tuple[VisualMesh, ...]) -> None:
         if id(visual.glb) not in blob_index:
             blob_index[id(visual.glb)] = len(blobs)
             blobs.append(visual.glb)
-        entries.append({"name": visual.name, "joint": visual.joint, "wxyz": visual.wxyz.tolist(),
-                        "xyz": visual.xyz.tolist(), "blob": blob_index[id(visual.glb)]})
+        entries.append(
+            {
+                "name": visual.name,
+                "joint": visual.joint,
+                "wxyz": visual.wxyz.tolist(),
+                "xyz": visual.xyz.tolist(),
+                "blob": blob_index[id(visual.glb)],
+            }
+        )
     meta = json.dumps({"key": key, "blobs": len(blobs), "visuals": entries}).encode()
     arrays = {"meta": np.frombuffer(meta, np.uint8)}
     arrays |= {f"blob{i}": np.frombuffer(blob, np.uint8) for i, blob in enumerate(blobs)}
     tmp_name = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name, suffix=".tmp",
-                                         delete=False) as tmp:
+        with tempfile.NamedTemporaryFile(
+            dir=path.parent, prefix=path.name, suffix=".tmp", delete=False
+        ) as tmp:
             tmp_name = tmp.name
-            np.savez(tmp, **arrays)  # uncompressed: GLB blobs barely compress, loading is instant
+            np.savez(tmp, **arrays)  # type: ignore[arg-type]  # uncompressed: GLB blobs barely compress, loading is instant
             tmp.flush()
             os.fchmod(tmp.fileno(), CACHE_FILE_MODE)  # mkstemp makes 0600 files
             os.fsync(tmp.fileno())
@@ -266,27 +282,34 @@ def _write_cache(path: Path, key: str, visuals: tuple[VisualMesh, ...]) -> None:
 # --- building -----------------------------------------------------------------------------------
 def _build_visuals(urdf: Path, ratio: float) -> tuple[VisualMesh, ...]:
     model = pin.buildModelFromUrdf(str(urdf))
-    geometry = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL,
-                                     package_dirs=[str(_share_dir(urdf))])
+    geometry = pin.buildGeomFromUrdf(
+        model, str(urdf), pin.GeometryType.VISUAL, package_dirs=[str(_share_dir(urdf))]
+    )
     blobs: dict[tuple, bytes] = {}  # the two arms reuse the same DAE files: decimate once
     visuals = []
     for obj in geometry.geometryObjects:
         if obj.name.startswith(SKIPPED_NAME_PREFIX):
             continue
         fallback = _urdf_rgba(obj)
-        blob_key = (obj.meshPath, tuple(np.asarray(obj.meshScale).tolist()), fallback,
-                    _primitive_key(obj.geometry))
+        blob_key = (
+            obj.meshPath,
+            tuple(np.asarray(obj.meshScale).tolist()),
+            fallback,
+            _primitive_key(obj.geometry),
+        )
         if blob_key not in blobs:
             blobs[blob_key] = _geometry_glb(obj, ratio, fallback)
         placement = obj.placement
         xyzw = pin.Quaternion(placement.rotation).normalized().coeffs()
-        visuals.append(VisualMesh(
-            name=obj.name,
-            joint=None if obj.parentJoint == 0 else str(model.names[obj.parentJoint]),
-            wxyz=_frozen([xyzw[3], xyzw[0], xyzw[1], xyzw[2]]),
-            xyz=_frozen(placement.translation),
-            glb=blobs[blob_key],
-        ))
+        visuals.append(
+            VisualMesh(
+                name=obj.name,
+                joint=None if obj.parentJoint == 0 else str(model.names[obj.parentJoint]),
+                wxyz=_frozen([xyzw[3], xyzw[0], xyzw[1], xyzw[2]]),
+                xyz=_frozen(placement.translation),
+                glb=blobs[blob_key],
+            )
+        )
     return tuple(visuals)
 
 
@@ -301,14 +324,15 @@ def _urdf_rgba(obj: pin.GeometryObject) -> tuple[int, int, int, int]:
     """The URDF <material> colour, used only for DAE submeshes that have no material."""
     if not obj.overrideMaterial:
         return FALLBACK_RGBA
-    rgba = np.clip(np.round(np.asarray(obj.meshColor) * 255), 0, 255).astype(int)
-    return tuple(int(c) for c in rgba)
+    r, g, b, a = (int(c) for c in np.clip(np.round(np.asarray(obj.meshColor) * 255), 0, 255))
+    return (r, g, b, a)
 
 
 def _primitive_key(geometry: object) -> tuple:
     return tuple(
         tuple(np.round(np.atleast_1d(getattr(geometry, attr)), 9).tolist())
-        for attr in ("halfSide", "radius", "halfLength") if hasattr(geometry, attr)
+        for attr in ("halfSide", "radius", "halfLength")
+        if hasattr(geometry, attr)
     )
 
 
@@ -317,20 +341,23 @@ def _geometry_glb(obj: pin.GeometryObject, ratio: float, fallback: tuple[int, ..
     if isinstance(shape, pin.coal.Box):
         meshes = [trimesh.creation.box(extents=2.0 * np.asarray(shape.halfSide))]
     elif isinstance(shape, pin.coal.Cylinder):
-        meshes = [trimesh.creation.cylinder(radius=shape.radius, height=2.0 * shape.halfLength,
-                                            sections=CYLINDER_SECTIONS)]
+        meshes = [
+            trimesh.creation.cylinder(
+                radius=shape.radius, height=2.0 * shape.halfLength, sections=CYLINDER_SECTIONS
+            )
+        ]
     elif isinstance(shape, pin.coal.Sphere):
-        meshes = [trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS,
-                                             radius=shape.radius)]
+        meshes = [trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=shape.radius)]
     else:
-        return _export(_dae_meshes(Path(obj.meshPath), np.asarray(obj.meshScale), ratio,
-                                   fallback))
-    return _export([_shaded_mesh(m.vertices, m.faces, PRIMITIVE_RGBA, DEFAULT_ROUGHNESS)
-                    for m in meshes])
+        return _export(_dae_meshes(Path(obj.meshPath), np.asarray(obj.meshScale), ratio, fallback))
+    return _export(
+        [_shaded_mesh(m.vertices, m.faces, PRIMITIVE_RGBA, DEFAULT_ROUGHNESS) for m in meshes]
+    )
 
 
-def _dae_meshes(path: Path, scale: np.ndarray, ratio: float,
-                fallback: tuple[int, ...]) -> list[trimesh.Trimesh]:
+def _dae_meshes(
+    path: Path, scale: np.ndarray, ratio: float, fallback: tuple[int, ...]
+) -> list[trimesh.Trimesh]:
     """One coloured, merged and decimated mesh per DAE submesh, in the mesh file's frame."""
     scene = trimesh.load_scene(path)
     meshes = []
@@ -361,18 +388,22 @@ def _dae_meshes(path: Path, scale: np.ndarray, ratio: float,
     return meshes
 
 
-def _decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int
-              ) -> tuple[np.ndarray, np.ndarray]:
+def _decimate(
+    vertices: np.ndarray, faces: np.ndarray, target_faces: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Quadric edge-collapse decimation down to about `target_faces` faces."""
     return fast_simplification.simplify(
-        np.asarray(vertices, np.float64), np.asarray(faces, np.int32),
-        target_count=target_faces, agg=DECIMATION_AGGRESSION,
+        np.asarray(vertices, np.float64),
+        np.asarray(faces, np.int32),
+        target_count=target_faces,
+        agg=DECIMATION_AGGRESSION,
         preserve_border=DECIMATION_PRESERVE_BORDER,
     )
 
 
-def _source_colour(mesh: trimesh.Trimesh, fallback: tuple[int, ...]
-                   ) -> tuple[tuple[int, ...], float]:
+def _source_colour(
+    mesh: trimesh.Trimesh, fallback: tuple[int, ...]
+) -> tuple[tuple[int, ...], float]:
     """Base colour (RGBA 0-255) and roughness of a loaded DAE submesh; textures are ignored."""
     visual = mesh.visual
     material = getattr(visual, "material", None)
@@ -380,7 +411,8 @@ def _source_colour(mesh: trimesh.Trimesh, fallback: tuple[int, ...]
         if material.baseColorFactor is not None:
             roughness = material.roughnessFactor
             return _rgba(material.baseColorFactor), float(
-                DEFAULT_ROUGHNESS if roughness is None else roughness)
+                DEFAULT_ROUGHNESS if roughness is None else roughness
+            )
     elif isinstance(material, trimesh.visual.material.SimpleMaterial):
         return _rgba(material.diffuse), DEFAULT_ROUGHNESS
     elif isinstance(visual, trimesh.visual.ColorVisuals) and visual.defined:
@@ -389,19 +421,22 @@ def _source_colour(mesh: trimesh.Trimesh, fallback: tuple[int, ...]
 
 
 def _rgba(colour: Iterable[float]) -> tuple[int, int, int, int]:
-    return tuple(int(c) for c in trimesh.visual.color.to_rgba(np.asarray(colour)))
+    r, g, b, a = (int(c) for c in trimesh.visual.color.to_rgba(np.asarray(colour)))
+    return (r, g, b, a)
 
 
 def _material_visual(rgba: tuple[int, ...], roughness: float) -> trimesh.visual.TextureVisuals:
     material = trimesh.visual.material.PBRMaterial(
-        baseColorFactor=np.asarray(rgba, np.uint8), metallicFactor=METALLIC_FACTOR,
+        baseColorFactor=np.asarray(rgba, np.uint8),
+        metallicFactor=METALLIC_FACTOR,
         roughnessFactor=roughness,
     )
     return trimesh.visual.TextureVisuals(material=material)
 
 
-def _shaded_mesh(vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, ...],
-                 roughness: float) -> trimesh.Trimesh:
+def _shaded_mesh(
+    vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, ...], roughness: float
+) -> trimesh.Trimesh:
     if SMOOTH_NORMALS:
         vertices, faces, normals = _crease_normals(vertices, faces, CREASE_ANGLE_DEG)
         mesh = trimesh.Trimesh(vertices, faces, vertex_normals=normals, process=False)
@@ -411,8 +446,9 @@ def _shaded_mesh(vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, ...],
     return mesh
 
 
-def _crease_normals(vertices: np.ndarray, faces: np.ndarray, crease_deg: float
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _crease_normals(
+    vertices: np.ndarray, faces: np.ndarray, crease_deg: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smooth vertex normals that stay sharp across edges bent more than `crease_deg`.
 
     Each face corner averages (area-weighted) the normals of the faces around its vertex that
@@ -443,18 +479,23 @@ def _crease_normals(vertices: np.ndarray, faces: np.ndarray, crease_deg: float
 
     face, other_face = corner_face[corner], corner_face[other]
     smooth = np.einsum("ij,ij->i", unit[face], unit[other_face]) >= math.cos(
-        math.radians(crease_deg))
+        math.radians(crease_deg)
+    )
     normals = np.zeros((len(corner_vertex), 3))
     np.add.at(normals, corner[smooth], cross[other_face[smooth]])
     norm = np.linalg.norm(normals, axis=1)
-    normals = np.where(norm[:, None] > 0.0, normals / np.where(norm > 0.0, norm, 1.0)[:, None],
-                       unit[corner_face])
+    normals = np.where(
+        norm[:, None] > 0.0, normals / np.where(norm > 0.0, norm, 1.0)[:, None], unit[corner_face]
+    )
 
     # Corners of one vertex with equal normals share one output vertex.
     key = np.column_stack([corner_vertex, np.round(normals * 1e4).astype(np.int64)])
     _, first_corner, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return (vertices[corner_vertex[first_corner]], inverse.reshape(faces.shape),
-            normals[first_corner])
+    return (
+        vertices[corner_vertex[first_corner]],
+        inverse.reshape(faces.shape),
+        normals[first_corner],
+    )
 
 
 def _export(meshes: list[trimesh.Trimesh]) -> bytes:
@@ -467,7 +508,7 @@ def _glb_counts(glb: bytes) -> tuple[int, int]:
     chunk_length, chunk_type = struct.unpack_from("<I4s", glb, 12)
     if magic != b"glTF" or chunk_type != b"JSON":
         raise ValueError("not a GLB blob")
-    gltf = json.loads(glb[20:20 + chunk_length])
+    gltf = json.loads(glb[20 : 20 + chunk_length])
     accessors = gltf.get("accessors", [])
     vertices = faces = 0
     for mesh in gltf.get("meshes", []):
@@ -482,5 +523,10 @@ def _glb_counts(glb: bytes) -> tuple[int, int]:
 
 
 __all__ = [
-    "DEFAULT_RATIO", "MeshSummary", "VisualMesh", "robot_visuals", "summary", "total_glb_bytes",
+    "DEFAULT_RATIO",
+    "MeshSummary",
+    "VisualMesh",
+    "robot_visuals",
+    "summary",
+    "total_glb_bytes",
 ]

@@ -31,6 +31,8 @@ def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -
     viser version is pinned exactly and a test fails if the attribute moves.
     """
     connection = server._websock_server._live_connections[client.client_id]  # noqa: SLF001
+    if connection.request is None:
+        raise KeyError(client.client_id)
     return str(connection.request.path)
 
 

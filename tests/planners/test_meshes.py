@@ -15,8 +15,16 @@ import trimesh
 
 from planners import meshes
 
-ARM_LINKS = ("upper_shoulder", "lower_shoulder", "upper_elbow", "lower_elbow", "upper_forearm",
-             "lower_forearm", "wrist", "gripper_base_link")
+ARM_LINKS = (
+    "upper_shoulder",
+    "lower_shoulder",
+    "upper_elbow",
+    "lower_elbow",
+    "upper_forearm",
+    "lower_forearm",
+    "wrist",
+    "gripper_base_link",
+)
 # Links whose DAE paints them Baxter red (the shoulder, wrist and forearm end are dark grey).
 RED_LINKS = ("lower_shoulder", "upper_elbow", "lower_elbow", "upper_forearm", "gripper_base_link")
 
@@ -73,8 +81,9 @@ def counting_builder(monkeypatch, visuals) -> list[float]:
 
 
 def _reload(glb: bytes) -> trimesh.Scene:
-    return trimesh.load(trimesh.util.wrap_as_stream(glb), file_type="glb", force="scene",
-                        process=False)
+    return trimesh.load(
+        trimesh.util.wrap_as_stream(glb), file_type="glb", force="scene", process=False
+    )
 
 
 def _by_name(visuals) -> dict[str, meshes.VisualMesh]:
@@ -89,8 +98,16 @@ def test_every_visual_geometry_except_collision_spheres(visuals):
     for side in ("left", "right"):
         for link in ARM_LINKS:
             assert f"{side}_{link}_0" in names
-    for part in ("torso_0", "pedestal_0", "head_0", "screen_0", "display_0", "sonar_ring_0",
-                 "r_gripper_l_finger_0", "r_gripper_r_finger_tip_0"):
+    for part in (
+        "torso_0",
+        "pedestal_0",
+        "head_0",
+        "screen_0",
+        "display_0",
+        "sonar_ring_0",
+        "r_gripper_l_finger_0",
+        "r_gripper_r_finger_tip_0",
+    ):
         assert part in names
 
 
@@ -185,8 +202,9 @@ def test_repeated_calls_are_served_from_memory(visuals, cache_dir, counting_buil
     assert counting_builder == []
 
 
-def test_warm_start_reads_the_disk_without_decimating(visuals, cache_dir, monkeypatch,
-                                                      fresh_memory):
+def test_warm_start_reads_the_disk_without_decimating(
+    visuals, cache_dir, monkeypatch, fresh_memory
+):
     def fail(*args, **kwargs):
         raise AssertionError("a warm start must not rebuild")
 
@@ -216,8 +234,9 @@ def test_other_ratio_gets_its_own_entry(visuals, tmp_path, counting_builder, fre
     assert counting_builder == [0.25, 0.5]
 
 
-def test_cache_dir_defaults_to_the_environment(tmp_path, monkeypatch, counting_builder,
-                                               fresh_memory):
+def test_cache_dir_defaults_to_the_environment(
+    tmp_path, monkeypatch, counting_builder, fresh_memory
+):
     monkeypatch.setenv(meshes.CACHE_DIR_ENV, str(tmp_path / "from_env"))
     meshes.robot_visuals()
     assert counting_builder == [meshes.DEFAULT_RATIO]
@@ -235,8 +254,9 @@ def test_unreadable_cache_file_is_rebuilt(tmp_path, counting_builder, fresh_memo
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temp files left
 
 
-@pytest.mark.parametrize("ratio", [0, 0.0, -0.25, 1.0001, 2, math.nan, math.inf, "0.25", None,
-                                   True])
+@pytest.mark.parametrize(
+    "ratio", [0, 0.0, -0.25, 1.0001, 2, math.nan, math.inf, "0.25", None, True]
+)
 def test_ratio_outside_zero_one_is_rejected(ratio, tmp_path):
     with pytest.raises(ValueError, match="ratio"):
         meshes.robot_visuals(ratio=ratio, cache_dir=tmp_path)
