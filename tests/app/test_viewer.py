@@ -3,28 +3,19 @@
 from __future__ import annotations
 
 import asyncio
-import socket
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
-import uvicorn
 import viser
 import websockets
 
 from app.core.config import Settings
-from app.main import create_app
 from app.viewer.server import client_request_path, token_from_path
 from tests.app import fake_viewer
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.conftest import serve_in_thread
 
 
 @pytest.fixture(scope="session")
@@ -34,28 +25,16 @@ def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture
 def viewer_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    port = _free_port()
     live = settings.model_copy(
         update={
-            "port": port,
             "viewer_enabled": True,
             "require_viewer": True,
             "playback_speed": 10.0,
             "cache_dir": mesh_cache,
         }
     )
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(live), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 120
-    while not server.started:
-        assert time.monotonic() < deadline, "server did not start"
-        time.sleep(0.05)
-    yield f"127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(timeout=10)
+    with serve_in_thread(live) as address:
+        yield address
 
 
 def test_token_is_read_from_the_upstream_path() -> None:
