@@ -4,7 +4,12 @@ File format (all positions in the Baxter base frame, metres)::
 
     {"name": "uncluttered-row", "description": "...", "frame": "base",
      "objects": [{"id": 1, "label": "1", "shape": "cube", "color": "#D62728",
-                  "position": [0.52, -0.06, -0.15]}, ...]}
+                  "position": [0.52, -0.06, -0.15]}, ...],
+     "targets": [1, 2, 3, 4, 5]}
+
+``label`` is the short mark shown over the object in the 3D view (and in ranking lists); an
+optional ``name`` says what the object is ("wrench"; default: the label). The optional
+``targets`` lists the ids the robot may reach for in a study (default: every object).
 
 A layout is looked up by name (``"uncluttered-row"`` -> ``uncluttered_row.json``) or loaded from
 an explicit path.  Every problem in a file raises its own ``ValueError`` naming the file and field.
@@ -24,7 +29,9 @@ LAYOUT_FRAME = "base"
 SHAPES: tuple[str, ...] = ("cube", "cylinder")
 _HEX_COLOR = re.compile(r"#[0-9A-Fa-f]{6}")
 _LAYOUT_KEYS = frozenset({"name", "description", "frame", "objects"})
+_OPTIONAL_LAYOUT_KEYS = frozenset({"targets"})
 _OBJECT_KEYS = frozenset({"id", "label", "shape", "color", "position"})
+_OPTIONAL_OBJECT_KEYS = frozenset({"name"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,12 +46,17 @@ class SceneObject:
     shape: str
     color: str
     position: np.ndarray
+    name: str = ""
 
     def __post_init__(self) -> None:
         if isinstance(self.id, bool) or not isinstance(self.id, int):
             raise ValueError(f"id must be an integer, got {self.id!r}")
         if not isinstance(self.label, str) or not self.label.strip():
             raise ValueError(f"label must be a non-empty string, got {self.label!r}")
+        if not isinstance(self.name, str):
+            raise ValueError(f"name must be a string, got {self.name!r}")
+        if not self.name.strip():
+            object.__setattr__(self, "name", self.label)
         if self.shape not in SHAPES:
             raise ValueError(f"shape must be one of {SHAPES}, got {self.shape!r}")
         if not isinstance(self.color, str) or not _HEX_COLOR.fullmatch(self.color):
@@ -75,6 +87,7 @@ class Layout:
     name: str
     description: str
     objects: tuple[SceneObject, ...]
+    targets: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -95,6 +108,15 @@ class Layout:
         if repeated:
             raise ValueError(f"object labels must be unique, repeated: {repeated}")
         object.__setattr__(self, "objects", objects)
+        targets = tuple(self.targets) or tuple(ids)
+        if any(isinstance(t, bool) or not isinstance(t, int) for t in targets):
+            raise ValueError(f"targets must be object ids (integers), got {list(targets)!r}")
+        if len(set(targets)) != len(targets):
+            raise ValueError(f"targets must not repeat an id, got {list(targets)!r}")
+        unknown = sorted(set(targets) - set(ids))
+        if unknown:
+            raise ValueError(f"targets {unknown} are not object ids of this layout")
+        object.__setattr__(self, "targets", targets)
         positions = np.array([o.position for o in objects])
         positions.setflags(write=False)
         object.__setattr__(self, "_positions", positions)
@@ -150,9 +172,11 @@ def load_layout(name_or_path: str | Path) -> Layout:
     missing = sorted(_LAYOUT_KEYS - raw.keys())
     if missing:
         raise ValueError(f"{path}: missing keys {missing}")
-    unknown = sorted(raw.keys() - _LAYOUT_KEYS)
+    unknown = sorted(raw.keys() - _LAYOUT_KEYS - _OPTIONAL_LAYOUT_KEYS)
     if unknown:
         raise ValueError(f"{path}: unknown keys {unknown}")
+    if "targets" in raw and not isinstance(raw["targets"], list):
+        raise ValueError(f"{path}: targets must be a list of object ids")
     if raw["frame"] != LAYOUT_FRAME:
         raise ValueError(f"{path}: frame must be {LAYOUT_FRAME!r}, got {raw['frame']!r}")
     if not isinstance(raw["objects"], list) or not raw["objects"]:
@@ -166,7 +190,7 @@ def load_layout(name_or_path: str | Path) -> Layout:
         missing = sorted(_OBJECT_KEYS - item.keys())
         if missing:
             raise ValueError(f"{where}: missing keys {missing}")
-        unknown = sorted(item.keys() - _OBJECT_KEYS)
+        unknown = sorted(item.keys() - _OBJECT_KEYS - _OPTIONAL_OBJECT_KEYS)
         if unknown:
             raise ValueError(f"{where}: unknown keys {unknown}")
         if not isinstance(item["position"], list):
@@ -176,7 +200,12 @@ def load_layout(name_or_path: str | Path) -> Layout:
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from exc
     try:
-        return Layout(name=raw["name"], description=raw["description"], objects=tuple(objects))
+        return Layout(
+            name=raw["name"],
+            description=raw["description"],
+            objects=tuple(objects),
+            targets=tuple(raw.get("targets", ())),
+        )
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from exc
 

@@ -5,6 +5,12 @@
 whose peak speed is 1.875 L / D, so the duration D = 1.875 L / peak_speed makes the peak Cartesian
 speed exactly ``peak_speed``.  Samples lie at i / rate_hz plus one final sample exactly at D.
 
+Between waypoints the gripper follows a curve through every waypoint, parameterised by chord
+length: x-y follow a natural cubic spline (tangents are continuous, so a planner's keyframe
+polyline plays without corners), height follows a shape-preserving cubic (PCHIP), so a height
+that only decreases along the waypoints (the potential field's) only decreases along the curve.
+Both reproduce straight lines exactly.
+
 The trajectory is split into ``n_sections`` sections as the published study code does: the cuts
 sit at waypoint-index fractions k / n_sections of the Cartesian path (rounded to the nearest
 waypoint).  Each cut is mapped to the sample nearest its arc-length position; the robot pauses on
@@ -19,6 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from planners.baxter import RIGHT_ARM_JOINTS, Baxter
 
@@ -30,6 +37,8 @@ MIN_JERK_PEAK_RATIO = 1.875
 TIME_TOLERANCE = 1e-9  # s: samples closer than this to the end merge into the final sample
 ROTATION_TOLERANCE = 1e-6
 TRAJECTORY_FORMAT = "trajectory/1"
+# Arc length of the interpolating curve is measured on this many points per waypoint segment.
+ARC_SAMPLES_PER_SEGMENT = 64
 
 
 @dataclass(frozen=True)
@@ -242,8 +251,7 @@ def sample_path(
     """
     path = _check_path(path)
     _check_timing(path, n_sections, rate_hz, peak_speed)
-    segment = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s_way = np.concatenate([[0.0], np.cumsum(segment)])
+    curve, s_way = _curve(path)
     length = float(s_way[-1])
 
     # Minimum jerk in arc length; this duration makes the peak speed exactly peak_speed.
@@ -252,10 +260,7 @@ def sample_path(
     t = np.append(t[t < duration - TIME_TOLERANCE], duration)
     s = length * min_jerk(t / duration)
     s[-1] = length
-
-    # Positions along the polyline; repeated waypoints would give np.interp a flat x-range.
-    keep = np.concatenate([[True], segment > 0])
-    p = np.column_stack([np.interp(s, s_way[keep], path[keep, i]) for i in range(3)])
+    p = curve(s)
     p[0], p[-1] = path[0], path[-1]
 
     cuts = []
@@ -278,6 +283,45 @@ def sample_path(
             "the path has no length"
         )
     return t, p, tuple(cuts)
+
+
+def _curve(path: np.ndarray) -> tuple[Any, np.ndarray]:
+    """(position at arc length s, arc length of every waypoint) of the curve through `path`.
+
+    Shape: path (N, 3) -> (callable (S,) -> (S, 3), (N,)).
+    """
+    segment = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    u_way = np.concatenate([[0.0], np.cumsum(segment)])
+    keep = np.concatenate([[True], segment > 0])  # repeated waypoints add no parameter range
+    u_kept, p_kept = u_way[keep], path[keep]
+    if len(u_kept) < 3:  # one segment: the straight line itself
+
+        def line(s: np.ndarray) -> np.ndarray:
+            return np.column_stack([np.interp(s, u_kept, p_kept[:, i]) for i in range(3)])
+
+        return line, u_way
+    spline_xy = CubicSpline(u_kept, p_kept[:, :2], bc_type="natural")
+    spline_z = PchipInterpolator(u_kept, p_kept[:, 2])
+
+    def spline(u: np.ndarray) -> np.ndarray:
+        return np.column_stack([spline_xy(u), spline_z(u)])
+
+    u_dense = np.concatenate(
+        [
+            np.linspace(a, b, ARC_SAMPLES_PER_SEGMENT, endpoint=False)
+            for a, b in zip(u_kept[:-1], u_kept[1:], strict=True)
+        ]
+        + [u_kept[-1:]]
+    )
+    s_dense = np.concatenate(
+        [[0.0], np.cumsum(np.linalg.norm(np.diff(spline(u_dense), axis=0), axis=1))]
+    )
+    s_way = np.interp(u_way, u_dense, s_dense)
+
+    def position(s: np.ndarray) -> np.ndarray:
+        return spline(np.interp(s, s_dense, u_dense))
+
+    return position, s_way
 
 
 def build_trajectory(

@@ -32,6 +32,24 @@ def test_the_row_loads() -> None:
     )
 
 
+def test_the_cluttered_tool_layout_loads() -> None:
+    layout = load_layout("cluttered-tools")
+    assert len(layout.objects) == 20 and len(layout.targets) == 10
+    assert set(layout.targets) <= set(layout.ids)
+    assert len({o.label for o in layout.objects}) == 20
+    assert all(o.name and o.name != o.label for o in layout.objects)  # every tool is named
+    xy = layout.positions[:, :2]
+    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2) + np.eye(20)
+    assert gaps.min() >= 0.08 - 1e-9  # 5 cm objects never touch
+    np.testing.assert_allclose(layout.positions[:, 2], -0.15)
+
+
+def test_optional_fields_default_sensibly() -> None:
+    row = load_layout("uncluttered-row")
+    assert row.targets == row.ids  # every object may be a target
+    assert row.objects[0].name == row.objects[0].label
+
+
 def test_lookup_by_name_file_name_and_path() -> None:
     assert "uncluttered-row" in available_layouts()
     for key in ("uncluttered-row", "uncluttered_row", ROW_FILE, str(ROW_FILE)):
@@ -109,6 +127,11 @@ BAD_FILES = [
     (_set(("objects", 0, "position"), [True, 0.1, 0.0]), "position must hold numbers"),
     (_set(("objects", 0, "position"), "0.5 0.1 0"), r"position must be a list"),
     (_set(("objects", 0, "position"), [1e309, 0.1, 0.0]), "non-finite number Infinity"),
+    (_set(("objects", 0, "name"), 3), "name must be a string"),
+    (_set(("targets",), 3), "targets must be a list of object ids"),
+    (_set(("targets",), [1, 9]), r"targets \[9\] are not object ids"),
+    (_set(("targets",), [1, 1]), "targets must not repeat an id"),
+    (_set(("targets",), ["1"]), "targets must be object ids"),
 ]
 
 

@@ -129,7 +129,7 @@ def test_last_sample_is_exactly_at_the_end() -> None:
     path = plan_straight_line(np.zeros(3), np.array([0.3, 0.1, 0.0]), 10)
     t, p, _ = sample_path(path, rate_hz=30.0)
     length = np.linalg.norm([0.3, 0.1, 0.0])
-    assert t[-1] == MIN_JERK_PEAK_RATIO * length / DEFAULT_PEAK_SPEED
+    assert t[-1] == pytest.approx(MIN_JERK_PEAK_RATIO * length / DEFAULT_PEAK_SPEED, rel=1e-12)
     np.testing.assert_allclose(np.diff(t)[:-1], 1 / 30.0, atol=1e-12)
     assert 0 < np.diff(t)[-1] <= 1 / 30.0 + 1e-12
     np.testing.assert_array_equal(p[-1], path[-1])
@@ -160,13 +160,40 @@ def test_sampled_path_respects_peak_speed_and_cuts_follow_waypoints(n, seed, rat
     t, p, cuts = sample_path(path, rate_hz=rate)
     assert np.all(np.diff(t) > 0) and t[0] == 0.0
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
-    assert speed.max() <= DEFAULT_PEAK_SPEED * (1 + 1e-9)
-    s_way = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    # Chords between samples are shorter than the curve, whose length is itself measured
+    # on a fine polyline: the peak speed holds to a fraction of a percent.
+    assert speed.max() <= DEFAULT_PEAK_SPEED * 1.005
     for k, cut in enumerate(cuts, start=1):
-        s_cut = s_way[math.floor(k * (n - 1) / 3 + 0.5)]
-        # The pause sample is within one sample step of the cut waypoint's arc position.
-        assert abs(cut.arc_fraction * s_way[-1] - s_cut) <= DEFAULT_PEAK_SPEED / rate + 1e-12
+        waypoint = path[math.floor(k * (n - 1) / 3 + 0.5)]
+        # The pause sample is within one sample step of the cut waypoint.
+        assert np.linalg.norm(p[cut.index] - waypoint) <= 1.01 * DEFAULT_PEAK_SPEED / rate
         assert cut.time == t[cut.index] and cut.time_fraction == t[cut.index] / t[-1]
+
+
+def test_the_curve_through_keyframes_has_no_corners() -> None:
+    # A right-angle polyline: the played path turns smoothly through the corner waypoint.
+    path = np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.2, 0.1, 0], [0.2, 0.2, 0]], float)
+    _, p, _ = sample_path(path, rate_hz=120.0)
+    step = np.diff(p, axis=0)
+    unit = step / np.linalg.norm(step, axis=1, keepdims=True)
+    turn = np.degrees(np.arccos(np.clip(np.sum(unit[1:] * unit[:-1], axis=1), -1, 1)))
+    assert turn.max() < 20.0  # a polyline would turn 90 degrees in one step
+    assert min(np.linalg.norm(p - path[2], axis=1)) < 0.25 / 120.0  # passes within a step
+
+
+@FAST
+@given(st.integers(3, 12), st.integers(0, 10_000))
+def test_a_coordinate_that_only_falls_keeps_falling(n: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    path = np.column_stack(
+        [
+            np.cumsum(rng.uniform(0.01, 0.1, n)),
+            rng.uniform(-0.1, 0.1, n),
+            -np.cumsum(rng.uniform(0.0, 0.05, n)),
+        ]
+    )
+    _, p, _ = sample_path(path, n_sections=1)
+    assert np.all(np.diff(p[:, 2]) <= 1e-12)
 
 
 def test_duplicate_waypoints_are_harmless() -> None:
