@@ -33,7 +33,7 @@ def create_app(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         engine = make_engine(settings.database_url)
         factory = make_session_factory(engine)
-        runtime = build_runtime(design, rate_hz=settings.playback_hz)
+        runtime = build_runtime(design, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
         interrupted = service.recover_interrupted_plays(factory)
         if interrupted:
             log.warning("%d section(s) were cut off by a restart and can be replayed", interrupted)

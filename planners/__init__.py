@@ -1,9 +1,21 @@
-"""Motion planning and kinematics for the legible-motion study.
+"""Motion planning and kinematics for legible-motion studies (no dependency on the web app).
 
-Modules: ``baxter`` (FK/IK of Baxter's right gripper, scene constants), ``layouts`` (object
-layouts from JSON data files), ``straight`` (straight-line paths), ``trajectory`` (timing, IK and
-section cuts).  ``planners.meshes`` (viewer meshes) is heavier and is imported on its own.
-All positions are in the Baxter base frame unless a name says otherwise.
+Public API:
+
+- ``clutteredness(xy, *, variant="paper")``: xi of a layout ("paper", "textbook", "spread").
+- ``plan_potential_field(start, target, obstacles, *, xi, **params)``: entropy-scaled potential
+  field with the height-only-decreases smoother. Shape: -> (T, 3).
+- ``plan_bodden(start, target, objects, *, heuristic="point_position", **params)``: the legible
+  trajectory optimiser of Bodden et al. (15 keyframes, SLSQP). Shape: -> (N, 3).
+- ``plan_straight_line(start, target, n)``: the baseline. Shape: -> (n, 3).
+- ``legibility(trajectory, goals, target, ...)`` (Dragan et al., f(t) = T - t) and the
+  point-position observer ``point_position_ranking`` / ``observer_rankings``.
+- Layouts as data files (``load_layout``), Baxter kinematics (``load_baxter``), timed joint
+  trajectories with section cuts (``build_trajectory``), and every motion of a study planned
+  once and cached on disk (``study_motions``).
+
+All positions are in the Baxter base frame (metres) unless a name says otherwise.
+``planners.meshes`` (viewer meshes) is heavier and is imported on its own.
 """
 
 from planners.baxter import (
@@ -19,29 +31,69 @@ from planners.baxter import (
     Table,
     load_baxter,
 )
+from planners.bodden import HEURISTICS, BoddenParams, bodden_objective, plan_bodden
+from planners.clutter import CLUTTER_VARIANTS, clutteredness
 from planners.layouts import Layout, SceneObject, available_layouts, load_layout
+from planners.legibility import (
+    goal_probabilities,
+    legibility,
+    observer_rankings,
+    point_position_ranking,
+)
+from planners.potential_field import (
+    PotentialFieldError,
+    PotentialFieldParams,
+    plan_potential_field,
+)
 from planners.straight import plan_straight_line
+from planners.study import (
+    PLANNERS,
+    Motion,
+    MotionRequest,
+    Timing,
+    keep_in_workspace,
+    study_motions,
+)
 from planners.trajectory import SectionCut, Trajectory, build_trajectory, sample_path
 
 __all__ = [
     "BASE_HEIGHT_IN_WORLD",
+    "CLUTTER_VARIANTS",
     "GRIPPER_FRAME",
+    "HEURISTICS",
     "OBJECT_SIZE",
+    "PLANNERS",
     "Q_HOME_RIGHT",
     "Q_REST_LEFT",
     "RIGHT_ARM_JOINTS",
     "TABLE",
     "Baxter",
+    "BoddenParams",
     "IKError",
     "Layout",
+    "Motion",
+    "MotionRequest",
+    "PotentialFieldError",
+    "PotentialFieldParams",
     "SceneObject",
     "SectionCut",
     "Table",
+    "Timing",
     "Trajectory",
     "available_layouts",
+    "bodden_objective",
     "build_trajectory",
+    "clutteredness",
+    "goal_probabilities",
+    "keep_in_workspace",
+    "legibility",
     "load_baxter",
     "load_layout",
+    "observer_rankings",
+    "plan_bodden",
+    "plan_potential_field",
     "plan_straight_line",
+    "point_position_ranking",
     "sample_path",
+    "study_motions",
 ]

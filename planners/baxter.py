@@ -218,6 +218,12 @@ class Baxter:
         self._arm_q_idx = np.array([model.idx_qs[j] for j in arm_ids])
         self._arm_v_idx = np.array([model.idx_vs[j] for j in arm_ids])
 
+        # right_s0 turns about a vertical axis through this point, fixed to the torso.
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        self._p_base_shoulder = data.oMi[arm_ids[0]].translation.copy()
+        self._p_base_shoulder.setflags(write=False)
+
         self._lower = model.lowerPositionLimit[self._arm_q_idx].copy()
         self._upper = model.upperPositionLimit[self._arm_q_idx].copy()
         self._lower.setflags(write=False)
@@ -250,6 +256,11 @@ class Baxter:
             data = self._model.createData()
             self._local.data = data
         return data
+
+    @property
+    def p_base_shoulder(self) -> np.ndarray:
+        """Origin of the right_s0 joint (its axis is vertical). Shape: (3,)."""
+        return self._p_base_shoulder
 
     @property
     def lower(self) -> np.ndarray:

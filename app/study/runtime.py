@@ -1,41 +1,29 @@
 """What the server needs in memory to run a design: layouts, step sequence, every trial's motion.
 
-Motions are computed once at start-up (a straight reach takes milliseconds); the viewer gets
-each sample's arm joint rotations precomputed, so playback is only indexing.
+Motions come from the planners' study cache (planned once, then read from disk in milliseconds);
+the viewer gets each sample's arm joint rotations precomputed, so playback is only indexing.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from app.study.design import StudyDesign
 from app.study.flow import Step, build_steps
 from planners import (
-    Q_HOME_RIGHT,
     Baxter,
     Layout,
+    MotionRequest,
+    Timing,
     Trajectory,
-    build_trajectory,
     load_baxter,
     load_layout,
-    plan_straight_line,
+    study_motions,
 )
-
-STRAIGHT_LINE_WAYPOINTS = 60
-# Peak gripper speed of a study reach (m/s). Slower than the planners' default so that even the
-# shortest reach (0.37 m) gives sections of over a second to watch before each ranking.
-REACH_PEAK_SPEED = 0.15
-
-# planner name -> Cartesian path from start to target. Shape: (N, 3), base frame.
-PathPlanner = Callable[[np.ndarray, np.ndarray, Layout], np.ndarray]
-PATH_PLANNERS: dict[str, PathPlanner] = {
-    "straight_line": lambda start, target, _layout: plan_straight_line(
-        start, target, STRAIGHT_LINE_WAYPOINTS
-    ),
-}
 
 MotionKey = tuple[str, int, str]  # (setup, target id, planner)
 
@@ -79,36 +67,27 @@ def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(wxyz[:, list(baxter.arm_joint_indices), :])
 
 
-def build_runtime(design: StudyDesign, *, rate_hz: float) -> StudyRuntime:
-    """Load the design's layouts and compute every (setup, target, planner) motion."""
+def build_runtime(design: StudyDesign, *, rate_hz: float, cache_dir: Path) -> StudyRuntime:
+    """Load the design's layouts and every (setup, target, planner) motion (cached on disk)."""
     baxter = load_baxter()
-    T_base_home = baxter.fk(Q_HOME_RIGHT)
-    p_home, R_home = T_base_home[:3, 3], T_base_home[:3, :3]
-    layouts: dict[str, Layout] = {}
-    motions: dict[MotionKey, Motion] = {}
+    layouts = {setup.name: load_layout(setup.layout) for setup in design.setups}
+    keys: list[MotionKey] = []
+    requests: list[MotionRequest] = []
     for setup in design.setups:
-        layout = layouts[setup.name] = load_layout(setup.layout)
-        positions = {obj.id: obj.position for obj in layout.objects}
-        unknown = [t for t in setup.targets if t not in positions]
-        if unknown:
-            raise ValueError(f"setup {setup.name!r}: targets {unknown} are not in its layout")
         for target in setup.targets:
             for planner in design.planners:
-                if planner not in PATH_PLANNERS:
-                    raise ValueError(f"unknown planner {planner!r}")
-                path = PATH_PLANNERS[planner](p_home, positions[target], layout)
-                trajectory = build_trajectory(
-                    path,
-                    baxter=baxter,
-                    q_start=Q_HOME_RIGHT,
-                    R_base_gripper=R_home,
-                    n_sections=design.n_sections,
-                    rate_hz=rate_hz,
-                    peak_speed=REACH_PEAK_SPEED,
-                )
-                motions[(setup.name, target, planner)] = Motion(
-                    trajectory=trajectory, arm_wxyz=arm_rotations(baxter, trajectory.q)
-                )
+                keys.append((setup.name, target, planner))
+                requests.append(MotionRequest(layouts[setup.name], target, planner))
+    planned = study_motions(
+        requests,
+        cache_dir=cache_dir,
+        timing=Timing(rate_hz=rate_hz, n_sections=design.n_sections),
+        baxter=baxter,
+    )
+    motions = {
+        key: Motion(trajectory=m.trajectory, arm_wxyz=arm_rotations(baxter, m.trajectory.q))
+        for key, m in zip(keys, planned, strict=True)
+    }
     steps = build_steps(
         n_trials=design.trials_per_participant,
         n_sections=design.n_sections,

@@ -1,0 +1,298 @@
+"""Every motion of a study, planned once and cached on disk.
+
+A motion is (layout, target, planner): the planner's Cartesian path from the home gripper
+position to the target object, then the timed joint trajectory (Baxter IK, fixed downward
+gripper, continuity checks) with its section cuts. ``study_motions`` computes the motions a
+study needs and keeps each as one JSON file named by a hash of everything it depends on
+(layout objects, planner and its parameters, start configuration, timing, code format), so a
+warm start only reads files and any change to an input computes a fresh entry.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from planners.baxter import Q_HOME_RIGHT, Baxter, load_baxter
+from planners.bodden import plan_bodden
+from planners.clutter import clutteredness
+from planners.layouts import Layout
+from planners.potential_field import plan_potential_field
+from planners.straight import plan_straight_line
+from planners.trajectory import (
+    DEFAULT_N_SECTIONS,
+    DEFAULT_RATE_HZ,
+    Trajectory,
+    build_trajectory,
+)
+
+CACHE_FORMAT = "motion/2"
+# The published code keeps going after a stuck descent and joins the target to it; the study
+# does the same (the curve through the waypoints rounds that last stretch).
+PF_ON_UNCONVERGED = "append"
+STRAIGHT_LINE_WAYPOINTS = 60
+# Peak gripper speed of a study reach (m/s): even the shortest reach (0.37 m) gives sections of
+# over a second to watch, and the arm's joints stay well inside their speed limits.
+STUDY_PEAK_SPEED = 0.15
+# The clutteredness that scales the potential field: the published formula.
+PF_XI_VARIANT = "paper"
+PROGRESS_WIDTH = 30
+# The planners move a point, not an arm. With the gripper held pointing down, Baxter cannot bring
+# it closer than about 0.26 m (horizontally) to the shoulder's vertical axis without the elbow
+# reaching its limit, and the IK then jumps to another arm configuration. Waypoints inside this
+# radius are pushed out radially before timing and IK (the margin keeps the curve between
+# waypoints outside too); `Motion.workspace_shift` reports how far.
+WORKSPACE_MIN_RADIUS = 0.30
+
+PlanFn = Callable[[np.ndarray, Layout, int, Mapping[str, Any]], np.ndarray]
+
+
+def _straight(start: np.ndarray, layout: Layout, target_id: int, params: Mapping) -> np.ndarray:
+    n = int(params.get("n", STRAIGHT_LINE_WAYPOINTS))
+    return plan_straight_line(start, layout.by_id(target_id).position, n)
+
+
+def _potential_field(
+    start: np.ndarray, layout: Layout, target_id: int, params: Mapping
+) -> np.ndarray:
+    others = np.array([o.position for o in layout.objects if o.id != target_id]).reshape(-1, 3)
+    xi = clutteredness(layout.positions, variant=PF_XI_VARIANT)
+    params = {"on_unconverged": PF_ON_UNCONVERGED, **params}
+    return plan_potential_field(start, layout.by_id(target_id).position, others, xi=xi, **params)
+
+
+def _bodden(start: np.ndarray, layout: Layout, target_id: int, params: Mapping) -> np.ndarray:
+    return plan_bodden(start, layout.by_id(target_id).position, layout.positions, **params)
+
+
+# Planner name -> Cartesian path planner. Shape: start (3,) -> (N, 3), base frame.
+PLANNERS: Mapping[str, PlanFn] = {
+    "straight_line": _straight,
+    "potential_field": _potential_field,
+    "bodden": _bodden,
+}
+
+
+@dataclass(frozen=True)
+class MotionRequest:
+    """One motion to plan: reach for object ``target_id`` of ``layout`` with ``planner``."""
+
+    layout: Layout
+    target_id: int
+    planner: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise ValueError(
+                f"unknown planner {self.planner!r}; valid planners: {', '.join(PLANNERS)}"
+            )
+        self.layout.by_id(self.target_id)  # ValueError naming the layout when unknown
+
+    @property
+    def label(self) -> str:
+        return f"{self.layout.name} target {self.target_id} {self.planner}"
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A planned motion: the planner's waypoints and the timed trajectory through them."""
+
+    request: MotionRequest
+    path: np.ndarray  # Shape: (N, 3), the planner's waypoints, kept in the arm's workspace
+    trajectory: Trajectory
+    key: str
+    workspace_shift: float = 0.0  # m, largest move of a waypoint by keep_in_workspace
+
+
+@dataclass(frozen=True)
+class Timing:
+    """How paths become trajectories (part of every cache key)."""
+
+    rate_hz: float = DEFAULT_RATE_HZ
+    peak_speed: float = STUDY_PEAK_SPEED
+    n_sections: int = DEFAULT_N_SECTIONS
+
+
+def plan_path(request: MotionRequest, *, start: np.ndarray) -> np.ndarray:
+    """The planner's Cartesian waypoints for one request. Shape: start (3,) -> (N, 3)."""
+    plan = PLANNERS[request.planner]
+    return np.asarray(plan(start, request.layout, request.target_id, request.params))
+
+
+def keep_in_workspace(
+    path: np.ndarray, *, p_base_shoulder: np.ndarray, min_radius: float = WORKSPACE_MIN_RADIUS
+) -> np.ndarray:
+    """Push waypoints radially out to `min_radius` from the shoulder's vertical axis.
+
+    Shape: path (N, 3), p_base_shoulder (3,) -> (N, 3); heights are kept.
+    """
+    path = np.array(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 3:
+        raise ValueError(f"path must have shape (N, 3), got {path.shape}")
+    if not min_radius > 0:
+        raise ValueError(f"min_radius must be positive, got {min_radius!r}")
+    offset = path[:, :2] - np.asarray(p_base_shoulder, dtype=float)[:2]
+    radius = np.linalg.norm(offset, axis=1)
+    inside = radius < min_radius
+    if np.any(inside & (radius == 0)):
+        raise ValueError("a waypoint lies on the shoulder axis: no direction to push it")
+    path[inside, :2] -= offset[inside] * (1 - min_radius / radius[inside, None])
+    return path
+
+
+def motion_key(request: MotionRequest, *, q_start: np.ndarray, timing: Timing) -> str:
+    """SHA-256 of everything the motion depends on."""
+    document = {
+        "format": CACHE_FORMAT,
+        "objects": [
+            [o.id, [float(v) for v in o.position]]
+            for o in sorted(request.layout.objects, key=lambda o: o.id)
+        ],
+        "target": request.target_id,
+        "planner": request.planner,
+        "params": {k: request.params[k] for k in sorted(request.params)},
+        "q_start": [float(v) for v in q_start],
+        "timing": [timing.rate_hz, timing.peak_speed, timing.n_sections],
+        "pf_xi_variant": PF_XI_VARIANT,
+        "workspace_min_radius": WORKSPACE_MIN_RADIUS,
+    }
+    canonical = json.dumps(document, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def compute_motion(
+    request: MotionRequest, *, baxter: Baxter, q_start: np.ndarray, timing: Timing
+) -> Motion:
+    """Plan one motion (no cache)."""
+    T_base_start = baxter.fk(q_start)
+    planned = plan_path(request, start=T_base_start[:3, 3])
+    path = keep_in_workspace(planned, p_base_shoulder=baxter.p_base_shoulder)
+    trajectory = build_trajectory(
+        path,
+        baxter=baxter,
+        q_start=q_start,
+        R_base_gripper=T_base_start[:3, :3],
+        n_sections=timing.n_sections,
+        rate_hz=timing.rate_hz,
+        peak_speed=timing.peak_speed,
+    )
+    key = motion_key(request, q_start=q_start, timing=timing)
+    shift = float(np.linalg.norm(path - planned, axis=1).max())
+    return Motion(request=request, path=path, trajectory=trajectory, key=key, workspace_shift=shift)
+
+
+def _read(path: Path, request: MotionRequest, key: str) -> Motion | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("key") != key:
+            return None
+        return Motion(
+            request=request,
+            path=np.array(data["path"], dtype=float),
+            trajectory=Trajectory.from_dict(data["trajectory"]),
+            key=key,
+            workspace_shift=float(data["workspace_shift"]),
+        )
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # missing or damaged: plan it again
+
+
+def _write(path: Path, motion: Motion) -> None:
+    document = {
+        "key": motion.key,
+        "layout": motion.request.layout.name,
+        "target": motion.request.target_id,
+        "planner": motion.request.planner,
+        "path": motion.path.tolist(),
+        "workspace_shift": motion.workspace_shift,
+        "trajectory": motion.trajectory.to_dict(),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            json.dump(document, handle)
+        os.replace(tmp, path)  # readers never see a half-written entry
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _progress(stream: TextIO, done: int, total: int, label: str, started: float) -> None:
+    filled = round(PROGRESS_WIDTH * done / total) if total else PROGRESS_WIDTH
+    bar = "#" * filled + "-" * (PROGRESS_WIDTH - filled)
+    elapsed = time.perf_counter() - started
+    stream.write(f"\rplanning motions [{bar}] {done}/{total} {elapsed:5.1f}s {label[:48]:<48}")
+    if done == total:
+        stream.write("\n")
+    stream.flush()
+
+
+def study_motions(
+    requests: Iterable[MotionRequest],
+    *,
+    cache_dir: str | os.PathLike[str],
+    timing: Timing | None = None,
+    q_start: np.ndarray | None = None,
+    baxter: Baxter | None = None,
+    progress: TextIO | None = sys.stderr,
+) -> list[Motion]:
+    """Every requested motion, from the disk cache where present, else planned and stored.
+
+    A progress bar goes to ``progress`` (stderr; None for silence) while motions are computed.
+    Raises the planner's or IK's error, naming the motion, if one cannot be planned.
+    """
+    timing = timing or Timing()
+    q_start = Q_HOME_RIGHT if q_start is None else np.asarray(q_start, dtype=float)
+    requests = list(requests)
+    folder = Path(cache_dir) / "motions"
+    motions: list[Motion | None] = []
+    missing: list[int] = []
+    for i, request in enumerate(requests):
+        key = motion_key(request, q_start=q_start, timing=timing)
+        motion = _read(folder / f"{key}.json", request, key)
+        motions.append(motion)
+        if motion is None:
+            missing.append(i)
+    if missing:
+        baxter = baxter or load_baxter()
+        started = time.perf_counter()
+        for done, i in enumerate(missing):
+            request = requests[i]
+            if progress is not None:
+                _progress(progress, done, len(missing), request.label, started)
+            try:
+                motion = compute_motion(request, baxter=baxter, q_start=q_start, timing=timing)
+            except (ValueError, RuntimeError) as exc:
+                if progress is not None:
+                    progress.write("\n")
+                raise type(exc)(f"{request.label}: {exc}") from exc
+            _write(folder / f"{motion.key}.json", motion)
+            motions[i] = motion
+        if progress is not None:
+            _progress(progress, len(missing), len(missing), "done", started)
+    return [m for m in motions if m is not None]
+
+
+__all__ = [
+    "CACHE_FORMAT",
+    "PLANNERS",
+    "Motion",
+    "MotionRequest",
+    "Timing",
+    "compute_motion",
+    "keep_in_workspace",
+    "motion_key",
+    "plan_path",
+    "study_motions",
+]
