@@ -48,6 +48,8 @@ MAX_POINTS = 300  # points per descent, start included
 SMOOTHER_MIN_SPACING = 0.03  # m: drop i when d(i-1, i) + d(i, i+1) is below this
 
 # Settings for what the sources leave open (documented in PotentialFieldParams).
+STALL_STEP = 0.0  # m: off, as published; e.g. 1e-6 stops descents stuck in a local minimum early
+STALL_STEPS = 10  # ... once this many consecutive steps were shorter than stall_step
 DISTANCE_FLOOR = 1e-9  # m: smallest rho divided by; keeps 1/rho finite on top of an object
 UNCONVERGED_RAISE = "raise"
 UNCONVERGED_APPEND = "append"
@@ -92,6 +94,12 @@ class PotentialFieldParams:
       ``goal_tolerance`` from its target (a local minimum of the field), "raise" raises
       ``PotentialFieldError``; "append" goes on as the published code does (the next leg starts at
       its own waypoint) and appends the target, i.e. ends with a straight jump.
+    * ``stall_step`` (0 m, off): when > 0, a descent whose last ``STALL_STEPS`` steps were all
+      shorter than this has settled in a local minimum and stops there (unconverged) instead of
+      running on to ``max_points``.  That makes stuck descents 3-8x cheaper, but the published
+      algorithm picks its re-planning waypoints (local z-maxima) on the full raw descent, flat
+      tail included, so the path can differ (by up to 9 cm on the study's cluttered layout);
+      hence off by default.
     * ``distance_floor`` (1e-9 m): rho values below it are raised to it before dividing, so a point
       exactly above an object (direction undefined) gets no planar push instead of inf/nan.
 
@@ -116,6 +124,7 @@ class PotentialFieldParams:
     strict_local_maxima: bool = False
     monotone_height: bool = True
     on_unconverged: str = UNCONVERGED_RAISE
+    stall_step: float = STALL_STEP
     distance_floor: float = DISTANCE_FLOOR
 
     def __post_init__(self) -> None:
@@ -128,7 +137,13 @@ class PotentialFieldParams:
         for name in ("k_update", "k_attract", "goal_tolerance", "distance_floor"):
             if real(name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("planar_gain", "vertical_gain", "height_margin", "smoother_min_spacing"):
+        for name in (
+            "planar_gain",
+            "vertical_gain",
+            "height_margin",
+            "smoother_min_spacing",
+            "stall_step",
+        ):
             if real(name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not self.k_update * self.k_attract < 2.0:
@@ -153,7 +168,7 @@ class PotentialFieldParams:
                 object.__setattr__(self, name, value.item())
         for name in ("k_update", "k_attract", "planar_gain", "vertical_gain", "height_margin"):
             object.__setattr__(self, name, float(getattr(self, name)))
-        for name in ("goal_tolerance", "smoother_min_spacing", "distance_floor"):
+        for name in ("goal_tolerance", "smoother_min_spacing", "distance_floor", "stall_step"):
             object.__setattr__(self, name, float(getattr(self, name)))
         object.__setattr__(self, "max_points", int(self.max_points))
 
@@ -264,11 +279,15 @@ def _descend(
             inv_rho0_v = 1.0 / rho0_v
             gate_z = float(start[2])
 
+    stall2 = p.stall_step * p.stall_step
+    stalled = 0
     n = 1
     while n < n_max:
         e0, e1, e2 = x0 - g0, x1 - g1, x2 - g2
         if e0 * e0 + e1 * e1 + e2 * e2 <= tol2:
             break
+        if stalled >= STALL_STEPS:
+            return out[:n].copy(), False
         gx = gy = gz = 0.0
         if use_planar or use_vertical:
             dx, dy = x0 - ox, x1 - oy
@@ -284,9 +303,13 @@ def _descend(
                 c = np.where(rho_v <= rho0_v, (inv_rho0_v - 1.0 / rho_vc) / rho_vc, 0.0)
                 # (2x - f1 - f2)_z = 2 (x_z - o_z): the published gradient direction.
                 gz = p.vertical_gain * float(c @ (2.0 * (x2 - oz)))
-        x0 -= rep_scale * gx + step_attract * e0
-        x1 -= rep_scale * gy + step_attract * e1
-        x2 -= rep_scale * gz + step_attract * e2
+        d0 = rep_scale * gx + step_attract * e0
+        d1 = rep_scale * gy + step_attract * e1
+        d2 = rep_scale * gz + step_attract * e2
+        stalled = stalled + 1 if d0 * d0 + d1 * d1 + d2 * d2 < stall2 else 0
+        x0 -= d0
+        x1 -= d1
+        x2 -= d2
         out[n] = (x0, x1, x2)
         n += 1
     else:

@@ -560,3 +560,20 @@ def bench(number: int = 200) -> dict[str, float]:
 if __name__ == "__main__":
     for key, ms in bench().items():
         print(f"{key}: {ms:.3f} ms per path")
+
+
+def test_a_stall_threshold_stops_a_stuck_descent_early() -> None:
+    # An object right in front of the target traps the descent in a local minimum.
+    start, target = np.array([0.0, 0.0, 0.2]), np.array([0.4, 0.0, 0.0])
+    obstacles = np.array([[0.3, 0.0, 0.0], [0.3, 0.03, 0.0], [0.3, -0.03, 0.0]])
+    published = plan_potential_field(
+        start, target, obstacles, xi=0.05, on_unconverged="append", smooth=False
+    )
+    early = plan_potential_field(
+        start, target, obstacles, xi=0.05, on_unconverged="append", smooth=False, stall_step=1e-6
+    )
+    assert len(early) < len(published) == MAX_POINTS + 1  # 300 descent points + the target
+    np.testing.assert_allclose(early[-1], target)
+    assert np.linalg.norm(early[-2] - published[-2]) < 1e-4  # stopped at the same minimum
+    with pytest.raises(ValueError, match="stall_step must be >= 0"):
+        plan_potential_field(start, target, obstacles, xi=0.05, stall_step=-1.0)
