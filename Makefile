@@ -24,8 +24,9 @@ lint: $(STAMP)
 	$(BIN)/mypy app planners
 
 bench: $(STAMP)
-	$(BIN)/python bench/kinematics.py
+	$(BIN)/python -m bench.kinematics
 	$(BIN)/python bench/meshes.py
+	$(BIN)/python bench/planners.py
 	$(BIN)/python bench/viewer.py
 
 clean:

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-import argparse
-import secrets
-import sys
-from pathlib import Path
+import os
 
-from pydantic import SecretStr, ValidationError
+# One BLAS thread: the server's numpy work is many small arrays on 2 cores shared with uvicorn,
+# viser and the player thread; extra BLAS threads only add hand-offs.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from app.core.config import Settings
+import argparse  # noqa: E402
+import secrets  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from pydantic import SecretStr, ValidationError  # noqa: E402
+
+from app.core.config import Settings  # noqa: E402
 
 GENERATED_PASSWORD_FILE = Path("data") / "admin-password"
 
