@@ -45,9 +45,21 @@ def serve(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
     settings = Settings(**overrides) if overrides else Settings()
     settings, password_note = _admin_password(settings)
+    from app.study.definition import load_definition
+    from app.study.runtime import build_runtime
+
+    definition = load_definition(settings.definition)  # fail before touching the database
+    try:  # plan (or load from the cache) every motion now, so a bad layout stops here
+        build_runtime(definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
+    except RuntimeError as exc:  # IK or planner failures name the motion
+        print(f"error: the study cannot be played: {exc}", file=sys.stderr)
+        return 2
     upgrade_to_head(settings.database_url)
     print("Database migrated:", settings.database_url, flush=True)
-    app = create_app(settings)
+    print(
+        f"Study: {definition.name} ({definition.source}), {definition.n_trials} trials", flush=True
+    )
+    app = create_app(settings, definition)
     base = settings.base_url
     print(
         "\n"
@@ -74,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args))
     except ValidationError as exc:
         print(f"error: invalid setting: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # e.g. a study definition that does not validate
+        print(f"error: {exc}", file=sys.stderr)
         return 2
 
 

@@ -9,7 +9,7 @@ from typing import Any
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session, selectinload
 
-from app.models import Event, Participant, Ranking, SectionPlay, Trial, utcnow
+from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial, utcnow
 from app.study.assignment import TrialSpec
 
 
@@ -20,6 +20,9 @@ def create_participant(
     seed: int,
     study_hash: str,
     schedule: Sequence[TrialSpec],
+    block_order: list[str],
+    kind: str,
+    external_id: str | None,
     url_params: dict[str, Any],
     user_agent: str | None,
 ) -> Participant:
@@ -31,13 +34,18 @@ def create_participant(
         url_params=url_params,
         user_agent=user_agent,
         step_index=0,
+        step_started_at=utcnow(),
+        kind=kind,
+        external_id=external_id,
+        block_order=block_order,
+        status="active",
         trials=[
             Trial(
                 position=spec.position,
-                setup=spec.setup,
+                setup=spec.block,
                 target_id=spec.target_id,
                 planner=spec.planner,
-                is_practice=False,
+                is_practice=spec.is_practice,
             )
             for spec in schedule
         ],
@@ -54,6 +62,79 @@ def get_participant(session: Session, *, token: str) -> Participant | None:
         .where(Participant.token == token)
         .options(selectinload(Participant.trials))
     ).one_or_none()
+
+
+def get_participant_by_external_id(session: Session, *, external_id: str) -> Participant | None:
+    """The participant enrolled under this recruitment id, or None."""
+    return session.scalars(
+        select(Participant)
+        .where(Participant.external_id == external_id)
+        .options(selectinload(Participant.trials))
+    ).one_or_none()
+
+
+def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ...], int]:
+    """How many participants of this kind completed the study with each block order."""
+    counts: dict[tuple[str, ...], int] = {}
+    rows = session.scalars(
+        select(Participant.block_order).where(
+            Participant.kind == kind, Participant.status == "completed"
+        )
+    )
+    for order in rows:
+        key = tuple(order)
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def get_answer(session: Session, *, participant_id: int, step_index: int) -> Answer | None:
+    """The stored answer of one step, or None."""
+    return session.scalars(
+        select(Answer).where(
+            Answer.participant_id == participant_id, Answer.step_index == step_index
+        )
+    ).one_or_none()
+
+
+def create_answer(
+    session: Session,
+    *,
+    participant_id: int,
+    step_index: int,
+    kind: str,
+    item: str | None,
+    value: dict[str, Any],
+    submitted_at: datetime,
+    response_time_ms: int,
+    client_response_time_ms: int | None,
+    idempotency_key: str | None,
+) -> Answer:
+    """Store the answer of a non-trial step."""
+    row = Answer(
+        participant_id=participant_id,
+        step_index=step_index,
+        kind=kind,
+        item=item,
+        value=value,
+        submitted_at=submitted_at,
+        response_time_ms=response_time_ms,
+        client_response_time_ms=client_response_time_ms,
+        idempotency_key=idempotency_key,
+    )
+    session.add(row)
+    session.flush()
+    return row
+
+
+def list_answers(session: Session, *, participant_id: int) -> list[Answer]:
+    """The participant's answers in step order."""
+    return list(
+        session.scalars(
+            select(Answer)
+            .where(Answer.participant_id == participant_id)
+            .order_by(Answer.step_index)
+        )
+    )
 
 
 def get_participant_for_update(session: Session, *, token: str) -> Participant | None:
@@ -97,6 +178,7 @@ def create_ranking(
     submitted_at: datetime,
     response_time_ms: int,
     client_response_time_ms: int | None,
+    idempotency_key: str | None = None,
 ) -> Ranking:
     """Store a ranking with its server timestamp and response time."""
     row = Ranking(
@@ -106,6 +188,7 @@ def create_ranking(
         submitted_at=submitted_at,
         response_time_ms=response_time_ms,
         client_response_time_ms=client_response_time_ms,
+        idempotency_key=idempotency_key,
     )
     session.add(row)
     session.flush()
@@ -163,9 +246,7 @@ def count_participants(session: Session) -> tuple[int, int]:
     """(enrolled, completed) participant counts."""
     enrolled = session.scalar(select(func.count(Participant.id))) or 0
     completed = (
-        session.scalar(
-            select(func.count(Participant.id)).where(Participant.completed_at.is_not(None))
-        )
+        session.scalar(select(func.count(Participant.id)).where(Participant.status == "completed"))
         or 0
     )
     return enrolled, completed

@@ -58,6 +58,13 @@ class Participant(Base):
     step_index: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     completed_at: Mapped[datetime | None] = mapped_column(default=None)
+    # live, pilot or simulated: counterbalancing counts each kind apart.
+    kind: Mapped[str] = mapped_column(String(16), default="live")
+    # PROLIFIC_PID or participant_label: one enrolment per external id (a second visit resumes).
+    external_id: Mapped[str | None] = mapped_column(String(128), unique=True, default=None)
+    block_order: Mapped[list[str]] = mapped_column(JSON, default=list)
+    status: Mapped[str] = mapped_column(String(16), default="active")  # active/declined/completed
+    step_started_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="participant", order_by="Trial.position", cascade="all, delete-orphan"
@@ -118,8 +125,29 @@ class Ranking(Base):
     submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
     response_time_ms: Mapped[int] = mapped_column(Integer)
     client_response_time_ms: Mapped[int | None] = mapped_column(Integer, default=None)
+    idempotency_key: Mapped[str | None] = mapped_column(String(64), default=None)
 
     trial: Mapped[Trial] = relationship(back_populates="rankings")
+
+
+class Answer(Base):
+    """An answer to a non-trial step (consent, check, instructions, questions, demographics)."""
+
+    __tablename__ = "answers"
+    __table_args__ = (UniqueConstraint("participant_id", "step_index"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participants.id", ondelete="CASCADE"), index=True
+    )
+    step_index: Mapped[int] = mapped_column(Integer)
+    kind: Mapped[str] = mapped_column(String(32))
+    item: Mapped[str | None] = mapped_column(String(64), default=None)
+    value: Mapped[dict[str, Any]] = mapped_column(JSON)
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+    response_time_ms: Mapped[int] = mapped_column(Integer)
+    client_response_time_ms: Mapped[int | None] = mapped_column(Integer, default=None)
+    idempotency_key: Mapped[str | None] = mapped_column(String(64), default=None)
 
 
 class Event(Base):

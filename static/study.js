@@ -1,15 +1,35 @@
-// The participant page: shows the server's current step and sends the participant's actions.
-// The server owns the order of steps; this page only renders what the state endpoint says.
+// The participant page: renders the server's current step and sends the participant's actions.
+// The server owns the order of steps; this page only shows what the state endpoint says, and
+// every answer carries an idempotency key, so a retried request is stored once.
 const token = document.body.dataset.token;
 const api = `/api/participants/${encodeURIComponent(token)}`;
 const POLL_MS = 400;
+const RETRY_MS = 2000;
 const ORDINALS = ["1st", "2nd", "3rd", "4th", "5th", "6th", "7th", "8th", "9th", "10th"];
 
 const $ = (id) => document.getElementById(id);
 let state = null;
-let rankShownAt = null;
+let shownAt = performance.now();
 let pollTimer = null;
 let renderedKey = null;
+let appliedPick = 0; // highest 3D click sequence number already applied
+
+function newKey() {
+  const bytes = new Uint8Array(12);
+  crypto.getRandomValues(bytes);
+  return Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+
+// One idempotency key per step, kept across reloads of this tab.
+function stepKey(index) {
+  const name = `idem:${token}:${index}`;
+  let key = sessionStorage.getItem(name);
+  if (!key) {
+    key = newKey();
+    sessionStorage.setItem(name, key);
+  }
+  return key;
+}
 
 async function call(method, url, body) {
   const response = await fetch(url, {
@@ -17,97 +37,205 @@ async function call(method, url, body) {
     headers: body ? { "Content-Type": "application/json" } : {},
     body: body ? JSON.stringify(body) : undefined,
   });
+  if (response.status === 204) return {};
   const data = await response.json().catch(() => ({}));
   if (!response.ok) {
     const detail = Array.isArray(data.detail)
       ? data.detail.map((d) => d.msg).join("; ")
       : data.detail || response.statusText;
-    throw new Error(detail);
+    const error = new Error(detail);
+    error.status = response.status;
+    throw error;
   }
   return data;
 }
 
-function setStatus(text) { $("status").textContent = text; }
+function setStatus(text) { $("status").textContent = text || ""; }
 function setError(text) { $("error").textContent = text || ""; }
 
-function renderProgress(s) {
-  const { done, total } = s.progress;
-  const trial = s.step.trial === null ? s.n_trials : s.step.trial + 1;
-  $("progress").firstChild.textContent =
-    s.step.kind === "done" ? "Finished" : `Motion ${trial} of ${s.n_trials} · section ${s.step.section} of ${s.n_sections}`;
-  $("progress-fill").style.width = `${Math.round((100 * done) / Math.max(total, 1))}%`;
+function el(tag, props = {}, ...children) {
+  const node = document.createElement(tag);
+  Object.assign(node, props);
+  for (const child of children) node.append(child);
+  return node;
+}
+
+function paragraphs(text) {
+  return text.split(/\n\s*\n/).map((p) => el("p", { textContent: p.trim() }));
 }
 
 function swatch(color) {
-  const span = document.createElement("span");
-  span.className = "swatch";
+  const span = el("span", { className: "swatch" });
   span.style.background = color;
   return span;
 }
 
-function renderPlay(s) {
-  const box = $("step");
-  box.replaceChildren();
-  const p = document.createElement("p");
-  p.textContent = s.step.section === 1
-    ? "Watch the robot closely. Press Play when you are ready; the motion plays once and then stops."
-    : `Press Play to see section ${s.step.section} of the motion.`;
-  const button = document.createElement("button");
-  button.id = "play";
-  button.textContent = `Play section ${s.step.section}`;
+function renderProgress(s) {
+  const { done, total } = s.progress;
+  let text = "";
+  if (s.trial) {
+    const motion = s.trial.is_practice ? "Practice motion" : `Motion ${s.trial.number} of ${s.n_trials}`;
+    text = `${motion} · section ${s.step.section} of ${s.n_sections}`;
+  } else if (s.step.kind === "done" || s.step.kind === "declined") {
+    text = "Finished";
+  } else {
+    text = `Step ${done + 1} of ${total}`;
+  }
+  $("progress-text").textContent = text;
+  $("progress-fill").style.width = `${Math.round((100 * done) / Math.max(total, 1))}%`;
+}
+
+async function answer(value) {
+  const s = state;
+  setError("");
+  const data = await call("POST", `${api}/answers`, {
+    step: s.step.index,
+    value,
+    idempotency_key: stepKey(s.step.index),
+    client_response_time_ms: Math.round(performance.now() - shownAt),
+  });
+  await refresh();
+  return data;
+}
+
+function busyButton(button, action) {
   button.addEventListener("click", async () => {
     button.disabled = true;
-    setError("");
     try {
-      update(await call("POST", `${api}/play`, { trial: s.step.trial, section: s.step.section }));
+      await action();
     } catch (err) {
       setError(err.message);
       button.disabled = false;
     }
   });
-  box.append(p, button);
+}
+
+function renderConsent(s) {
+  const agree = el("button", { id: "consent-agree", textContent: s.page.agree_label });
+  const decline = el("button", {
+    id: "consent-decline", className: "secondary", textContent: s.page.decline_label,
+  });
+  busyButton(agree, () => answer({ agree: true }));
+  busyButton(decline, () => answer({ agree: false }));
+  $("step").replaceChildren(
+    el("h2", { textContent: "Consent" }), ...paragraphs(s.page.text), el("div", { className: "buttons" }, agree, decline),
+  );
+}
+
+function webglAvailable() {
+  try {
+    const canvas = document.createElement("canvas");
+    return Boolean(canvas.getContext("webgl2") || canvas.getContext("webgl"));
+  } catch {
+    return false;
+  }
+}
+
+function renderCheck(s) {
+  const button = el("button", { id: "check-continue", textContent: "Continue" });
+  const message = el("p", { id: "check-message" });
+  const evaluate = () => {
+    const webgl = webglAvailable();
+    const width = window.innerWidth;
+    const height = window.innerHeight;
+    const problems = [];
+    if (!webgl) problems.push("your browser cannot show 3D graphics (WebGL is off or unsupported)");
+    if (width < s.page.min_width || height < s.page.min_height) {
+      problems.push(`the window is ${width} x ${height} pixels, smaller than ${s.page.min_width} x ${s.page.min_height}: please enlarge it`);
+    }
+    message.textContent = problems.length
+      ? `Before you continue: ${problems.join("; ")}.`
+      : "Your browser is ready.";
+    button.disabled = problems.length > 0;
+    return { webgl, width, height };
+  };
+  window.addEventListener("resize", evaluate);
+  busyButton(button, () => answer(evaluate()));
+  $("step").replaceChildren(
+    el("h2", { textContent: "Checking your browser" }),
+    el("p", { textContent: "The study shows a 3D view of a robot; it needs WebGL and a large window." }),
+    message, button,
+  );
+  evaluate();
+}
+
+function renderInstructions(s) {
+  const button = el("button", { id: "instructions-continue", textContent: "Start the practice" });
+  busyButton(button, () => answer({}));
+  $("step").replaceChildren(el("h2", { textContent: "Instructions" }), ...paragraphs(s.page.text), button);
+}
+
+function renderPlay(s) {
+  const text = s.step.section === 1
+    ? (s.trial.is_practice
+      ? "This is a practice motion. Press Play when you are ready; the robot moves and then stops."
+      : "Watch the robot closely. Press Play when you are ready; the motion plays once and then stops.")
+    : `Press Play to see section ${s.step.section} of the motion.`;
+  const button = el("button", { id: "play", textContent: `Play section ${s.step.section}` });
+  busyButton(button, async () => {
+    update(await call("POST", `${api}/play`, { trial: s.step.trial, section: s.step.section }));
+  });
+  $("step").replaceChildren(el("p", { textContent: text }), button);
+}
+
+function objectName(obj) {
+  return obj.name && obj.name !== obj.label ? `${obj.label} (${obj.name})` : `Object ${obj.label}`;
+}
+
+function currentRanking() {
+  return [...document.querySelectorAll("#ranking select")].map((sel) => Number(sel.value) || null);
+}
+
+function sendDraft() {
+  const ranking = currentRanking().filter((v) => v !== null);
+  call("POST", `${api}/draft`, { ranking }).catch(() => {}); // badges are a convenience only
+}
+
+// A click in the 3D view fills the next empty rank; clicking a ranked object removes it.
+function applyPick(objectId) {
+  const selects = [...document.querySelectorAll("#ranking select")];
+  const ranked = selects.find((sel) => Number(sel.value) === objectId);
+  if (ranked) {
+    ranked.value = "";
+  } else {
+    const empty = selects.find((sel) => !sel.value);
+    if (!empty) return setError("All ranks are filled; click a ranked object to remove it first.");
+    empty.value = String(objectId);
+  }
+  setError("");
+  sendDraft();
 }
 
 function renderRank(s) {
-  const box = $("step");
-  box.replaceChildren();
-  const form = document.createElement("form");
-  form.id = "ranking";
-  const intro = document.createElement("p");
-  intro.textContent = "Which object is the robot reaching for? Rank every object, most likely first.";
-  form.append(intro);
+  const form = el("form", { id: "ranking" });
+  form.append(el("p", {
+    textContent: `Which object is the robot reaching for? Rank the ${s.ranking_size} most likely, most likely first. Click objects in the 3D view or choose them below.`,
+  }));
   const objects = s.trial.objects;
   for (let rank = 0; rank < s.ranking_size; rank++) {
-    const row = document.createElement("div");
-    row.className = "rank-row";
-    const label = document.createElement("label");
-    label.htmlFor = `rank-${rank + 1}`;
-    label.textContent = `${ORDINALS[rank] || rank + 1} choice`;
-    const select = document.createElement("select");
-    select.id = `rank-${rank + 1}`;
-    select.name = `rank-${rank + 1}`;
-    select.required = true;
+    const select = el("select", { id: `rank-${rank + 1}`, name: `rank-${rank + 1}` });
     select.append(new Option("Choose an object…", ""));
-    for (const obj of objects) select.append(new Option(`Object ${obj.label}`, String(obj.id)));
-    row.append(label, select);
-    form.append(row);
+    for (const obj of objects) select.append(new Option(objectName(obj), String(obj.id)));
+    select.addEventListener("change", () => {
+      // Choosing an object already ranked elsewhere moves it here.
+      for (const other of form.querySelectorAll("select")) {
+        if (other !== select && other.value === select.value) other.value = "";
+      }
+      sendDraft();
+    });
+    form.append(el("div", { className: "rank-row" },
+      el("label", { htmlFor: select.id, textContent: `${ORDINALS[rank] || rank + 1} choice` }), select));
   }
-  const legend = document.createElement("p");
-  legend.className = "status";
+  const legend = el("p", { className: "legend" });
   for (const obj of objects) {
-    const item = document.createElement("span");
-    item.style.marginRight = "0.8rem";
-    item.append(swatch(obj.color), document.createTextNode(obj.label));
-    legend.append(item);
+    legend.append(el("span", {}, swatch(obj.color), document.createTextNode(objectName(obj))));
   }
-  const submit = document.createElement("button");
-  submit.type = "submit";
-  submit.textContent = "Submit ranking";
-  form.append(legend, submit);
+  const submit = el("button", { id: "submit-ranking", type: "submit", textContent: "Submit ranking" });
+  form.append(submit, legend);
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
-    const ranking = [...form.querySelectorAll("select")].map((el) => Number(el.value));
-    if (ranking.some((v) => !v)) return setError("Please choose an object for every rank.");
+    const ranking = currentRanking();
+    if (ranking.some((v) => v === null)) return setError("Please choose an object for every rank.");
     if (new Set(ranking).size !== ranking.length) return setError("Each object can be chosen only once.");
     submit.disabled = true;
     setError("");
@@ -116,7 +244,8 @@ function renderRank(s) {
         trial: s.step.trial,
         section: s.step.section,
         ranking,
-        client_response_time_ms: Math.round(performance.now() - rankShownAt),
+        idempotency_key: stepKey(s.step.index),
+        client_response_time_ms: Math.round(performance.now() - shownAt),
       });
       await refresh();
     } catch (err) {
@@ -124,30 +253,119 @@ function renderRank(s) {
       submit.disabled = false;
     }
   });
-  box.append(form);
-  rankShownAt = performance.now();
+  $("step").replaceChildren(form);
+  // Clicks made before this render (another tab, before a reload) are not replayed.
+  appliedPick = Math.max(appliedPick, ...s.picks.map((p) => p[0]), 0);
   form.querySelector("select").focus();
 }
 
-function renderDone() {
-  const box = $("step");
-  box.replaceChildren();
-  const h = document.createElement("h2");
-  h.textContent = "Thank you!";
-  const p = document.createElement("p");
-  p.textContent = "Your answers are saved. You may close this window.";
-  box.append(h, p);
+function questionInput(q) {
+  const id = `answer-${q.id}`;
+  if (q.kind === "choice") {
+    const select = el("select", { id, name: q.id });
+    select.append(new Option("Choose…", ""));
+    for (const option of q.options) select.append(new Option(option, option));
+    return select;
+  }
+  if (q.kind === "number") {
+    const wrap = el("span", { className: "number-answer" });
+    const input = el("input", { id, name: q.id, type: "number", inputMode: "numeric" });
+    if (q.min !== null) input.min = q.min;
+    if (q.max !== null) input.max = q.max;
+    wrap.append(input);
+    if (q.prefer_not_to_say) {
+      const box = el("input", { type: "checkbox", id: `${id}-pnts` });
+      box.addEventListener("change", () => { input.disabled = box.checked; });
+      wrap.append(box, el("label", { htmlFor: box.id, textContent: "Prefer not to say" }));
+    }
+    return wrap;
+  }
+  return el("textarea", { id, name: q.id, rows: 5, maxLength: q.max_length });
 }
+
+function readAnswer(q) {
+  const input = $(`answer-${q.id}`);
+  const pnts = $(`answer-${q.id}-pnts`);
+  if (pnts && pnts.checked) return "Prefer not to say";
+  if (q.kind === "number") return input.value === "" ? null : Number(input.value);
+  return input.value === "" ? null : input.value;
+}
+
+function renderQuestions(s) {
+  const form = el("form", { id: "questions" });
+  if (s.step.kind === "demographics") form.append(el("h2", { textContent: "About you" }));
+  for (const q of s.page.questions) {
+    form.append(el("div", { className: "question" },
+      el("label", { htmlFor: `answer-${q.id}`, textContent: q.prompt }), questionInput(q)));
+  }
+  const submit = el("button", { id: "submit-answer", type: "submit", textContent: "Continue" });
+  form.append(submit);
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    submit.disabled = true;
+    try {
+      await answer(Object.fromEntries(s.page.questions.map((q) => [q.id, readAnswer(q)])));
+    } catch (err) {
+      setError(err.message);
+      submit.disabled = false;
+    }
+  });
+  $("step").replaceChildren(form);
+}
+
+function renderFinished(s) {
+  const declined = s.step.kind === "declined";
+  const children = [
+    el("h2", { textContent: declined ? "Thank you for your time" : "Thank you!" }),
+    el("p", {
+      textContent: declined
+        ? "You chose not to take part; nothing else will be asked. Your code:"
+        : "All your answers are saved. Your completion code:",
+    }),
+    el("p", { id: "completion-code", className: "code", textContent: s.page.code }),
+  ];
+  if (s.page.redirect_url) {
+    children.push(el("p", { textContent: "Taking you back to the study platform…" }));
+    // Only after the server confirmed the last answer (this render follows its response).
+    setTimeout(() => { window.location.href = s.page.redirect_url; }, 1500);
+  } else {
+    children.push(el("p", { textContent: "You may close this window." }));
+  }
+  $("step").replaceChildren(...children);
+}
+
+const RENDERERS = {
+  consent: renderConsent,
+  check: renderCheck,
+  instructions: renderInstructions,
+  play: renderPlay,
+  rank: renderRank,
+  question: renderQuestions,
+  demographics: renderQuestions,
+  done: renderFinished,
+  declined: renderFinished,
+};
 
 function update(s) {
   state = s;
+  document.body.dataset.step = s.step.kind;
+  // The 3D view stays loaded (off screen) between trials, so it is ready when a motion starts.
+  $("layout").classList.toggle("no-view", !s.trial);
   renderProgress(s);
-  const key = `${s.step.kind}:${s.step.trial}:${s.step.section}`;
+  const key = `${s.step.kind}:${s.step.index}`;
   if (key !== renderedKey) {
     renderedKey = key;
-    if (s.step.kind === "play") renderPlay(s);
-    else if (s.step.kind === "rank") renderRank(s);
-    else renderDone();
+    shownAt = performance.now();
+    setError("");
+    RENDERERS[s.step.kind](s);
+  }
+  if (s.step.kind === "rank") {
+    for (const [seq, objectId] of s.picks) {
+      if (seq > appliedPick) {
+        appliedPick = seq;
+        applyPick(objectId);
+      }
+    }
   }
   const play = $("play");
   if (s.step.kind === "play") {
@@ -163,8 +381,9 @@ function update(s) {
 
 function schedulePoll() {
   clearTimeout(pollTimer);
-  const busy = state && state.step.kind === "play";
-  if (busy) pollTimer = setTimeout(refresh, POLL_MS);
+  if (state && (state.step.kind === "play" || state.step.kind === "rank")) {
+    pollTimer = setTimeout(refresh, POLL_MS);
+  }
 }
 
 async function refresh() {
@@ -172,7 +391,8 @@ async function refresh() {
     update(await call("GET", api));
   } catch (err) {
     setError(`Connection problem: ${err.message}. Retrying…`);
-    pollTimer = setTimeout(refresh, 2000);
+    clearTimeout(pollTimer);
+    pollTimer = setTimeout(refresh, RETRY_MS);
   }
 }
 

@@ -19,6 +19,7 @@ from app.core.migrate import upgrade_to_head
 from app.main import create_app
 
 ADMIN_PASSWORD = "test-admin-password"
+SMALL_STUDY = Path(__file__).parent / "app" / "small_study.toml"
 
 
 @pytest.fixture(scope="session")
@@ -38,8 +39,9 @@ def database_url(tmp_path: Path, migrated_template: Path) -> str:
 
 @pytest.fixture
 def settings(database_url: str, tmp_path: Path) -> Settings:
-    """Fast settings without the 3D server: sections play 50x faster and need no viewer."""
+    """Fast settings without the 3D server: a small study, sections 50x faster, no viewer."""
     return Settings(
+        definition=SMALL_STUDY,
         database_url=database_url,
         admin_password=ADMIN_PASSWORD,
         viewer_enabled=False,

@@ -15,6 +15,7 @@ from app.core.config import Settings
 from app.models import Participant
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
+from app.viewer.picks import PickBoard
 
 ADMIN_USER = "admin"
 
@@ -46,10 +47,15 @@ def get_hub(request: Request) -> PlaybackHub:
 
 # scope="function": the commit happens before the response is sent, so a client that reads
 # right after a write always sees it.
+def get_picks(request: Request) -> PickBoard:
+    return request.app.state.picks
+
+
 SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RuntimeDep = Annotated[StudyRuntime, Depends(get_runtime)]
 HubDep = Annotated[PlaybackHub, Depends(get_hub)]
+PicksDep = Annotated[PickBoard, Depends(get_picks)]
 
 
 def get_participant(token: str, session: SessionDep) -> Participant:

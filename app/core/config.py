@@ -39,6 +39,9 @@ class Settings(BaseSettings):
         default=1.0, gt=0, le=100, description="Time scale of playback; >1 only for tests/demos."
     )
     mesh_ratio: float = Field(default=0.25, gt=0, le=1)
+    definition: Path | None = Field(
+        default=None, description="Study definition (TOML); default: the paper's study."
+    )
     cache_dir: Path = Path("data") / "cache"
 
     @field_validator("database_url")

@@ -1,46 +1,103 @@
-"""Assignment: the one pure function that turns (design, seed) into a participant's schedule."""
+"""Assignment: the one pure function that turns (definition, seed, completions) into a schedule.
+
+A participant's schedule is the practice trial (if the study has one) followed by the blocks in
+the participant's block order; within each block every (target, planner) combination appears
+exactly once, in an order shuffled from the participant's seed. The same inputs always give the
+same schedule, so a schedule can be re-derived from the stored seed.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
-from app.study.design import StudyDesign
+from app.study.definition import StudyDefinition
+
+COUNTERBALANCED, FIXED, RANDOM = "counterbalanced", "fixed", "random"
+NO_COMPLETIONS: Mapping[tuple[str, ...], int] = MappingProxyType({})
 
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """One scheduled motion: which table, which object the robot reaches for, which planner."""
+    """One scheduled motion: the block (its layout), the object reached for, the planner."""
 
     position: int
-    setup: str
+    block: str
     target_id: int
     planner: str
+    is_practice: bool
 
 
-def assign_schedule(design: StudyDesign, seed: int) -> tuple[TrialSpec, ...]:
-    """Schedule of `design.trials_per_participant` trials drawn from all (setup, target, planner).
+@dataclass(frozen=True)
+class Schedule:
+    """A participant's block order and trials (positions 0..n_trials-1, practice first)."""
 
-    The same seed always yields the same schedule. Combinations are drawn without
-    replacement in a seeded random order, so a participant never sees one twice.
+    block_order: tuple[str, ...]
+    trials: tuple[TrialSpec, ...]
+
+
+def block_orders(definition: StudyDefinition) -> tuple[tuple[str, ...], ...]:
+    """The block orders counterbalancing cycles through: the rows of a cyclic Latin square.
+
+    Row i starts with block i and keeps the definition's cyclic order, so every block appears
+    once in every position (2 blocks: both orders). Shape: n_blocks orders of n_blocks names.
     """
-    if seed < 0:
-        raise ValueError("seed must be non-negative")
-    combos = [
-        (setup.name, target, planner)
-        for setup in design.setups
-        for target in setup.targets
-        for planner in design.planners
-    ]
-    if design.trials_per_participant > len(combos):
-        raise ValueError(
-            f"design asks for {design.trials_per_participant} trials but has only "
-            f"{len(combos)} distinct (setup, target, planner) combinations"
-        )
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(combos))[: design.trials_per_participant]
-    return tuple(
-        TrialSpec(position=i, setup=combos[k][0], target_id=combos[k][1], planner=combos[k][2])
-        for i, k in enumerate(order)
-    )
+    names = tuple(block.name for block in definition.blocks)
+    return tuple(names[i:] + names[:i] for i in range(len(names)))
+
+
+def assign_schedule(
+    definition: StudyDefinition,
+    seed: int,
+    completed: Mapping[tuple[str, ...], int] = NO_COMPLETIONS,
+) -> Schedule:
+    """The participant's schedule from their seed and the completions per block order so far.
+
+    ``completed`` counts participants (of the same kind) who completed the study, per block
+    order; orders it does not name count 0 and orders not in ``block_orders`` are ignored. With
+    "counterbalanced" the least-completed order wins, ties broken by the seed.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    bad = {order: n for order, n in completed.items() if not isinstance(n, int) or n < 0}
+    if bad:
+        raise ValueError(f"completed counts must be non-negative integers, got {bad}")
+    if definition.block_order not in (COUNTERBALANCED, FIXED, RANDOM):
+        raise ValueError(f"unknown block_order {definition.block_order!r}")
+
+    # Independent streams: the order draw and each block's shuffle (by definition index) do not
+    # disturb one another, so e.g. a block's trial order does not depend on the completions.
+    order_stream, *block_streams = np.random.SeedSequence(seed).spawn(1 + len(definition.blocks))
+    order = _block_order(definition, np.random.default_rng(order_stream), completed)
+
+    trials: list[TrialSpec] = []
+    if definition.practice is not None:
+        practice = definition.practice
+        trials.append(TrialSpec(0, practice.block, practice.target, practice.planner, True))
+    streams = {block.name: s for block, s in zip(definition.blocks, block_streams, strict=True)}
+    for name in order:
+        block = definition.block(name)
+        combos = [(target, planner) for target in block.targets for planner in definition.planners]
+        for k in np.random.default_rng(streams[name]).permutation(len(combos)):
+            target, planner = combos[k]
+            trials.append(TrialSpec(len(trials), name, target, planner, False))
+    return Schedule(block_order=order, trials=tuple(trials))
+
+
+def _block_order(
+    definition: StudyDefinition,
+    rng: np.random.Generator,
+    completed: Mapping[tuple[str, ...], int],
+) -> tuple[str, ...]:
+    names = tuple(block.name for block in definition.blocks)
+    if definition.block_order == FIXED:
+        return names
+    if definition.block_order == RANDOM:
+        return tuple(names[i] for i in rng.permutation(len(names)))
+    orders = block_orders(definition)
+    counts = [completed.get(order, 0) for order in orders]
+    tied = [order for order, n in zip(orders, counts, strict=True) if n == min(counts)]
+    return tied[int(rng.integers(len(tied)))]

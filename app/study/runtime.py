@@ -1,4 +1,4 @@
-"""What the server needs in memory to run a design: layouts, step sequence, every trial's motion.
+"""What the server keeps in memory to run a study: layouts, step sequence, every trial's motion.
 
 Motions come from the planners' study cache (planned once, then read from disk in milliseconds);
 the viewer gets each sample's arm joint rotations precomputed, so playback is only indexing.
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.study.design import StudyDesign
+from app.study.definition import StudyDefinition
 from app.study.flow import Step, build_steps
 from planners import (
     Baxter,
@@ -25,7 +25,7 @@ from planners import (
     study_motions,
 )
 
-MotionKey = tuple[str, int, str]  # (setup, target id, planner)
+MotionKey = tuple[str, int, str]  # (block, target id, planner)
 
 
 @dataclass(frozen=True)
@@ -51,14 +51,14 @@ class Motion:
 
 @dataclass(frozen=True)
 class StudyRuntime:
-    design: StudyDesign
+    definition: StudyDefinition
     steps: tuple[Step, ...]
-    layouts: Mapping[str, Layout]  # by setup name
+    layouts: Mapping[str, Layout]  # by block name
     motions: Mapping[MotionKey, Motion]
 
-    def motion(self, setup: str, target_id: int, planner: str) -> Motion:
+    def motion(self, block: str, target_id: int, planner: str) -> Motion:
         """The precomputed motion of one trial."""
-        return self.motions[(setup, target_id, planner)]
+        return self.motions[(block, target_id, planner)]
 
 
 def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:
@@ -67,30 +67,30 @@ def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(wxyz[:, list(baxter.arm_joint_indices), :])
 
 
-def build_runtime(design: StudyDesign, *, rate_hz: float, cache_dir: Path) -> StudyRuntime:
-    """Load the design's layouts and every (setup, target, planner) motion (cached on disk)."""
+def build_runtime(definition: StudyDefinition, *, rate_hz: float, cache_dir: Path) -> StudyRuntime:
+    """Load the definition's layouts and every motion it can schedule (cached on disk)."""
     baxter = load_baxter()
-    layouts = {setup.name: load_layout(setup.layout) for setup in design.setups}
-    keys: list[MotionKey] = []
-    requests: list[MotionRequest] = []
-    for setup in design.setups:
-        for target in setup.targets:
-            for planner in design.planners:
-                keys.append((setup.name, target, planner))
-                requests.append(MotionRequest(layouts[setup.name], target, planner))
+    layouts = {block.name: load_layout(block.layout) for block in definition.blocks}
+    keys: list[MotionKey] = [
+        (block.name, target, planner)
+        for block in definition.blocks
+        for target in block.targets
+        for planner in definition.planners
+    ]
+    if definition.practice is not None:
+        practice = definition.practice
+        keys.append((practice.block, practice.target, practice.planner))
+    keys = list(dict.fromkeys(keys))  # the practice motion may also be a study motion
     planned = study_motions(
-        requests,
+        [MotionRequest(layouts[block], target, planner) for block, target, planner in keys],
         cache_dir=cache_dir,
-        timing=Timing(rate_hz=rate_hz, n_sections=design.n_sections),
+        timing=Timing(rate_hz=rate_hz, n_sections=definition.n_sections),
         baxter=baxter,
     )
     motions = {
         key: Motion(trajectory=m.trajectory, arm_wxyz=arm_rotations(baxter, m.trajectory.q))
         for key, m in zip(keys, planned, strict=True)
     }
-    steps = build_steps(
-        n_trials=design.trials_per_participant,
-        n_sections=design.n_sections,
-        rank_after=design.rank_after_sections,
+    return StudyRuntime(
+        definition=definition, steps=build_steps(definition), layouts=layouts, motions=motions
     )
-    return StudyRuntime(design=design, steps=steps, layouts=layouts, motions=motions)

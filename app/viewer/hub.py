@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -26,10 +26,14 @@ log = logging.getLogger(__name__)
 class ClientView(Protocol):
     """One connected 3D view (a browser tab) of a participant."""
 
-    def show_layout(self, layout: Any) -> None: ...
+    def show_layout(self, layout: Any) -> None:
+        """Replace the objects on the table; their rank badges go with them."""
 
     def set_arm(self, arm_wxyz: np.ndarray) -> None:
         """Pose the 7 arm joint frames. Shape: (7, 4), w first."""
+
+    def show_ranking(self, ranking: list[int]) -> None:
+        """Badge the ranked objects with their rank (ranking[0] is rank 1), no others."""
 
 
 class PlaybackListener(Protocol):
@@ -63,6 +67,7 @@ class _Participant:
     view: ViewState
     clients: list[ClientView] = field(default_factory=list)
     playback: _Playback | None = None
+    ranking: tuple[int, ...] = ()  # object ids, rank 1 first; shown by every viewer
 
 
 def _now_utc() -> datetime:
@@ -139,6 +144,8 @@ class PlaybackHub:
                 raise KeyError(f"unknown participant {token!r}")
             entry.clients.append(client)
             pose = self._current_pose(entry)
+            if entry.ranking:
+                self._push_ranking([client], entry.ranking)
         self._push([client], pose)
         self._wake.set()
 
@@ -170,12 +177,33 @@ class PlaybackHub:
                 return
             changed = entry.view.layout != view.layout
             entry.view = view
+            if changed:
+                entry.ranking = ()  # badges belong to the old objects (show_layout drops them)
             clients = list(entry.clients)
             pose = self._current_pose(entry)
         for client in clients:
             if changed:
                 client.show_layout(view.layout)
         self._push(clients, pose)
+
+    def show_ranking(self, token: str, ranking: Sequence[int]) -> None:
+        """Show this ranking (object ids, rank 1 first) in the participant's viewers.
+
+        Kept per participant, so a viewer that reconnects shows it too; a new layout clears it.
+        """
+        with self._lock:
+            entry = self._entry(token)
+            if entry is None:
+                raise KeyError(f"unknown participant {token!r}")
+            entry.ranking = tuple(int(object_id) for object_id in ranking)
+            # Pushed under the lock so two quick changes reach every viewer in order.
+            self._push_ranking(list(entry.clients), entry.ranking)
+
+    def ranking(self, token: str) -> tuple[int, ...]:
+        """The ranking the participant's viewers show (empty if none)."""
+        with self._lock:
+            entry = self._participants.get(token)
+            return entry.ranking if entry else ()
 
     def play(self, token: str, *, play_id: int, view: ViewState, arm_wxyz: np.ndarray) -> None:
         """Queue one section. Shape of arm_wxyz: (S, 7, 4); it starts at the rest pose."""
@@ -208,6 +236,14 @@ class PlaybackHub:
                 client.set_arm(arm_wxyz)
             except Exception:  # a closing connection must not stop everyone's playback
                 log.exception("viewer update failed; detaching it")
+                self.detach(client)
+
+    def _push_ranking(self, clients: list[ClientView], ranking: tuple[int, ...]) -> None:
+        for client in clients:
+            try:
+                client.show_ranking(list(ranking))
+            except Exception:  # a closing connection must not stop the others
+                log.exception("viewer ranking update failed; detaching it")
                 self.detach(client)
 
     def _notify(self, fn: Callable[..., None], *args: Any) -> None:

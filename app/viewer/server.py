@@ -2,6 +2,8 @@
 
 Browsers never reach it directly: FastAPI relays `/viewer/{token}` to `/p/{token}` here after
 checking the token, and this module reads the token back from the websocket request path.
+It also reports what participants do in their view: clicks on objects (`on_pick`) and camera
+moves (`on_camera`, throttled), and keeps a locked camera at the study viewpoint.
 """
 
 from __future__ import annotations
@@ -10,18 +12,33 @@ import contextlib
 import io
 import logging
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Coroutine
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
+import numpy as np
 import viser
 
 from app.viewer.hub import PlaybackHub
-from app.viewer.scene import RobotAssets, ViserClientView
+from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
 
 log = logging.getLogger(__name__)
 
 UPSTREAM_PATH_PREFIX = "/p/"
 # Key light above and behind the participant's viewpoint, shining toward the world origin.
 KEY_LIGHT_POSITION = (3.0, -2.0, 4.0)
+# Camera reports: at most one per client per interval, plus the pose it came to rest at.
+CAMERA_LOG_INTERVAL_S = 0.5
+# A locked camera further than this from the viewpoint is put back.
+CAMERA_SNAP_TOLERANCE_M = 0.003
+CAMERA_SNAP_TOLERANCE_DEG = 0.5
+# Poses closer than this count as unchanged (the browser resends on resize, for instance).
+CAMERA_SAME_POSE_M = 1e-6
+
+Vec3 = tuple[float, float, float]
+PickCallback = Callable[[str, int], None]  # (token, object id)
+CameraCallback = Callable[[str, int, Vec3, Vec3], None]  # (token, client id, position, look_at)
 
 
 def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -> str:
@@ -59,6 +76,88 @@ def configure_lighting(scene: viser.SceneApi) -> None:
     scene.add_light_directional("/lights/key", intensity=1.5, position=KEY_LIGHT_POSITION)
 
 
+def camera_drifted(spec: CameraSpec, position: Vec3, look_at: Vec3) -> bool:
+    """True if the camera stands or looks noticeably away from the viewpoint of `spec`."""
+    position_error = np.linalg.norm(np.subtract(position, spec.position))
+    seen = np.subtract(look_at, position)
+    wanted = np.subtract(spec.look_at, spec.position)
+    norms = np.linalg.norm(seen) * np.linalg.norm(wanted)
+    if norms == 0.0:
+        return True
+    cosine = np.clip(np.dot(seen, wanted) / norms, -1.0, 1.0)
+    return bool(
+        position_error > CAMERA_SNAP_TOLERANCE_M
+        or np.degrees(np.arccos(cosine)) > CAMERA_SNAP_TOLERANCE_DEG
+    )
+
+
+class CameraThrottle:
+    """Passes on one client's camera poses at most once per interval, and always the last one.
+
+    The first change is reported at once; changes within the interval are held back and the
+    newest of them is reported when it ends, so the pose the camera came to rest at is never lost.
+    """
+
+    def __init__(
+        self,
+        report: Callable[[Vec3, Vec3], None],
+        interval_s: float = CAMERA_LOG_INTERVAL_S,
+    ) -> None:
+        self._report = report
+        self._interval_s = interval_s
+        self._lock = threading.Lock()
+        self._last_seen: tuple[Vec3, Vec3] | None = None
+        self._last_report_at = -float("inf")
+        self._pending: tuple[Vec3, Vec3] | None = None
+        self._timer: threading.Timer | None = None
+        self._closed = False
+
+    def update(self, position: Vec3, look_at: Vec3) -> None:
+        """A camera message arrived (quick: safe inside viser callbacks)."""
+        pose = (position, look_at)
+        with self._lock:
+            if self._closed or self._same_as_last_seen(pose):
+                return
+            self._last_seen = pose
+            wait = self._last_report_at + self._interval_s - time.monotonic()
+            if wait <= 0 and self._timer is None:
+                self._last_report_at = time.monotonic()
+                due: tuple[Vec3, Vec3] | None = pose
+            else:
+                self._pending, due = pose, None
+                if self._timer is None:
+                    self._timer = threading.Timer(max(wait, 0.0), self._flush)
+                    self._timer.daemon = True
+                    self._timer.start()
+        if due is not None:
+            self._report(*due)
+
+    def close(self) -> None:
+        """The client is gone: report the pose held back now, then nothing more."""
+        with self._lock:
+            self._closed = True
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+            pose, self._pending = self._pending, None
+        if pose is not None:
+            self._report(*pose)
+
+    def _same_as_last_seen(self, pose: tuple[Vec3, Vec3]) -> bool:
+        if self._last_seen is None:
+            return False
+        return bool(np.allclose(pose, self._last_seen, rtol=0.0, atol=CAMERA_SAME_POSE_M))
+
+    def _flush(self) -> None:
+        with self._lock:
+            self._timer = None
+            pose, self._pending = self._pending, None
+            if pose is None or self._closed:
+                return
+            self._last_report_at = time.monotonic()
+        self._report(*pose)
+
+
 class ViewerServer:
     """Owns the viser server and attaches every connecting client to the participant's hub entry."""
 
@@ -70,17 +169,27 @@ class ViewerServer:
         hub: PlaybackHub,
         assets: RobotAssets,
         on_viewer_event: Callable[[str, str, int], None] | None = None,
+        camera: CameraSpec = DEFAULT_CAMERA,
+        on_pick: PickCallback | None = None,
+        on_camera: CameraCallback | None = None,
     ) -> None:
         self._hub = hub
         self._assets = assets
         self._on_viewer_event = on_viewer_event
-        self._views: dict[int, tuple[str, ViserClientView]] = {}
+        self._camera = camera
+        self._on_pick = on_pick
+        self._on_camera = on_camera
+        self._views: dict[int, tuple[str, ViserClientView, CameraThrottle]] = {}
         self._lock = threading.Lock()
+        # Pick and camera callbacks may write to the database: run them in order on one worker
+        # thread, never on viser's event loop or thread pool.
+        self._events = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viewer-events")
         # viser prints its own URL banner; browsers must not use that port, so keep it quiet.
         with contextlib.redirect_stdout(io.StringIO()):
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.world_axes.visible = False
         configure_lighting(self.server.scene)
+        self._set_initial_camera()
         log.info("internal 3D server on %s:%d (reached only through /viewer)", host, self.port)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -88,6 +197,18 @@ class ViewerServer:
     @property
     def port(self) -> int:
         return self.server.get_port()
+
+    @property
+    def camera(self) -> CameraSpec:
+        """The study viewpoint; `allow_control` decides which viewer page to serve."""
+        return self._camera
+
+    def _set_initial_camera(self) -> None:
+        # Sent to every client before its first frame, so views open at the viewpoint.
+        initial = self.server.initial_camera
+        initial.position = self._camera.position
+        initial.look_at = self._camera.look_at
+        initial.up = CAMERA_UP
 
     def _connect(self, client: viser.ClientHandle) -> None:
         # Runs on viser's thread pool after the client's first camera message.
@@ -100,24 +221,75 @@ class ViewerServer:
         if token is None or snapshot is None:
             log.warning("viewer client %s has no known participant", client.client_id)
             return
-        view = ViserClientView(client, self._assets)
+        view = ViserClientView(
+            client, self._assets, camera=self._camera, on_pick=self._pick_reporter(token)
+        )
         view_state, pose = snapshot
         view.build(view_state.layout, pose)
+        throttle = CameraThrottle(self._camera_reporter(token, client.client_id))
+        client.camera.on_update(self._camera_handler(view, throttle))
         with self._lock:
-            self._views[client.client_id] = (token, view)
+            self._views[client.client_id] = (token, view, throttle)
         self._hub.attach(token, view)
         if self._on_viewer_event:
             self._on_viewer_event(token, "viewer_attached", client.client_id)
+
+    def _pick_reporter(self, token: str) -> Callable[[int], None] | None:
+        on_pick = self._on_pick
+        if on_pick is None:
+            return None
+        return lambda object_id: self._submit(on_pick, token, object_id)
+
+    def _camera_reporter(self, token: str, client_id: int) -> Callable[[Vec3, Vec3], None]:
+        def report(position: Vec3, look_at: Vec3) -> None:
+            if self._on_camera is not None:
+                self._submit(self._on_camera, token, client_id, position, look_at)
+
+        return report
+
+    def _camera_handler(
+        self, view: ViserClientView, throttle: CameraThrottle
+    ) -> Callable[[viser.CameraHandle], Coroutine[Any, Any, None]]:
+        locked = not self._camera.allow_control
+
+        async def on_update(camera: viser.CameraHandle) -> None:
+            # On viser's event loop, in message order: only quick work here.
+            position = _vec3(camera.position)
+            look_at = _vec3(camera.look_at)
+            throttle.update(position, look_at)
+            if locked and camera_drifted(self._camera, position, look_at):
+                view.reset_camera()
+
+        return on_update
+
+    def _submit(self, fn: Callable[..., None], *args: Any) -> None:
+        def call() -> None:
+            try:
+                fn(*args)
+            except Exception:
+                log.exception("viewer callback failed")
+
+        try:
+            self._events.submit(call)
+        except RuntimeError:  # shutting down
+            pass
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             entry = self._views.pop(client.client_id, None)
         if entry is None:
             return
-        token, view = entry
+        token, view, throttle = entry
+        throttle.close()
         self._hub.detach(view)
         if self._on_viewer_event:
             self._on_viewer_event(token, "viewer_detached", client.client_id)
 
     def stop(self) -> None:
         self.server.stop()
+        self._events.shutdown(wait=True)
+
+
+def _vec3(values: Any) -> Vec3:
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)

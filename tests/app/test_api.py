@@ -1,4 +1,4 @@
-"""The participant API and pages: order of steps, validation, nothing stored on rejection."""
+"""The participant API and pages: step order, validation, retries, nothing stored on rejection."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from fastapi.testclient import TestClient
 from tests.conftest import ADMIN_PASSWORD
 
 ADMIN = ("admin", ADMIN_PASSWORD)
+SCREEN = {"webgl": True, "width": 1400, "height": 900}
 
 
 def _admin_record(client: TestClient) -> dict:
@@ -17,19 +18,41 @@ def _admin_record(client: TestClient) -> dict:
     return response.json()
 
 
-def _enrol(client: TestClient) -> str:
-    response = client.post("/api/participants", json={})
+def _enrol(client: TestClient, **url_params: str) -> str:
+    response = client.post("/api/participants", json={"url_params": url_params})
     assert response.status_code == 201, response.text
     return response.json()["token"]
 
 
-def _play_until_rank(client: TestClient, token: str, section: int) -> dict:
-    response = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": section})
+def _state(client: TestClient, token: str) -> dict:
+    return client.get(f"/api/participants/{token}").json()
+
+
+def _answer(client: TestClient, token: str, value: dict, **extra) -> dict:
+    step = _state(client, token)["step"]["index"]
+    response = client.post(
+        f"/api/participants/{token}/answers", json={"step": step, "value": value, **extra}
+    )
+    assert response.status_code == 201, response.text
+    return response.json()
+
+
+def _to_first_play(client: TestClient, token: str) -> None:
+    _answer(client, token, {"agree": True})
+    _answer(client, token, SCREEN)
+    _answer(client, token, {})
+
+
+def _play_until_rank(client: TestClient, token: str) -> dict:
+    """Play the current section; returns the state of the step after it."""
+    step = _state(client, token)["step"]
+    body = {"trial": step["trial"], "section": step["section"]}
+    response = client.post(f"/api/participants/{token}/play", json=body)
     assert response.status_code == 202, response.text
     deadline = time.monotonic() + 20
     while True:
-        state = client.get(f"/api/participants/{token}").json()
-        if state["step"]["kind"] != "play":
+        state = _state(client, token)
+        if state["step"]["index"] != step["index"]:
             return state
         assert time.monotonic() < deadline
         time.sleep(0.02)
@@ -43,22 +66,32 @@ def test_welcome_page_creates_nothing_and_keeps_link_parameters(client: TestClie
     assert _admin_record(client)["enrolled"] == 0
 
 
-def test_start_creates_a_participant_and_redirects_to_their_page(client: TestClient) -> None:
-    response = client.post("/start?PROLIFIC_PID=p1", follow_redirects=False)
+def test_start_creates_a_participant_with_their_whole_schedule(client: TestClient) -> None:
+    response = client.post("/start?PROLIFIC_PID=p1&SESSION_ID=x", follow_redirects=False)
     assert response.status_code == 303
     location = response.headers["location"]
-    assert location.startswith("/study/")
     token = location.rsplit("/", 1)[1]
-    assert len(token) >= 32
+    assert location == f"/study/{token}" and len(token) >= 32
     page = client.get(location)
-    assert page.status_code == 200
-    assert f'src="/viewer/{token}"' in page.text
+    assert page.status_code == 200 and f'src="/viewer/{token}"' in page.text
     (participant,) = _admin_record(client)["participants"]
-    assert participant["token"] == token
-    assert participant["url_params"] == {"PROLIFIC_PID": "p1"}
-    (trial,) = participant["trials"]
-    assert trial["setup"] == "uncluttered" and trial["planner"] == "straight_line"
-    assert trial["target_id"] in {1, 2, 3, 4, 5}
+    assert participant["url_params"] == {"PROLIFIC_PID": "p1", "SESSION_ID": "x"}
+    trials = participant["trials"]
+    assert [(t["setup"], t["target_id"], t["planner"]) for t in trials] == [
+        ("uncluttered", 4, "straight_line"),  # the practice trial comes first
+        ("uncluttered", 2, "straight_line"),
+    ]
+
+
+def test_the_same_external_id_resumes_instead_of_enrolling_twice(client: TestClient) -> None:
+    first = client.post("/start?PROLIFIC_PID=same", follow_redirects=False).headers["location"]
+    again = client.post("/start?PROLIFIC_PID=same", follow_redirects=False).headers["location"]
+    assert first == again
+    api = client.post("/api/participants", json={"url_params": {"PROLIFIC_PID": "same"}})
+    assert api.status_code == 200 and first.endswith(api.json()["token"])
+    label = client.post("/api/participants", json={"url_params": {"participant_label": "L1"}})
+    assert label.status_code == 201
+    assert _admin_record(client)["enrolled"] == 2
 
 
 def test_too_many_link_parameters_are_refused(client: TestClient) -> None:
@@ -77,33 +110,77 @@ def test_unknown_tokens_are_404(client: TestClient) -> None:
     assert response.json()["detail"] == "unknown participant token"
 
 
-def test_initial_state_is_the_first_play_step(client: TestClient) -> None:
+def test_the_study_starts_with_consent(client: TestClient) -> None:
+    state = _state(client, _enrol(client))
+    assert state["step"] == {
+        "index": 0,
+        "kind": "consent",
+        "trial": None,
+        "section": None,
+        "item": None,
+    }
+    assert state["page"]["text"] == "Test consent."
+    assert state["trial"] is None and state["n_trials"] == 1
+
+
+def test_declining_consent_ends_the_study_with_its_own_code(client: TestClient) -> None:
     token = _enrol(client)
-    state = client.get(f"/api/participants/{token}").json()
-    assert state["step"] == {"kind": "play", "trial": 0, "section": 1}
-    assert state["progress"] == {"done": 0, "total": 5}
-    assert [o["id"] for o in state["trial"]["objects"]] == [1, 2, 3, 4, 5]
-    assert state["playback"] == "idle"
+    _answer(client, token, {"agree": False})
+    state = _state(client, token)
+    assert state["status"] == "declined" and state["step"]["kind"] == "declined"
+    assert state["page"]["code"] == "TEST-DECLINED"
+    later = client.post(f"/api/participants/{token}/answers", json={"step": 1, "value": SCREEN})
+    assert later.status_code == 409 and "declined" in later.json()["detail"]
+
+
+def test_the_browser_check_refuses_small_windows_and_no_webgl(client: TestClient) -> None:
+    token = _enrol(client)
+    _answer(client, token, {"agree": True})
+    url = f"/api/participants/{token}/answers"
+    small = client.post(
+        url, json={"step": 1, "value": {"webgl": True, "width": 800, "height": 500}}
+    )
+    assert small.status_code == 422 and "at least 1000 x 600" in small.json()["detail"]
+    no_gl = client.post(url, json={"step": 1, "value": {**SCREEN, "webgl": False}})
+    assert no_gl.status_code == 422 and "WebGL" in no_gl.json()["detail"]
+    assert _state(client, token)["step"]["kind"] == "check"
 
 
 def test_steps_out_of_order_are_409_and_store_nothing(client: TestClient) -> None:
     token = _enrol(client)
+    skip = client.post(f"/api/participants/{token}/answers", json={"step": 2, "value": {}})
+    assert skip.status_code == 409 and "at step 0" in skip.json()["detail"]
     early = client.post(
         f"/api/participants/{token}/rankings",
         json={"trial": 0, "section": 1, "ranking": [1, 2, 3, 4, 5]},
     )
     assert early.status_code == 409
-    assert "not 'rank' of trial 0, section 1" in early.json()["detail"]
-    skip = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 2})
-    assert skip.status_code == 409
+    play = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
+    assert play.status_code == 409 and "'consent'" in play.json()["detail"]
     (participant,) = _admin_record(client)["participants"]
-    assert participant["trials"][0]["plays"] == []
-    assert participant["trials"][0]["rankings"] == []
+    assert participant["step_index"] == 0
+    assert participant["trials"][0]["plays"] == [] and participant["trials"][0]["rankings"] == []
+
+
+def test_a_retried_answer_is_stored_once(client: TestClient) -> None:
+    token = _enrol(client)
+    body = {"step": 0, "value": {"agree": True}, "idempotency_key": "retry-key-1"}
+    first = client.post(f"/api/participants/{token}/answers", json=body)
+    again = client.post(f"/api/participants/{token}/answers", json=body)
+    assert first.status_code == 201 and again.status_code == 200
+    assert again.json() == first.json()
+    changed = client.post(
+        f"/api/participants/{token}/answers", json={"step": 0, "value": {"agree": False}}
+    )
+    assert changed.status_code == 409 and "already answered" in changed.json()["detail"]
+    assert _state(client, token)["step"]["kind"] == "check"
 
 
 def test_rankings_are_validated_with_clear_messages(client: TestClient) -> None:
     token = _enrol(client)
-    _play_until_rank(client, token, 1)
+    _to_first_play(client, token)
+    state = _play_until_rank(client, token)
+    assert state["step"]["kind"] == "rank" and state["trial"]["is_practice"]
     url = f"/api/participants/{token}/rankings"
     cases = {
         (1, 1, 2, 3, 4): "distinct",
@@ -118,16 +195,17 @@ def test_rankings_are_validated_with_clear_messages(client: TestClient) -> None:
     extra = client.post(url, json={"trial": 0, "section": 1, "ranking": [1, 2, 3, 4, 5], "x": 1})
     assert extra.status_code == 422
     wrong_trial = client.post(url, json={"trial": 3, "section": 1, "ranking": [1, 2, 3, 4, 5]})
-    assert wrong_trial.status_code == 422
-    assert "trial 3 does not exist" in wrong_trial.json()["detail"]
+    assert (
+        wrong_trial.status_code == 422 and "trial 3 does not exist" in wrong_trial.json()["detail"]
+    )
     (participant,) = _admin_record(client)["participants"]
     assert participant["trials"][0]["rankings"] == []
 
 
 def test_a_ranking_is_stored_with_server_times(client: TestClient) -> None:
     token = _enrol(client)
-    state = _play_until_rank(client, token, 1)
-    assert state["step"] == {"kind": "rank", "trial": 0, "section": 1}
+    _to_first_play(client, token)
+    _play_until_rank(client, token)
     response = client.post(
         f"/api/participants/{token}/rankings",
         json={
@@ -135,25 +213,70 @@ def test_a_ranking_is_stored_with_server_times(client: TestClient) -> None:
             "section": 1,
             "ranking": [3, 1, 2, 5, 4],
             "client_response_time_ms": 1234,
+            "idempotency_key": "rank-key-123",
         },
     )
     assert response.status_code == 201
-    body = response.json()
-    assert body["ranking"] == [3, 1, 2, 5, 4]
-    assert body["response_time_ms"] >= 0
-    state = client.get(f"/api/participants/{token}").json()
-    assert state["step"] == {"kind": "play", "trial": 0, "section": 2}
+    assert response.json()["response_time_ms"] >= 0
+    state = _state(client, token)
+    assert (state["step"]["kind"], state["step"]["section"]) == ("play", 2)
     (participant,) = _admin_record(client)["participants"]
     (stored,) = participant["trials"][0]["rankings"]
     assert stored["client_response_time_ms"] == 1234
     (play,) = participant["trials"][0]["plays"]
     assert play["started_at"] <= play["ended_at"] <= stored["submitted_at"]
-    different = client.post(
-        f"/api/participants/{token}/rankings",
-        json={"trial": 0, "section": 1, "ranking": [1, 2, 3, 4, 5]},
+
+
+def test_drafts_are_only_taken_while_ranking(client: TestClient) -> None:
+    token = _enrol(client)
+    assert client.post(f"/api/participants/{token}/draft", json={"ranking": [1]}).status_code == 409
+    _to_first_play(client, token)
+    _play_until_rank(client, token)
+    assert (
+        client.post(f"/api/participants/{token}/draft", json={"ranking": [2, 1]}).status_code == 204
     )
-    assert different.status_code == 409
-    assert "already ranked" in different.json()["detail"]
+    bad = client.post(f"/api/participants/{token}/draft", json={"ranking": [42]})
+    assert bad.status_code == 422 and "unknown object ids [42]" in bad.json()["detail"]
+
+
+def test_questions_are_validated(client: TestClient) -> None:
+    token = _enrol(client)
+    _to_first_play(client, token)
+    while _state(client, token)["step"]["kind"] in ("play", "rank"):
+        state = _state(client, token)
+        if state["step"]["kind"] == "play":
+            _play_until_rank(client, token)
+        else:
+            step = state["step"]
+            client.post(
+                f"/api/participants/{token}/rankings",
+                json={
+                    "trial": step["trial"],
+                    "section": step["section"],
+                    "ranking": [1, 2, 3, 4, 5],
+                },
+            )
+    state = _state(client, token)
+    assert state["step"]["kind"] == "question" and state["step"]["item"] == "more_legible"
+    url = f"/api/participants/{token}/answers"
+    index = state["step"]["index"]
+    too_long = client.post(url, json={"step": index, "value": {"more_legible": "x" * 201}})
+    assert too_long.status_code == 422
+    missing = client.post(url, json={"step": index, "value": {}})
+    assert missing.status_code == 422
+    _answer(client, token, {"more_legible": "Slower near the end."})
+    demo = _state(client, token)
+    assert demo["step"]["kind"] == "demographics"
+    options = {q["id"]: q["options"] for q in demo["page"]["questions"]}
+    assert options["handedness"][-1] == "Prefer not to say"
+    bad_age = client.post(
+        url, json={"step": demo["step"]["index"], "value": {"age": 7, "handedness": "Left"}}
+    )
+    assert bad_age.status_code == 422
+    _answer(client, token, {"age": "Prefer not to say", "handedness": "Left"})
+    done = _state(client, token)
+    assert done["step"]["kind"] == "done" and done["completed"]
+    assert done["page"] == {"code": "TEST-CODE", "redirect_url": None}
 
 
 def test_repeated_play_requests_queue_one_playback(settings) -> None:  # type: ignore[no-untyped-def]
@@ -162,6 +285,7 @@ def test_repeated_play_requests_queue_one_playback(settings) -> None:  # type: i
     slow = settings.model_copy(update={"playback_speed": 1.0})
     with TestClient(create_app(slow)) as client:
         token = _enrol(client)
+        _to_first_play(client, token)
         first = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
         second = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
         assert first.status_code == second.status_code == 202
@@ -180,6 +304,7 @@ def test_admin_requires_the_password(client: TestClient) -> None:
 
 def test_openapi_schema_lists_the_participant_api(client: TestClient) -> None:
     schema = client.get("/openapi.json").json()
-    assert "/api/participants/{token}/rankings" in schema["paths"]
+    for path in ("/rankings", "/answers", "/draft", "/play"):
+        assert f"/api/participants/{{token}}{path}" in schema["paths"]
     assert "/api/admin/participants" in schema["paths"]
     assert not any(path.startswith("/viewer") for path in schema["paths"])

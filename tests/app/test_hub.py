@@ -14,12 +14,16 @@ class FakeClient:
     def __init__(self) -> None:
         self.poses: list[np.ndarray] = []
         self.layouts: list[object] = []
+        self.rankings: list[list[int]] = []
 
     def show_layout(self, layout: object) -> None:
         self.layouts.append(layout)
 
     def set_arm(self, arm_wxyz: np.ndarray) -> None:
         self.poses.append(arm_wxyz.copy())
+
+    def show_ranking(self, ranking: list[int]) -> None:
+        self.rankings.append(list(ranking))
 
 
 class Recorder:

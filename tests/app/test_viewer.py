@@ -13,6 +13,7 @@ import viser
 import websockets
 
 from app.core.config import Settings
+from app.viewer.relay import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
 from tests.app import fake_viewer
 from tests.conftest import serve_in_thread
@@ -64,6 +65,25 @@ def test_unknown_tokens_are_refused_at_the_handshake(viewer_server: str) -> None
     assert httpx.get(f"http://{viewer_server}/viewer/not-a-token").status_code == 404
 
 
+# What the steps before the first section need (the bot in tests/app/bot.py covers them fully).
+ANSWERS_BEFORE_PLAY = {
+    "consent": {"agree": True},
+    "check": {"webgl": True, "width": 1400, "height": 900},
+    "instructions": {},
+}
+
+
+def advance_to_first_play(http: httpx.Client, token: str) -> dict:
+    """Answer consent, the screen check and the instructions; returns the play step."""
+    while (step := http.get(f"/api/participants/{token}").json()["step"])["kind"] != "play":
+        value = ANSWERS_BEFORE_PLAY[step["kind"]]
+        answer = http.post(
+            f"/api/participants/{token}/answers", json={"step": step["index"], "value": value}
+        )
+        assert answer.status_code == 201, answer.text
+    return step
+
+
 def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_server: str) -> None:
     base = f"http://{viewer_server}"
     with httpx.Client(base_url=base, timeout=10) as http:
@@ -71,6 +91,8 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
         page = http.get(f"/viewer/{token}")
         assert page.status_code == 200
         assert page.text.index("hasFocus") < page.text.index("<script data-p")
+        assert LOCK_CAMERA_PATCH in page.text  # the test study does not allow camera control
+        first = advance_to_first_play(http, token)
 
         async def watch() -> int:
             ws = await fake_viewer.connect(f"ws://{viewer_server}/viewer/{token}")
@@ -83,9 +105,10 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
                         received += len(await asyncio.wait_for(ws.recv(), 0.5))
                     except TimeoutError:
                         pass
-                play = http.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
-                assert play.status_code == 202
-                while http.get(f"/api/participants/{token}").json()["step"]["kind"] == "play":
+                body = {"trial": first["trial"], "section": first["section"]}
+                play = http.post(f"/api/participants/{token}/play", json=body)
+                assert play.status_code == 202, play.text
+                while http.get(f"/api/participants/{token}").json()["step"] == first:
                     assert time.monotonic() < deadline, "section never ended"
                     try:
                         received += len(await asyncio.wait_for(ws.recv(), 0.2))
@@ -97,5 +120,5 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
 
         received = asyncio.run(watch())
         assert received > 200_000  # the robot meshes arrived through the relay
-        state = http.get(f"/api/participants/{token}").json()
-        assert state["step"] == {"kind": "rank", "trial": 0, "section": 1}
+        step = http.get(f"/api/participants/{token}").json()["step"]
+        assert step != first and step["kind"] in ("rank", "play")  # the section was seen to its end

@@ -8,7 +8,7 @@ from fastapi import APIRouter
 
 from app import crud
 from app.api.deps import AdminDep, SessionDep
-from app.models import Participant
+from app.models import Answer, Participant
 
 router = APIRouter(prefix="/api/admin", tags=["admin"], dependencies=[AdminDep])
 
@@ -17,19 +17,35 @@ def _iso(value: Any) -> str | None:
     return value.isoformat() if value is not None else None
 
 
-def participant_record(participant: Participant) -> dict[str, Any]:
-    """A participant with their schedule, playbacks and rankings as plain data."""
+def participant_record(participant: Participant, answers: list[Answer]) -> dict[str, Any]:
+    """A participant with their schedule, playbacks, rankings and answers as plain data."""
     return {
         "token": participant.token,
+        "kind": participant.kind,
+        "status": participant.status,
+        "external_id": participant.external_id,
+        "block_order": participant.block_order,
         "seed": participant.seed,
         "study_hash": participant.study_hash,
         "url_params": participant.url_params,
         "step_index": participant.step_index,
         "created_at": _iso(participant.created_at),
         "completed_at": _iso(participant.completed_at),
+        "answers": [
+            {
+                "step": a.step_index,
+                "kind": a.kind,
+                "item": a.item,
+                "value": a.value,
+                "submitted_at": _iso(a.submitted_at),
+                "response_time_ms": a.response_time_ms,
+            }
+            for a in answers
+        ],
         "trials": [
             {
                 "position": trial.position,
+                "is_practice": trial.is_practice,
                 "setup": trial.setup,
                 "target_id": trial.target_id,
                 "planner": trial.planner,
@@ -65,5 +81,8 @@ def list_participants(session: SessionDep) -> dict[str, Any]:
     return {
         "enrolled": enrolled,
         "completed": completed,
-        "participants": [participant_record(p) for p in crud.list_participants(session)],
+        "participants": [
+            participant_record(p, crud.list_answers(session, participant_id=p.id))
+            for p in crud.list_participants(session)
+        ],
     }

@@ -48,8 +48,11 @@ def welcome(request: Request) -> HTMLResponse:
 
 @router.post("/start")
 def start(request: Request, session: SessionDep, runtime: RuntimeDep) -> RedirectResponse:
-    """Enrol a participant (keeping the link's parameters) and send them to their own page."""
-    participant = service.enrol(
+    """Enrol a participant (keeping the link's parameters) and send them to their own page.
+
+    A link whose PROLIFIC_PID or participant_label enrolled before resumes that participant.
+    """
+    participant, _created = service.enrol(
         session,
         runtime=runtime,
         url_params=_url_params(request),
@@ -72,7 +75,7 @@ def admin_page(session: SessionDep) -> HTMLResponse:
     enrolled, completed = crud.count_participants(session)
     rows = []
     for participant in crud.list_participants(session):
-        record = participant_record(participant)
+        record = participant_record(participant, [])
         for trial in record["trials"]:
             ranks = "; ".join(
                 f"s{r['section']}: {r['ranking']} ({r['response_time_ms']} ms)"
@@ -88,7 +91,7 @@ def admin_page(session: SessionDep) -> HTMLResponse:
                     for v in (
                         record["token"][:10] + "…",
                         record["created_at"][:19].replace("T", " "),
-                        "yes" if record["completed_at"] else "no",
+                        record["status"],
                         trial["setup"],
                         trial["target_id"],
                         trial["planner"],

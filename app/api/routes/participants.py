@@ -1,11 +1,23 @@
-"""The participant's REST API: enrol, read the current step, play a section, submit a ranking."""
+"""The participant's REST API: enrol, read the current step, play, rank, answer the other steps."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Request, Response, status
 
-from app.api.deps import HubDep, ParticipantDep, RuntimeDep, SessionDep, SettingsDep
+from app.api.deps import (
+    HubDep,
+    ParticipantDep,
+    PicksDep,
+    RuntimeDep,
+    SessionDep,
+    SettingsDep,
+)
 from app.schemas import (
+    AnswerOut,
+    AnswerRequest,
+    DraftRequest,
     Enrolled,
     EnrolRequest,
     ParticipantState,
@@ -17,22 +29,34 @@ from app.study import service
 
 router = APIRouter(prefix="/api/participants", tags=["participants"])
 
+RETRY_RESPONSE: dict[int | str, dict[str, Any]] = {
+    200: {"description": "Already stored (a retried request): the stored row."}
+}
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=Enrolled)
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=Enrolled,
+    responses={200: {"description": "The link's external id enrolled before: resumed."}},
+)
 def enrol(
     body: EnrolRequest,
     request: Request,
+    response: Response,
     session: SessionDep,
     runtime: RuntimeDep,
     settings: SettingsDep,
 ) -> Enrolled:
-    """Create a participant and store their complete schedule."""
-    participant = service.enrol(
+    """Create a participant and store their complete schedule (or resume by external id)."""
+    participant, created = service.enrol(
         session,
         runtime=runtime,
         url_params=body.url_params,
         user_agent=request.headers.get("user-agent", "")[:512] or None,
     )
+    if not created:
+        response.status_code = status.HTTP_200_OK
     return Enrolled(
         token=participant.token,
         study_url=f"{settings.base_url}/study/{participant.token}",
@@ -40,12 +64,26 @@ def enrol(
     )
 
 
+def _state(session, runtime, hub, picks, participant) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    return service.participant_state(
+        session,
+        runtime=runtime,
+        hub=hub,
+        participant=participant,
+        picks=picks.recent(participant.token),
+    )
+
+
 @router.get("/{token}", response_model=ParticipantState)
 def read_state(
-    participant: ParticipantDep, session: SessionDep, runtime: RuntimeDep, hub: HubDep
-) -> dict:
-    """The participant's current step, progress and playback status."""
-    return service.participant_state(session, runtime=runtime, hub=hub, participant=participant)
+    participant: ParticipantDep,
+    session: SessionDep,
+    runtime: RuntimeDep,
+    hub: HubDep,
+    picks: PicksDep,
+) -> dict[str, Any]:
+    """The participant's current step, its texts, progress, playback status and 3D clicks."""
+    return _state(session, runtime, hub, picks, participant)
 
 
 @router.post("/{token}/play", status_code=status.HTTP_202_ACCEPTED, response_model=ParticipantState)
@@ -55,7 +93,8 @@ def play_section(
     session: SessionDep,
     runtime: RuntimeDep,
     hub: HubDep,
-) -> dict:
+    picks: PicksDep,
+) -> dict[str, Any]:
     """Play the section due now in the participant's 3D view (once a view is attached)."""
     service.request_play(
         session,
@@ -65,14 +104,14 @@ def play_section(
         trial=body.trial,
         section=body.section,
     )
-    return service.participant_state(session, runtime=runtime, hub=hub, participant=participant)
+    return _state(session, runtime, hub, picks, participant)
 
 
 @router.post(
     "/{token}/rankings",
     status_code=status.HTTP_201_CREATED,
     response_model=RankingOut,
-    responses={200: {"description": "The same ranking was already stored (a retried request)."}},
+    responses=RETRY_RESPONSE,
 )
 def submit_ranking(
     body: RankingRequest,
@@ -90,6 +129,7 @@ def submit_ranking(
         section=body.section,
         ranking=body.ranking,
         client_response_time_ms=body.client_response_time_ms,
+        idempotency_key=body.idempotency_key,
     )
     if not created:
         response.status_code = status.HTTP_200_OK
@@ -97,6 +137,50 @@ def submit_ranking(
         trial=body.trial,
         section=row.section,
         ranking=row.ranking,
+        submitted_at=row.submitted_at,
+        response_time_ms=row.response_time_ms,
+    )
+
+
+@router.post("/{token}/draft", status_code=status.HTTP_204_NO_CONTENT)
+def show_draft(
+    body: DraftRequest, participant: ParticipantDep, runtime: RuntimeDep, hub: HubDep
+) -> Response:
+    """Show the ranking being made as rank badges over the objects in the 3D view (not stored)."""
+    _trial, ranking = service.validate_draft(runtime, participant, body.ranking)
+    hub.show_ranking(participant.token, ranking)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post(
+    "/{token}/answers",
+    status_code=status.HTTP_201_CREATED,
+    response_model=AnswerOut,
+    responses=RETRY_RESPONSE,
+)
+def submit_answer(
+    body: AnswerRequest,
+    response: Response,
+    participant: ParticipantDep,
+    session: SessionDep,
+    runtime: RuntimeDep,
+) -> AnswerOut:
+    """Answer the current non-trial step: consent, check, instructions, a question, demographics."""
+    row, created = service.submit_answer(
+        session,
+        runtime=runtime,
+        participant=participant,
+        step_index=body.step,
+        value=body.value,
+        idempotency_key=body.idempotency_key,
+        client_response_time_ms=body.client_response_time_ms,
+    )
+    if not created:
+        response.status_code = status.HTTP_200_OK
+    return AnswerOut(
+        step=row.step_index,
+        kind=row.kind,
+        value=row.value,
         submitted_at=row.submitted_at,
         response_time_ms=row.response_time_ms,
     )

@@ -25,7 +25,9 @@ def viewer_page(token: str, request: Request) -> Response:
     if not _known(request.app.state, token):
         raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
     return Response(
-        viewer_html(),
+        viewer_html(
+            lock_camera=not request.app.state.runtime.definition.viewer.allow_camera_control
+        ),
         media_type="text/html; charset=utf-8",
         headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
     )

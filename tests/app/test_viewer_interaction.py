@@ -1,0 +1,307 @@
+"""Clicks on objects, rank badges, camera reports and the camera lock, on a real viser server.
+
+The fake viewer connects straight to the internal server (`/p/{token}`, as the relay does) and
+sends the messages viser's browser client sends; the robot has no meshes, so this stays fast.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import queue
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from app.viewer.hub import PlaybackHub, ViewState
+from app.viewer.relay import HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
+from app.viewer.scene import CameraSpec, RobotAssets, object_node_name, robot_assets
+from app.viewer.server import (
+    CAMERA_LOG_INTERVAL_S,
+    CameraThrottle,
+    ViewerServer,
+    camera_drifted,
+)
+from planners import load_layout
+from tests.app import fake_viewer
+
+LAYOUT = "uncluttered-row"  # objects 1..5
+LAST_OBJECT = 5
+QUIET_S = 0.6  # how long "nothing arrives" is watched for
+LOCKED = CameraSpec(allow_control=False)
+FREE = CameraSpec(allow_control=True)
+
+
+class Silent:
+    def on_started(self, *args: object) -> None: ...
+
+    def on_ended(self, *args: object) -> None: ...
+
+    def on_aborted(self, *args: object) -> None: ...
+
+
+@dataclass
+class Rig:
+    server: ViewerServer
+    hub: PlaybackHub
+    picks: queue.Queue[tuple[str, int]]
+    cameras: queue.Queue[tuple[float, str, int, tuple, tuple]]  # (time, token, client, pos, look)
+
+    def url(self, token: str) -> str:
+        return f"ws://127.0.0.1:{self.server.port}/p/{token}"
+
+
+@pytest.fixture(scope="module")
+def bare_assets() -> RobotAssets:
+    return robot_assets(0.25, "unused", meshes=False)
+
+
+def start_rig(assets: RobotAssets, camera: CameraSpec) -> Rig:
+    layout = load_layout(LAYOUT)
+    rest = assets.rest_wxyz[list(assets.arm_joint_indices)]
+    hub = PlaybackHub(
+        rate_hz=30.0,
+        speed=1.0,
+        require_viewer=False,
+        listener=Silent(),
+        view_provider=lambda token: ViewState(layout, rest) if token.startswith("known") else None,
+    )
+    picks: queue.Queue[tuple[str, int]] = queue.Queue()
+    cameras: queue.Queue[tuple[float, str, int, tuple, tuple]] = queue.Queue()
+    server = ViewerServer(
+        host="127.0.0.1",
+        port=0,
+        hub=hub,
+        assets=assets,
+        camera=camera,
+        on_pick=lambda token, object_id: picks.put((token, object_id)),
+        on_camera=lambda *report: cameras.put((time.monotonic(), *report)),
+    )
+    hub.start()
+    return Rig(server, hub, picks, cameras)
+
+
+@pytest.fixture
+def free_rig(bare_assets: RobotAssets) -> Iterator[Rig]:
+    rig = start_rig(bare_assets, FREE)
+    yield rig
+    rig.server.stop()
+    rig.hub.stop()
+
+
+@pytest.fixture
+def locked_rig(bare_assets: RobotAssets) -> Iterator[Rig]:
+    rig = start_rig(bare_assets, LOCKED)
+    yield rig
+    rig.server.stop()
+    rig.hub.stop()
+
+
+async def attach(rig: Rig, token: str) -> tuple[fake_viewer.FakeViewer, str]:
+    """Connect a fake viewer and wait until its scene is built; returns (viewer, owner id)."""
+    ws = await fake_viewer.open_viewer(rig.url(token))
+    built = await ws.receive_until(
+        fake_viewer.is_message("SetSceneNodeClickBindingsMessage", object_node_name(LAST_OBJECT)),
+    )
+    return ws, built["owner"]
+
+
+def drain(q: queue.Queue) -> list:
+    items = []
+    while not q.empty():
+        items.append(q.get_nowait())
+    return items
+
+
+def camera_commands(messages: list[fake_viewer.ServerMessage]) -> list[fake_viewer.ServerMessage]:
+    """Camera moves the server orders (not the initial viewpoint every client gets)."""
+    kinds = {"SetCameraPositionMessage", "SetCameraLookAtMessage"}
+    return [m for m in messages if m["type"] in kinds and not m["initial"]]
+
+
+# -- clicks ------------------------------------------------------------------------------------
+def test_a_click_on_an_object_reaches_on_pick(free_rig: Rig) -> None:
+    async def scenario() -> None:
+        ws, owner = await attach(free_rig, "known-a")
+        await ws.send(fake_viewer.click_message(object_node_name(3), owner))
+        assert await asyncio.to_thread(free_rig.picks.get, timeout=5) == ("known-a", 3)
+        await ws.close()
+
+    asyncio.run(scenario())
+
+
+def test_every_object_is_clickable_and_the_table_is_not(free_rig: Rig) -> None:
+    async def scenario() -> None:
+        ws, owner = await attach(free_rig, "known-a")
+        for object_id in range(1, LAST_OBJECT + 1):
+            await ws.send(fake_viewer.click_message(object_node_name(object_id), owner))
+        await ws.send(fake_viewer.click_message("/table/top", owner))
+        await ws.send(fake_viewer.click_message(f"{object_node_name(2)}/pick", owner))
+        await asyncio.sleep(QUIET_S)
+        await ws.close()
+
+    asyncio.run(scenario())
+    assert drain(free_rig.picks) == [("known-a", i) for i in range(1, LAST_OBJECT + 1)]
+
+
+def test_a_click_reaches_only_the_clicking_participant(free_rig: Rig) -> None:
+    async def scenario() -> None:
+        ws_a, owner_a = await attach(free_rig, "known-a")
+        ws_b, owner_b = await attach(free_rig, "known-b")
+        assert owner_a != owner_b
+        # b's connection aimed at a's scene: dropped, it never reaches a's objects.
+        await ws_b.send(fake_viewer.click_message(object_node_name(3), owner_a))
+        await asyncio.sleep(QUIET_S)
+        assert drain(free_rig.picks) == []
+        await ws_b.send(fake_viewer.click_message(object_node_name(3), owner_b))
+        assert await asyncio.to_thread(free_rig.picks.get, timeout=5) == ("known-b", 3)
+        await ws_a.close()
+        await ws_b.close()
+
+    asyncio.run(scenario())
+
+
+# -- camera --------------------------------------------------------------------------------------
+def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) -> None:
+    poses = [((1.5 + 0.02 * k, -0.45, 1.5), (0.45, -0.45, 0.9)) for k in range(8)]
+
+    async def scenario() -> list[fake_viewer.ServerMessage]:
+        ws, _ = await attach(free_rig, "known-a")
+        await asyncio.sleep(CAMERA_LOG_INTERVAL_S + 0.1)  # the first pose may have been reported
+        drain(free_rig.cameras)
+        for position, look_at in poses:  # one move over 0.35 s
+            await ws.send(fake_viewer.camera_message(position, look_at))
+            await asyncio.sleep(0.05)
+        received = await ws.receive_all(1.0)
+        await ws.close()
+        return received
+
+    received = asyncio.run(scenario())
+    reports = drain(free_rig.cameras)
+    assert [r[1] for r in reports] == ["known-a"] * len(reports)
+    assert reports[0][3:] == poses[0]
+    assert reports[-1][3:] == poses[-1]  # where the camera came to rest
+    assert len(reports) <= 3
+    gaps = np.diff([r[0] for r in reports])
+    assert np.all(gaps >= CAMERA_LOG_INTERVAL_S - 0.05)
+    assert camera_commands(received) == []  # a free camera is left alone
+
+
+def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
+    spec = locked_rig.server.camera
+    nudged = (spec.position[0] + 0.001, spec.position[1], spec.position[2])  # within tolerance
+    moved = (spec.position[0] - 0.4, spec.position[1] + 0.3, spec.position[2])
+
+    async def scenario() -> tuple[list, list]:
+        ws, _ = await attach(locked_rig, "known-a")
+        await ws.send(fake_viewer.camera_message(spec.position, spec.look_at))
+        await ws.send(fake_viewer.camera_message(nudged, spec.look_at))
+        after_nudge = await ws.receive_all(QUIET_S)
+        await ws.send(fake_viewer.camera_message(moved, spec.look_at))
+        after_move = await ws.receive_all(QUIET_S)
+        await ws.close()
+        return camera_commands(after_nudge), camera_commands(after_move)
+
+    after_nudge, after_move = asyncio.run(scenario())
+    assert after_nudge == []
+    positions = [m["position"] for m in after_move if m["type"] == "SetCameraPositionMessage"]
+    look_ats = [m["look_at"] for m in after_move if m["type"] == "SetCameraLookAtMessage"]
+    assert positions and np.allclose(positions[-1], spec.position)
+    assert look_ats and np.allclose(look_ats[-1], spec.look_at)
+    reported = [r[3] for r in drain(locked_rig.cameras)]
+    assert moved in reported  # the attempt is logged too
+
+
+def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
+    spec = locked_rig.server.camera
+
+    async def scenario() -> fake_viewer.ServerMessage:
+        ws = await fake_viewer.open_viewer(locked_rig.url("known-a"))
+        initial = await ws.receive_until(
+            lambda m: m["type"] == "SetCameraPositionMessage" and m["initial"]
+        )
+        await ws.receive_until(  # let the scene build before leaving
+            fake_viewer.is_message("SetSceneNodeClickBindingsMessage", object_node_name(3))
+        )
+        await ws.close()
+        return initial
+
+    assert np.allclose(asyncio.run(scenario())["position"], spec.position)
+
+
+def test_camera_drift_tolerance() -> None:
+    spec = LOCKED
+    x, y, z = spec.position
+    ax, ay, az = spec.look_at
+    distance = float(np.linalg.norm(np.subtract(spec.look_at, spec.position)))
+    assert not camera_drifted(spec, spec.position, spec.look_at)
+    assert not camera_drifted(spec, (x + 0.002, y, z), spec.look_at)
+    assert camera_drifted(spec, (x + 0.01, y, z), spec.look_at)
+    # Turning in place swings look_at sideways by distance * tan(angle).
+    for degrees, drifted in ((1.0, True), (0.2, False)):
+        turned = (ax, ay + distance * np.tan(np.radians(degrees)), az)
+        assert camera_drifted(spec, spec.position, turned) is drifted
+    # Sliding the orbit point along the line of sight changes nothing on screen.
+    beyond = tuple(np.add(spec.look_at, np.subtract(spec.look_at, spec.position)))
+    assert not camera_drifted(spec, spec.position, beyond)
+
+
+def test_the_camera_throttle_reports_first_and_last() -> None:
+    reports: queue.Queue[tuple[tuple, tuple]] = queue.Queue()
+    throttle = CameraThrottle(lambda p, look: reports.put((p, look)), interval_s=0.2)
+    look = (0.0, 0.0, 0.0)
+    throttle.update((1.0, 0.0, 0.0), look)
+    throttle.update((1.0, 0.0, 0.0), look)  # unchanged: ignored
+    for k in range(2, 5):
+        throttle.update((float(k), 0.0, 0.0), look)
+    assert drain(reports) == [((1.0, 0.0, 0.0), look)]
+    assert reports.get(timeout=2) == ((4.0, 0.0, 0.0), look)
+    throttle.update((5.0, 0.0, 0.0), look)  # within the interval again: held back...
+    throttle.close()  # ...and reported when the client goes away
+    assert drain(reports) == [((5.0, 0.0, 0.0), look)]
+    throttle.update((6.0, 0.0, 0.0), look)
+    time.sleep(0.3)
+    assert drain(reports) == []
+
+
+# -- rank badges ---------------------------------------------------------------------------------
+def badge(name: str) -> Callable[[fake_viewer.ServerMessage], bool]:
+    return fake_viewer.is_message("LabelMessage", f"{name}/rank")
+
+
+def test_badges_are_drawn_above_the_ranked_objects(free_rig: Rig) -> None:
+    async def scenario() -> None:
+        ws, _ = await attach(free_rig, "known-a")
+        free_rig.hub.show_ranking("known-a", [3, 1])
+        first = await ws.receive_until(badge(object_node_name(3)))
+        second = await ws.receive_until(badge(object_node_name(1)))
+        assert (first["props"]["text"], second["props"]["text"]) == ("#1", "#2")
+        # A viewer that connects now (a reload) draws the same badges.
+        late, _ = await attach(free_rig, "known-a")
+        assert (await late.receive_until(badge(object_node_name(3))))["props"]["text"] == "#1"
+        # Unranking object 3 removes its badge; object 1 moves up.
+        free_rig.hub.show_ranking("known-a", [1])
+        removed = await ws.receive_until(
+            fake_viewer.is_message("RemoveSceneNodeMessage", f"{object_node_name(3)}/rank")
+        )
+        assert removed
+        moved_up = await ws.receive_until(badge(object_node_name(1)))
+        assert moved_up["props"]["text"] == "#1"
+        await ws.close()
+        await late.close()
+
+    asyncio.run(scenario())
+
+
+# -- the served page -----------------------------------------------------------------------------
+def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
+    locked, free = viewer_html(lock_camera=True).decode(), viewer_html(lock_camera=False).decode()
+    assert LOCK_CAMERA_PATCH in locked and LOCK_CAMERA_PATCH not in free
+    assert "stopImmediatePropagation" not in free
+    for page in (locked, free):
+        assert page.index(HEAD_PATCH) < page.index("<script data-p")
+    assert locked.index(LOCK_CAMERA_PATCH) < locked.index("<script data-p")  # runs before viser
+    assert viewer_html(lock_camera=True) is viewer_html(lock_camera=True)  # cached per variant
+    assert viewer_html() is viewer_html(lock_camera=False)

@@ -1,0 +1,220 @@
+"""A participant in real headless Chromium: consent, a trial ranked by 3D clicks, a reload in
+the middle, the questionnaire and completion; the 3D canvas must show the robot.
+
+Uses Debian's /usr/bin/chromium (the Makefile installs it) through Playwright; no browser is
+downloaded. Screenshots go to test-artifacts/browser/.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.core.config import Settings
+from planners import BASE_HEIGHT_IN_WORLD, load_layout
+from tests.conftest import ADMIN_PASSWORD, serve_in_thread
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
+VIEWPORT = {"width": 1400, "height": 850}
+FOV_Y_DEG = 75.0  # viser's (three.js) default vertical field of view
+STEP_TIMEOUT_MS = 60_000
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
+
+
+@pytest.fixture(scope="module")
+def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("browser-cache")
+
+
+@pytest.fixture
+def server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
+    live = settings.model_copy(
+        update={
+            "viewer_enabled": True,
+            "require_viewer": True,
+            "playback_speed": 4.0,
+            "cache_dir": mesh_cache,
+        }
+    )
+    with serve_in_thread(live) as address:
+        yield f"http://{address}"
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with playwright_api.sync_playwright() as p:
+        instance = p.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
+        )
+        yield instance
+        instance.close()
+
+
+def screen_point(
+    p_world: np.ndarray, camera: tuple, look_at: tuple, width: float, height: float
+) -> tuple[float, float]:
+    """Pixel of a world point in the viewer (pinhole camera, z up). Shape: (3,) -> (x, y)."""
+    c, target = np.asarray(camera, float), np.asarray(look_at, float)
+    forward = (target - c) / np.linalg.norm(target - c)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = p_world - c
+    depth = d @ forward
+    tan_half = math.tan(math.radians(FOV_Y_DEG) / 2)
+    x_ndc = (d @ right) / (depth * tan_half * width / height)
+    y_ndc = (d @ up) / (depth * tan_half)
+    return (x_ndc + 1) / 2 * width, (1 - y_ndc) / 2 * height
+
+
+def red_pixels(png: bytes) -> int:
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+    return int(((rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)).sum())
+
+
+def shot(page, name: str) -> Path:  # type: ignore[no-untyped-def]
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path
+
+
+def wait_step(page, kind: str) -> None:  # type: ignore[no-untyped-def]
+    page.wait_for_selector(f"body[data-step='{kind}']", timeout=STEP_TIMEOUT_MS)
+
+
+def play_section(page) -> None:  # type: ignore[no-untyped-def]
+    wait_step(page, "play")
+    page.wait_for_selector("#play:not([disabled])", timeout=STEP_TIMEOUT_MS)
+    page.click("#play")
+
+
+def test_a_participant_takes_the_study_in_chromium(
+    server: str, browser, settings: Settings
+) -> None:  # type: ignore[no-untyped-def]
+    import httpx
+
+    from app.study.definition import load_definition
+
+    definition = load_definition(settings.definition)
+    camera = definition.viewer
+    layout = load_layout(definition.blocks[0].layout)
+    if ARTIFACTS.exists():
+        shutil.rmtree(ARTIFACTS)
+
+    context = browser.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    page.goto(f"{server}/?PROLIFIC_PID=browser-test")
+    shot(page, "01-welcome")
+    page.click("button[type=submit]")
+    wait_step(page, "consent")
+    shot(page, "02-consent")
+    page.click("#consent-agree")
+    wait_step(page, "check")
+    page.wait_for_selector("#check-continue:not([disabled])")
+    page.click("#check-continue")
+    wait_step(page, "instructions")
+    page.click("#instructions-continue")
+
+    # Practice trial, section 1: the 3D view shows the robot before anything moves.
+    play_section_ready = page.wait_for_selector("#play:not([disabled])", timeout=STEP_TIMEOUT_MS)
+    assert play_section_ready is not None
+    frame = page.locator("#viewer")
+    page.wait_for_timeout(1500)
+    assert red_pixels(frame.screenshot()) > 2000, "the 3D canvas does not show the robot"
+    shot(page, "03-practice-before-play")
+    page.click("#play")
+    wait_step(page, "rank")
+    shot(page, "04-practice-rank")
+
+    # Rank by clicking objects in the 3D view: each click fills the next rank.
+    box = frame.bounding_box()
+    assert box is not None
+    order = [3, 1, 5, 2, 4]
+    for object_id in order:
+        p_world = layout.by_id(object_id).position + np.array([0, 0, BASE_HEIGHT_IN_WORLD])
+        x, y = screen_point(
+            p_world, camera.camera_position, camera.camera_look_at, box["width"], box["height"]
+        )
+        page.mouse.click(box["x"] + x, box["y"] + y)
+        page.wait_for_function(
+            "(id) => [...document.querySelectorAll('#ranking select')].some(s => s.value == id)",
+            arg=str(object_id),
+            timeout=10_000,
+        )
+    chosen = [int(page.input_value(f"#rank-{i}")) for i in range(1, 6)]
+    assert chosen == order
+    shot(page, "05-ranked-by-3d-clicks")
+    page.click("#submit-ranking")
+
+    # Section 2, then a reload in the middle of ranking: same step, same trial.
+    play_section(page)
+    wait_step(page, "rank")
+    before = page.inner_text("#progress-text")
+    page.reload()
+    wait_step(page, "rank")
+    assert page.inner_text("#progress-text") == before
+    page.wait_for_timeout(1500)
+    assert red_pixels(frame.screenshot()) > 2000, "the 3D view did not come back after reload"
+    shot(page, "06-after-reload")
+    for rank, object_id in enumerate([1, 2, 3, 4, 5], start=1):  # with the keyboard-able lists
+        page.select_option(f"#rank-{rank}", str(object_id))
+    page.click("#submit-ranking")
+    play_section(page)  # section 3 completes the reach
+
+    # The study trial, ranked with the lists.
+    for _section in (1, 2):
+        play_section(page)
+        wait_step(page, "rank")
+        for rank, object_id in enumerate([5, 4, 3, 2, 1], start=1):
+            page.select_option(f"#rank-{rank}", str(object_id))
+        page.click("#submit-ranking")
+    play_section(page)
+
+    wait_step(page, "question")
+    page.fill("#answer-more_legible", "Move more slowly near the objects.")
+    shot(page, "07-question")
+    page.click("#submit-answer")
+    wait_step(page, "demographics")
+    page.fill("#answer-age", "34")
+    page.select_option("#answer-handedness", "Prefer not to say")
+    shot(page, "08-demographics")
+    page.click("#submit-answer")
+    wait_step(page, "done")
+    assert page.inner_text("#completion-code") == "TEST-CODE"
+    shot(page, "09-done")
+    context.close()
+
+    record = httpx.get(f"{server}/api/admin/participants", auth=("admin", ADMIN_PASSWORD)).json()
+    (participant,) = record["participants"]
+    assert participant["status"] == "completed"
+    practice = participant["trials"][0]
+    assert practice["rankings"][0]["ranking"] == order
+    assert [a["kind"] for a in participant["answers"]] == [
+        "consent",
+        "check",
+        "instructions",
+        "question",
+        "demographics",
+    ]
