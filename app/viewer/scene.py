@@ -35,8 +35,8 @@ TABLE_LEG = 0.04
 LABEL_HEIGHT_ABOVE_OBJECT = 0.035
 LABEL_FONT_SCALE = 1.4
 # Standing across the table, facing the robot (world frame, metres).
-CAMERA_POSITION = (1.75, -0.45, 1.50)
-CAMERA_LOOK_AT = (0.45, -0.45, 0.90)
+CAMERA_POSITION = (1.60, -0.45, 1.80)
+CAMERA_LOOK_AT = (0.45, -0.45, 0.95)
 CAMERA_UP = (0.0, 0.0, 1.0)
 
 # Click targets. viser labels cannot be clicked, so each object carries two invisible boxes: one

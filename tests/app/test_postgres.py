@@ -1,4 +1,4 @@
-"""The same migrations and scripted participant on PostgreSQL (set STUDY_TEST_POSTGRES_URL).
+"""The migrations and a scripted participant on PostgreSQL (set STUDY_TEST_POSTGRES_URL).
 
 `.ci/run` starts a local PostgreSQL and sets the variable; elsewhere the test is skipped.
 """
@@ -16,7 +16,7 @@ from app.core.config import Settings
 from app.core.migrate import alembic_config, upgrade_to_head
 from app.main import create_app
 from tests.app.bot import walk
-from tests.conftest import ADMIN_PASSWORD
+from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY
 
 POSTGRES_URL = os.environ.get("STUDY_TEST_POSTGRES_URL")
 pytestmark = pytest.mark.skipif(not POSTGRES_URL, reason="STUDY_TEST_POSTGRES_URL is not set")
@@ -27,6 +27,7 @@ def test_bot_walks_the_trial_on_postgresql(tmp_path) -> None:  # type: ignore[no
     command.downgrade(alembic_config(POSTGRES_URL), "base")
     upgrade_to_head(POSTGRES_URL)
     settings = Settings(
+        definition=SMALL_STUDY,
         database_url=POSTGRES_URL,
         admin_password=ADMIN_PASSWORD,
         viewer_enabled=False,
@@ -36,10 +37,12 @@ def test_bot_walks_the_trial_on_postgresql(tmp_path) -> None:  # type: ignore[no
     )
     with TestClient(create_app(settings)) as client:
         run = walk(client, url_params={"PROLIFIC_PID": "pg"})
-        assert len(run.rankings) == 2
+        assert len(run.rankings) == 4 and len(run.answers) == 5
+        again = client.post("/api/participants", json={"url_params": {"PROLIFIC_PID": "pg"}})
+        assert again.status_code == 200 and again.json()["token"] == run.token
     engine = create_engine(POSTGRES_URL)
     with engine.connect() as connection:
-        stored = connection.execute(text("SELECT ranking FROM rankings ORDER BY section")).all()
+        stored = connection.execute(text("SELECT ranking FROM rankings ORDER BY id")).all()
         tz = connection.execute(text("SELECT submitted_at FROM rankings LIMIT 1")).scalar_one()
     engine.dispose()
     assert [row[0] for row in stored] == [r["ranking"] for r in run.rankings]
