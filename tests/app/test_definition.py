@@ -263,7 +263,7 @@ def test_default_study_is_the_papers() -> None:
     assert len(cluttered.targets) == 10
     assert study.layout_names == {"uncluttered": "uncluttered-row", "cluttered": "cluttered-tools"}
     assert study.practice == PracticeDef("uncluttered", 3, "straight_line")
-    assert study.viewer == ViewerDef((1.75, -0.45, 1.5), (0.45, -0.45, 0.9), False, 1000, 600)
+    assert study.viewer == ViewerDef((1.6, -0.45, 1.8), (0.45, -0.45, 0.95), False, 1000, 600)
     assert [q.id for q in study.questions] == ["more_legible"]
     assert study.questions[0].prompt == "What would make the motion of the robot more legible?"
     assert study.questions[0].kind == "text" and study.questions[0].required
