@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tests.app import fake_viewer  # noqa: E402
+from tests.browser.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 
 QUIET_S = 1.5  # no message for this long: the scene is complete
 POLL_S = 0.5  # state polling of the scripted viewers (the page polls at 0.4 s)
@@ -159,19 +160,11 @@ def first_frame_seconds(base: str, runs: int) -> list[float]:
     from PIL import Image
     from playwright.sync_api import sync_playwright
 
-    args = [
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--enable-unsafe-swiftshader",
-    ]
     results = []
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=args)
+        browser = p.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
+        )
         for _ in range(runs):
             token = httpx.post(f"{base}/api/participants", json={}).json()["token"]
             context = browser.new_context(viewport={"width": 1280, "height": 800})
@@ -213,7 +206,7 @@ def run(args: argparse.Namespace) -> None:
         proc, base = start_server(Path(tmp))
         try:
             asyncio.run(protocol_figures(base, proc.pid, args.viewers))
-            if args.browser_runs and Path("/usr/bin/chromium").exists():
+            if args.browser_runs and CHROMIUM.exists():
                 times = first_frame_seconds(base, args.browser_runs)
                 shown = ", ".join(f"{t:.2f}" for t in times)
                 print(f"time to first robot frame (headless Chromium, software GL): {shown} s")

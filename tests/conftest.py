@@ -81,3 +81,21 @@ def serve_in_thread(settings: Settings, *, timeout_s: float = 120) -> Iterator[s
     finally:
         server.should_exit = True
         thread.join(timeout=10)
+
+
+@pytest.fixture(scope="session")
+def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One cache (meshes, motions) for every test that starts the 3D server."""
+    return tmp_path_factory.mktemp("mesh-cache")
+
+
+def with_viewer(settings: Settings, cache_dir: Path, *, playback_speed: float) -> Settings:
+    """The settings with the real 3D server on, each section waiting for a viewer."""
+    return settings.model_copy(
+        update={
+            "viewer_enabled": True,
+            "require_viewer": True,
+            "playback_speed": playback_speed,
+            "cache_dir": cache_dir,
+        }
+    )

@@ -16,25 +16,12 @@ from app.core.config import Settings
 from app.viewer.relay import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
 from tests.app import fake_viewer
-from tests.conftest import serve_in_thread
-
-
-@pytest.fixture(scope="session")
-def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("mesh-cache")
+from tests.conftest import serve_in_thread, with_viewer
 
 
 @pytest.fixture
 def viewer_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    live = settings.model_copy(
-        update={
-            "viewer_enabled": True,
-            "require_viewer": True,
-            "playback_speed": 10.0,
-            "cache_dir": mesh_cache,
-        }
-    )
-    with serve_in_thread(live) as address:
+    with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=10.0)) as address:
         yield address
 
 

@@ -18,20 +18,10 @@ import pytest
 
 from app.core.config import Settings
 from planners import BASE_HEIGHT_IN_WORLD, load_layout
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread
+from tests.browser.chromium import CHROMIUM, CHROMIUM_ARGS
+from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
 
-CHROMIUM = Path("/usr/bin/chromium")
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
 VIEWPORT = {"width": 1400, "height": 850}
 FOV_Y_DEG = 75.0  # viser's (three.js) default vertical field of view
 STEP_TIMEOUT_MS = 60_000
@@ -40,22 +30,9 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
 
 
-@pytest.fixture(scope="module")
-def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("browser-cache")
-
-
 @pytest.fixture
 def server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    live = settings.model_copy(
-        update={
-            "viewer_enabled": True,
-            "require_viewer": True,
-            "playback_speed": 4.0,
-            "cache_dir": mesh_cache,
-        }
-    )
-    with serve_in_thread(live) as address:
+    with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=4.0)) as address:
         yield f"http://{address}"
 
 
