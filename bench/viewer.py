@@ -48,6 +48,20 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+BEFORE_THE_FIRST_MOTION = ({"agree": True}, {"webgl": True, "width": 1400, "height": 900}, {})
+
+
+async def ready_participant(http: httpx.AsyncClient) -> str:
+    """Enrol and answer consent, check and instructions: the next step is the first motion."""
+    token = (await http.post("/api/participants", json={})).json()["token"]
+    for step, value in enumerate(BEFORE_THE_FIRST_MOTION):
+        response = await http.post(
+            f"/api/participants/{token}/answers", json={"step": step, "value": value}
+        )
+        response.raise_for_status()
+    return token
+
+
 def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
     port = free_port()
     env = os.environ | {
@@ -77,7 +91,7 @@ def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
 
 
 async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
-    token = (await http.post("/api/participants", json={})).json()["token"]
+    token = await ready_participant(http)
     t0 = time.perf_counter()
     ws = await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{token}")
     total, last = 0, time.perf_counter()
@@ -94,7 +108,7 @@ async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
 
 
 async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dict[str, float]:
-    tokens = [(await http.post("/api/participants", json={})).json()["token"] for _ in range(n)]
+    tokens = [await ready_participant(http) for _ in range(n)]
     sockets = [
         await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{t}") for t in tokens
     ]
@@ -119,6 +133,7 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
     busy_cpu = busy_wall = 0.0
     rates: list[float] = []
     for section in (1, 2, 3):
+        before = [st["step"]["index"] for st in await states()]
         cpu0, wall0 = cpu_seconds(pid), time.perf_counter()
         await asyncio.gather(
             *(
@@ -126,7 +141,9 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
                 for t in tokens
             )
         )
-        while any(s["step"]["kind"] == "play" for s in await states()):
+        while any(
+            st["step"]["index"] == index for st, index in zip(await states(), before, strict=True)
+        ):
             await asyncio.sleep(POLL_S)
         busy_cpu += cpu_seconds(pid) - cpu0
         busy_wall += time.perf_counter() - wall0
@@ -156,6 +173,16 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
     }
 
 
+def _ready(base: str) -> str:
+    """ready_participant for the synchronous browser part."""
+    with httpx.Client(base_url=base, timeout=30) as http:
+        token = http.post("/api/participants", json={}).json()["token"]
+        for step, value in enumerate(BEFORE_THE_FIRST_MOTION):
+            body = {"step": step, "value": value}
+            http.post(f"/api/participants/{token}/answers", json=body).raise_for_status()
+        return token
+
+
 def first_frame_seconds(base: str, runs: int) -> list[float]:
     from PIL import Image
     from playwright.sync_api import sync_playwright
@@ -166,7 +193,7 @@ def first_frame_seconds(base: str, runs: int) -> list[float]:
             executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
         )
         for _ in range(runs):
-            token = httpx.post(f"{base}/api/participants", json={}).json()["token"]
+            token = _ready(base)
             context = browser.new_context(viewport={"width": 1280, "height": 800})
             page = context.new_page()
             t0 = time.perf_counter()
