@@ -126,6 +126,7 @@ class ProgressOut(BaseModel):
 
 class ParticipantState(BaseModel):
     token: str
+    title: str = Field(description="The study's title, shown on every page")
     status: str = Field(description="active, declined or completed")
     step: StepOut
     progress: ProgressOut

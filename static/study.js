@@ -348,6 +348,8 @@ const RENDERERS = {
 
 function update(s) {
   state = s;
+  document.title = s.title;
+  $("title").textContent = s.title;
   document.body.dataset.step = s.step.kind;
   // The 3D view stays loaded (off screen) between trials, so it is ready when a motion starts.
   $("layout").classList.toggle("no-view", !s.trial);

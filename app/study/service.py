@@ -565,6 +565,7 @@ def participant_state(
     total = len(runtime.steps) - 1
     return {
         "token": participant.token,
+        "title": runtime.definition.title,
         "status": participant.status,
         "step": {
             "index": participant.step_index,

@@ -120,6 +120,7 @@ def test_the_study_starts_with_consent(client: TestClient) -> None:
         "item": None,
     }
     assert state["page"]["text"] == "Test consent."
+    assert state["title"] == "Test study"
     assert state["trial"] is None and state["n_trials"] == 1
 
 
