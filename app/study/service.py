@@ -258,10 +258,8 @@ def _validate_ranking(runtime: StudyRuntime, trial: Trial, ranking: list[int]) -
         raise InvalidAnswer(f"unknown object ids {unknown}; this table has objects {sorted(known)}")
 
 
-def validate_draft(
-    runtime: StudyRuntime, participant: Participant, ranking: list[int]
-) -> tuple[int, list[int]]:
-    """A partial ranking shown as badges in 3D while the participant ranks: (trial, ranking)."""
+def validate_draft(runtime: StudyRuntime, participant: Participant, ranking: list[int]) -> None:
+    """Check a partial ranking to show as badges in 3D while the participant ranks."""
     _check_active(runtime, participant)
     step = current_step(runtime, participant)
     if step.kind != "rank" or step.trial is None:
@@ -272,7 +270,6 @@ def validate_draft(
     known = {obj.id for obj in runtime.layouts[trial.setup].objects}
     if set(ranking) - known:
         raise InvalidAnswer(f"unknown object ids {sorted(set(ranking) - known)}")
-    return step.trial, ranking
 
 
 def _questions(runtime: StudyRuntime, step: Step) -> tuple[QuestionDef, ...]:

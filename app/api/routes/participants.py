@@ -147,8 +147,8 @@ def show_draft(
     body: DraftRequest, participant: ParticipantDep, runtime: RuntimeDep, hub: HubDep
 ) -> Response:
     """Show the ranking being made as rank badges over the objects in the 3D view (not stored)."""
-    _trial, ranking = service.validate_draft(runtime, participant, body.ranking)
-    hub.show_ranking(participant.token, ranking)
+    service.validate_draft(runtime, participant, body.ranking)
+    hub.show_ranking(participant.token, body.ranking)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
