@@ -57,6 +57,7 @@ import numpy.typing as npt
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull, QhullError
 
+from planners.checks import point3
 from planners.straight import plan_straight_line
 
 N_KEYFRAMES = 15
@@ -247,15 +248,6 @@ def project_onto_goal_set(points: npt.ArrayLike, objects: npt.ArrayLike) -> np.n
     return projected[0] if single else projected
 
 
-def _check_point(value: Any, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
-
-
 def _check_objects(value: Any) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 3 or len(arr) == 0:
@@ -328,7 +320,7 @@ def bodden_objective(
         raise ValueError(f"path must have shape ({p.n_keyframes}, 3), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError("path must be finite")
-    goal_point = _check_point(target, "target")
+    goal_point = point3(target, "target")
     objs = _check_objects(objects)
     fn = _check_heuristic(heuristic)
     _check_target_in_objects(goal_point, objs)
@@ -350,8 +342,8 @@ def plan_bodden(
     objects (M, 3) -> (N, 3), N = ``n_keyframes``; row 0 is ``start``, row N-1 ``target``.
     Raises ``ValueError`` on bad input, ``RuntimeError`` when SLSQP fails (see module doc).
     """
-    s = _check_point(start, "start")
-    g = _check_point(target, "target")
+    s = point3(start, "start")
+    g = point3(target, "target")
     objs = _check_objects(objects)
     fn = _check_heuristic(heuristic)
     p = _params_from(params)

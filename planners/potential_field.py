@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from planners.checks import point3
+
 # Published defaults (paper Alg. 1 / published code).
 K_UPDATE = 0.2
 K_ATTRACT = 0.45
@@ -182,15 +184,6 @@ class PotentialFieldParams:
                 f"unknown potential-field parameter(s) {unknown}; valid: {', '.join(valid)}"
             )
         return cls(**overrides)
-
-
-def _point(x: Any, name: str) -> np.ndarray:
-    arr = np.array(x, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr
 
 
 def _obstacles(x: Any) -> np.ndarray:
@@ -363,8 +356,8 @@ def plan_potential_field(
     Raises ValueError for bad inputs or parameters, PotentialFieldError when a descent is stuck
     and ``on_unconverged`` is "raise".
     """
-    s = _point(start, "start")
-    g = _point(target, "target")
+    s = point3(start, "start")
+    g = point3(target, "target")
     obs = _obstacles(obstacles)
     xi = _xi(xi)
     if np.array_equal(s, g):

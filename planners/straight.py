@@ -4,22 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from planners.checks import point3
+
 
 def plan_straight_line(start: np.ndarray, target: np.ndarray, n: int) -> np.ndarray:
     """``n`` evenly spaced points from ``start`` to ``target``, both included.
 
     Shape: start (3,), target (3,) -> (n, 3).
     """
-    start = np.asarray(start, dtype=float)
-    target = np.asarray(target, dtype=float)
-    if start.shape != (3,):
-        raise ValueError(f"start must have shape (3,), got {start.shape}")
-    if target.shape != (3,):
-        raise ValueError(f"target must have shape (3,), got {target.shape}")
-    if not np.all(np.isfinite(start)):
-        raise ValueError("start must be finite")
-    if not np.all(np.isfinite(target)):
-        raise ValueError("target must be finite")
+    start = point3(start, "start")
+    target = point3(target, "target")
     if isinstance(n, bool) or not isinstance(n, int | np.integer):
         raise ValueError(f"n must be an integer, got {type(n).__name__}")
     if n < 2:
