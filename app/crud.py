@@ -205,15 +205,6 @@ def add_event(
     return event
 
 
-def list_events(session: Session, *, participant_id: int) -> list[Event]:
-    """The participant's events, oldest first."""
-    return list(
-        session.scalars(
-            select(Event).where(Event.participant_id == participant_id).order_by(Event.id)
-        )
-    )
-
-
 def delete_unfinished_plays(session: Session) -> list[SectionPlay]:
     """Remove playbacks that never ended (server stopped mid-section) so they can be replayed."""
     plays = list(

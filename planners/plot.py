@@ -35,6 +35,14 @@ def _style(planner: str) -> dict:
     return PLANNER_STYLE.get(planner, {"color": "black", "linestyle": ":", "label": planner})
 
 
+def _legend_once(label: str, shown: set[str]) -> str | None:
+    """The label the first time a planner is drawn, then None (one legend entry each)."""
+    if label in shown:
+        return None
+    shown.add(label)
+    return label
+
+
 def plot_layout(
     layout: Layout, motions: Sequence[Motion], out_dir: str | os.PathLike[str]
 ) -> list[Path]:
@@ -64,8 +72,7 @@ def plot_layout(
     for motion in motions:
         style = _style(motion.request.planner)
         p = motion.trajectory.p_base_gripper
-        label = None if style["label"] in shown else style["label"]
-        shown.add(style["label"])
+        label = _legend_once(style["label"], shown)
         ax.plot(-p[:, 1], p[:, 0], color=style["color"], linestyle=style["linestyle"], label=label)
         cuts = [c.index for c in motion.trajectory.cuts]
         ax.plot(-p[cuts, 1], p[cuts, 0], "o", color=style["color"], markersize=3)
@@ -89,8 +96,7 @@ def plot_layout(
         travelled = np.concatenate(
             [[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))]
         )
-        label = None if style["label"] in shown else style["label"]
-        shown.add(style["label"])
+        label = _legend_once(style["label"], shown)
         ax.plot(travelled, p[:, 2], color=style["color"], linestyle=style["linestyle"], label=label)
     if layout.objects:
         ax.axhline(layout.positions[:, 2].mean(), color="#b08454", linewidth=1, label="objects")

@@ -32,7 +32,7 @@ EXTERNAL_ID_PARAMS = ("PROLIFIC_PID", "participant_label")
 PILOT_PARAM = "pilot"
 TRUE_WORDS = frozenset({"1", "true", "yes"})
 ANSWER_STEPS = frozenset({"consent", "check", "instructions", "question", "demographics"})
-STATUS_ACTIVE, STATUS_DECLINED, STATUS_COMPLETED = "active", "declined", "completed"
+STATUS_DECLINED, STATUS_COMPLETED = "declined", "completed"
 
 
 class StepConflict(Exception):
