@@ -59,6 +59,10 @@ def serve(args: argparse.Namespace) -> int:
     print(
         f"Study: {definition.name} ({definition.source}), {definition.n_trials} trials", flush=True
     )
+    import os as _os
+
+    if _os.environ.get("XSWITCH"):
+        sys.setswitchinterval(float(_os.environ["XSWITCH"]))
     app = create_app(settings, definition)
     base = settings.base_url
     print(
@@ -68,7 +72,15 @@ def serve(args: argparse.Namespace) -> int:
         f"  API docs:          {base}/docs\n",
         flush=True,
     )
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        access_log=settings.access_log,  # off by default: it would log client addresses
+        proxy_headers=True,
+        forwarded_allow_ips=settings.forwarded_allow_ips,
+    )
     return 0
 
 

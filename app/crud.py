@@ -1,16 +1,121 @@
-"""Data access: keyword-only functions, one transaction owned by the caller."""
+"""Data access: keyword-only functions, one transaction owned by the caller.
+
+The participant's steps (enrolment, plays, rankings, answers, events) are the server's hot path,
+so they run as Core statements built once at import: a statement built per request, or the
+ORM's unit of work, costs several times more than the database's own work. Rows come back as
+`Row` tuples with attribute access (`row.step_index`). The experimenter's reads use the ORM.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import CursorResult, Row, bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session, selectinload
 
-from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial, utcnow
-from app.study.assignment import TrialSpec
+from app.models import (
+    STATUS_ACTIVE,
+    STATUS_COMPLETED,
+    Answer,
+    Event,
+    Participant,
+    Ranking,
+    SectionPlay,
+    Trial,
+    utcnow,
+)
+
+# Participant columns the step machine works with (not the link parameters or the browser).
+_STEP_COLUMNS = (
+    Participant.id,
+    Participant.token,
+    Participant.step_index,
+    Participant.status,
+    Participant.study_hash,
+    Participant.kind,
+    Participant.step_started_at,
+    Participant.completed_at,
+)
+_PARTICIPANT_BY_TOKEN = select(*_STEP_COLUMNS).where(Participant.token == bindparam("token"))
+# Locks the row on PostgreSQL (SQLite's write transaction holds the whole database already).
+_PARTICIPANT_BY_TOKEN_FOR_UPDATE = _PARTICIPANT_BY_TOKEN.with_for_update()
+_PARTICIPANT_BY_EXTERNAL_ID = select(*_STEP_COLUMNS).where(
+    Participant.external_id == bindparam("external_id")
+)
+_TRIAL = select(
+    Trial.id, Trial.position, Trial.setup, Trial.target_id, Trial.planner, Trial.is_practice
+).where(
+    Trial.participant_id == bindparam("participant_id"), Trial.position == bindparam("position")
+)
+_PLAY = select(
+    SectionPlay.id, SectionPlay.section, SectionPlay.started_at, SectionPlay.ended_at
+).where(SectionPlay.trial_id == bindparam("trial_id"), SectionPlay.section == bindparam("section"))
+_PLAY_BY_ID = select(
+    SectionPlay.id,
+    SectionPlay.section,
+    SectionPlay.started_at,
+    SectionPlay.ended_at,
+    Trial.position,
+    Trial.participant_id,
+).join(Trial, Trial.id == SectionPlay.trial_id)
+_RANKING = select(
+    Ranking.id,
+    Ranking.section,
+    Ranking.ranking,
+    Ranking.submitted_at,
+    Ranking.response_time_ms,
+    Ranking.idempotency_key,
+).where(Ranking.trial_id == bindparam("trial_id"), Ranking.section == bindparam("section"))
+_ANSWER = select(
+    Answer.id,
+    Answer.step_index,
+    Answer.kind,
+    Answer.value,
+    Answer.submitted_at,
+    Answer.response_time_ms,
+    Answer.idempotency_key,
+).where(
+    Answer.participant_id == bindparam("participant_id"),
+    Answer.step_index == bindparam("step_index"),
+)
+_INSERT_PARTICIPANT = insert(Participant)
+_INSERT_TRIAL = insert(Trial)
+_INSERT_PLAY = insert(SectionPlay)
+_INSERT_RANKING = insert(Ranking)
+_INSERT_ANSWER = insert(Answer)
+_INSERT_EVENT = insert(Event)
+_PLAY_WITH_ID = _PLAY_BY_ID.where(SectionPlay.id == bindparam("play_id"))
+_UNFINISHED_PLAYS = _PLAY_BY_ID.where(SectionPlay.ended_at.is_(None))
+# (Bound parameters in SET clauses may not share a column's name.)
+_SET_STEP = (
+    update(Participant)
+    .where(Participant.id == bindparam("participant_id"))
+    .values(step_index=bindparam("new_step"), step_started_at=bindparam("new_step_started_at"))
+)
+_SET_STATUS = (
+    update(Participant)
+    .where(Participant.id == bindparam("participant_id"))
+    .values(status=bindparam("new_status"), completed_at=bindparam("new_completed_at"))
+)
+_SET_PLAY_STARTED = (
+    update(SectionPlay)
+    .where(SectionPlay.id == bindparam("play_id"))
+    .values(started_at=bindparam("at"))
+)
+_SET_PLAY_ENDED = (
+    update(SectionPlay)
+    .where(SectionPlay.id == bindparam("play_id"))
+    .values(ended_at=bindparam("at"))
+)
+_DELETE_PLAY = delete(SectionPlay).where(SectionPlay.id == bindparam("play_id"))
+
+
+def _new_id(result: CursorResult[Any]) -> int:
+    key = result.inserted_primary_key
+    assert key is not None, "an insert returns the new row's key"
+    return int(key[0])
 
 
 def create_participant(
@@ -19,58 +124,94 @@ def create_participant(
     token: str,
     seed: int,
     study_hash: str,
-    schedule: Sequence[TrialSpec],
+    trials: Sequence[Mapping[str, Any]],
     block_order: list[str],
     kind: str,
     external_id: str | None,
     url_params: dict[str, Any],
     user_agent: str | None,
-) -> Participant:
-    """Insert a participant together with their complete trial schedule."""
-    participant = Participant(
-        token=token,
-        seed=seed,
-        study_hash=study_hash,
-        url_params=url_params,
-        user_agent=user_agent,
-        step_index=0,
-        step_started_at=utcnow(),
-        kind=kind,
-        external_id=external_id,
-        block_order=block_order,
-        status="active",
-        trials=[
-            Trial(
-                position=spec.position,
-                setup=spec.block,
-                target_id=spec.target_id,
-                planner=spec.planner,
-                is_practice=spec.is_practice,
-            )
-            for spec in schedule
-        ],
+) -> int:
+    """Insert a participant together with their complete trial schedule; returns their id.
+
+    `trials`: one mapping per trial with position, setup, target_id, planner and is_practice.
+    """
+    connection = session.connection()
+    now = utcnow()
+    result = connection.execute(
+        _INSERT_PARTICIPANT,
+        {
+            "token": token,
+            "seed": seed,
+            "study_hash": study_hash,
+            "url_params": url_params,
+            "user_agent": user_agent,
+            "step_index": 0,
+            "created_at": now,
+            "step_started_at": now,
+            "kind": kind,
+            "external_id": external_id,
+            "block_order": block_order,
+            "status": STATUS_ACTIVE,
+        },
     )
-    session.add(participant)
-    session.flush()
-    return participant
+    participant_id = _new_id(result)
+    if trials:
+        connection.execute(
+            _INSERT_TRIAL, [{**trial, "participant_id": participant_id} for trial in trials]
+        )
+    return participant_id
 
 
-def get_participant(session: Session, *, token: str) -> Participant | None:
-    """The participant with this token, their trials loaded, or None."""
-    return session.scalars(
-        select(Participant)
-        .where(Participant.token == token)
-        .options(selectinload(Participant.trials))
-    ).one_or_none()
+def get_participant_row(session: Session, *, token: str, for_update: bool = False) -> Row | None:
+    """The participant with this token (step columns), or None.
+
+    `for_update` locks the row (PostgreSQL) for a transaction that writes next, so one
+    participant's steps serialise; reads never lock.
+    """
+    statement = _PARTICIPANT_BY_TOKEN_FOR_UPDATE if for_update else _PARTICIPANT_BY_TOKEN
+    return session.connection().execute(statement, {"token": token}).one_or_none()
 
 
-def get_participant_by_external_id(session: Session, *, external_id: str) -> Participant | None:
-    """The participant enrolled under this recruitment id, or None."""
-    return session.scalars(
-        select(Participant)
-        .where(Participant.external_id == external_id)
-        .options(selectinload(Participant.trials))
-    ).one_or_none()
+def get_participant_row_by_external_id(session: Session, *, external_id: str) -> Row | None:
+    """The participant enrolled under this recruitment id (step columns), or None."""
+    return (
+        session.connection()
+        .execute(_PARTICIPANT_BY_EXTERNAL_ID, {"external_id": external_id})
+        .one_or_none()
+    )
+
+
+def set_participant_step(
+    session: Session, *, participant_id: int, step_index: int, step_started_at: datetime
+) -> None:
+    """Move the participant to a step, which starts now (for its response time)."""
+    session.connection().execute(
+        _SET_STEP,
+        {
+            "participant_id": participant_id,
+            "new_step": step_index,
+            "new_step_started_at": step_started_at,
+        },
+    )
+
+
+def set_participant_status(
+    session: Session, *, participant_id: int, status: str, completed_at: datetime
+) -> None:
+    """Set the participant's status and the time their participation ended."""
+    session.connection().execute(
+        _SET_STATUS,
+        {"participant_id": participant_id, "new_status": status, "new_completed_at": completed_at},
+    )
+
+
+def get_trial(session: Session, *, participant_id: int, position: int) -> Row | None:
+    """The participant's trial at this schedule position, or None."""
+    return (
+        session.connection()
+        .execute(_TRIAL, {"participant_id": participant_id, "position": position})
+        .one_or_none()
+    )
 
 
 def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ...], int]:
@@ -78,7 +219,7 @@ def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ..
     counts: dict[tuple[str, ...], int] = {}
     rows = session.scalars(
         select(Participant.block_order).where(
-            Participant.kind == kind, Participant.status == "completed"
+            Participant.kind == kind, Participant.status == STATUS_COMPLETED
         )
     )
     for order in rows:
@@ -87,13 +228,85 @@ def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ..
     return counts
 
 
-def get_answer(session: Session, *, participant_id: int, step_index: int) -> Answer | None:
+def get_play(session: Session, *, trial_id: int, section: int) -> Row | None:
+    """The playback row of this trial's section, or None."""
+    return (
+        session.connection()
+        .execute(_PLAY, {"trial_id": trial_id, "section": section})
+        .one_or_none()
+    )
+
+
+def get_play_by_id(session: Session, *, play_id: int) -> Row | None:
+    """A playback row with its trial's position and participant id, or None."""
+    return session.connection().execute(_PLAY_WITH_ID, {"play_id": play_id}).one_or_none()
+
+
+def create_play(session: Session, *, trial_id: int, section: int) -> int:
+    """Record that a section's playback was requested; returns the play's id."""
+    result = session.connection().execute(
+        _INSERT_PLAY, {"trial_id": trial_id, "section": section, "requested_at": utcnow()}
+    )
+    return _new_id(result)
+
+
+def set_play_started(session: Session, *, play_id: int, at: datetime) -> None:
+    """Store when a playback started (a viewer was attached)."""
+    session.connection().execute(_SET_PLAY_STARTED, {"play_id": play_id, "at": at})
+
+
+def set_play_ended(session: Session, *, play_id: int, at: datetime) -> None:
+    """Store when a playback ended."""
+    session.connection().execute(_SET_PLAY_ENDED, {"play_id": play_id, "at": at})
+
+
+def delete_play(session: Session, *, play_id: int) -> None:
+    """Forget a playback (aborted: the section is played again from its start)."""
+    session.connection().execute(_DELETE_PLAY, {"play_id": play_id})
+
+
+def get_ranking(session: Session, *, trial_id: int, section: int) -> Row | None:
+    """The stored ranking of this trial's section, or None."""
+    return (
+        session.connection()
+        .execute(_RANKING, {"trial_id": trial_id, "section": section})
+        .one_or_none()
+    )
+
+
+def create_ranking(
+    session: Session,
+    *,
+    trial_id: int,
+    section: int,
+    ranking: list[int],
+    submitted_at: datetime,
+    response_time_ms: int,
+    client_response_time_ms: int | None,
+    idempotency_key: str | None = None,
+) -> None:
+    """Store a ranking with its server timestamp and response time."""
+    session.connection().execute(
+        _INSERT_RANKING,
+        {
+            "trial_id": trial_id,
+            "section": section,
+            "ranking": ranking,
+            "submitted_at": submitted_at,
+            "response_time_ms": response_time_ms,
+            "client_response_time_ms": client_response_time_ms,
+            "idempotency_key": idempotency_key,
+        },
+    )
+
+
+def get_answer(session: Session, *, participant_id: int, step_index: int) -> Row | None:
     """The stored answer of one step, or None."""
-    return session.scalars(
-        select(Answer).where(
-            Answer.participant_id == participant_id, Answer.step_index == step_index
-        )
-    ).one_or_none()
+    return (
+        session.connection()
+        .execute(_ANSWER, {"participant_id": participant_id, "step_index": step_index})
+        .one_or_none()
+    )
 
 
 def create_answer(
@@ -108,22 +321,54 @@ def create_answer(
     response_time_ms: int,
     client_response_time_ms: int | None,
     idempotency_key: str | None,
-) -> Answer:
+) -> None:
     """Store the answer of a non-trial step."""
-    row = Answer(
-        participant_id=participant_id,
-        step_index=step_index,
-        kind=kind,
-        item=item,
-        value=value,
-        submitted_at=submitted_at,
-        response_time_ms=response_time_ms,
-        client_response_time_ms=client_response_time_ms,
-        idempotency_key=idempotency_key,
+    session.connection().execute(
+        _INSERT_ANSWER,
+        {
+            "participant_id": participant_id,
+            "step_index": step_index,
+            "kind": kind,
+            "item": item,
+            "value": value,
+            "submitted_at": submitted_at,
+            "response_time_ms": response_time_ms,
+            "client_response_time_ms": client_response_time_ms,
+            "idempotency_key": idempotency_key,
+        },
     )
-    session.add(row)
-    session.flush()
-    return row
+
+
+def add_event(
+    session: Session, *, participant_id: int, kind: str, detail: dict[str, Any] | None = None
+) -> None:
+    """Append one event to the participant's log."""
+    add_events(session, events=[(participant_id, kind, detail or {})])
+
+
+def add_events(session: Session, *, events: Sequence[tuple[int, str, dict[str, Any]]]) -> None:
+    """Append several events at once: (participant id, kind, detail) each, all timed now."""
+    if not events:
+        return
+    now = utcnow()
+    session.connection().execute(
+        _INSERT_EVENT,
+        [
+            {"participant_id": pid, "kind": kind, "detail": detail, "at": now}
+            for pid, kind, detail in events
+        ],
+    )
+
+
+def delete_unfinished_plays(session: Session) -> list[Row]:
+    """Remove playbacks that never ended (server stopped mid-section) so they can be replayed.
+
+    Returns them (with their trial's position and participant id).
+    """
+    plays = list(session.connection().execute(_UNFINISHED_PLAYS).all())
+    if plays:
+        session.execute(delete(SectionPlay).where(SectionPlay.id.in_([p.id for p in plays])))
+    return plays
 
 
 def list_answers(session: Session, *, participant_id: int) -> list[Answer]:
@@ -137,86 +382,9 @@ def list_answers(session: Session, *, participant_id: int) -> list[Answer]:
     )
 
 
-def get_participant_for_update(session: Session, *, token: str) -> Participant | None:
-    """Like get_participant, but locks the row (PostgreSQL) so concurrent steps serialise."""
-    return session.scalars(
-        select(Participant)
-        .where(Participant.token == token)
-        .options(selectinload(Participant.trials))
-        .with_for_update()
-    ).one_or_none()
-
-
-def get_play(session: Session, *, trial_id: int, section: int) -> SectionPlay | None:
-    """The playback row of this trial's section, or None."""
-    return session.scalars(
-        select(SectionPlay).where(SectionPlay.trial_id == trial_id, SectionPlay.section == section)
-    ).one_or_none()
-
-
-def create_play(session: Session, *, trial_id: int, section: int) -> SectionPlay:
-    """Record that a section's playback was requested."""
-    play = SectionPlay(trial_id=trial_id, section=section, requested_at=utcnow())
-    session.add(play)
-    session.flush()
-    return play
-
-
-def get_ranking(session: Session, *, trial_id: int, section: int) -> Ranking | None:
-    """The stored ranking of this trial's section, or None."""
-    return session.scalars(
-        select(Ranking).where(Ranking.trial_id == trial_id, Ranking.section == section)
-    ).one_or_none()
-
-
-def create_ranking(
-    session: Session,
-    *,
-    trial_id: int,
-    section: int,
-    ranking: list[int],
-    submitted_at: datetime,
-    response_time_ms: int,
-    client_response_time_ms: int | None,
-    idempotency_key: str | None = None,
-) -> Ranking:
-    """Store a ranking with its server timestamp and response time."""
-    row = Ranking(
-        trial_id=trial_id,
-        section=section,
-        ranking=ranking,
-        submitted_at=submitted_at,
-        response_time_ms=response_time_ms,
-        client_response_time_ms=client_response_time_ms,
-        idempotency_key=idempotency_key,
-    )
-    session.add(row)
-    session.flush()
-    return row
-
-
-def add_event(
-    session: Session, *, participant_id: int, kind: str, detail: dict[str, Any] | None = None
-) -> Event:
-    """Append one event to the participant's log."""
-    event = Event(participant_id=participant_id, kind=kind, detail=detail or {}, at=utcnow())
-    session.add(event)
-    session.flush()
-    return event
-
-
-def delete_unfinished_plays(session: Session) -> list[SectionPlay]:
-    """Remove playbacks that never ended (server stopped mid-section) so they can be replayed."""
-    plays = list(
-        session.scalars(
-            select(SectionPlay)
-            .where(SectionPlay.ended_at.is_(None))
-            .options(selectinload(SectionPlay.trial))
-        )
-    )
-    if plays:
-        session.execute(delete(SectionPlay).where(SectionPlay.id.in_([p.id for p in plays])))
-    return plays
+def get_participant(session: Session, *, token: str) -> Participant | None:
+    """The participant with this token as an ORM object (experimenter side), or None."""
+    return session.scalars(select(Participant).where(Participant.token == token)).one_or_none()
 
 
 def list_participants(session: Session) -> list[Participant]:
@@ -237,7 +405,9 @@ def count_participants(session: Session) -> tuple[int, int]:
     """(enrolled, completed) participant counts."""
     enrolled = session.scalar(select(func.count(Participant.id))) or 0
     completed = (
-        session.scalar(select(func.count(Participant.id)).where(Participant.status == "completed"))
+        session.scalar(
+            select(func.count(Participant.id)).where(Participant.status == STATUS_COMPLETED)
+        )
         or 0
     )
     return enrolled, completed

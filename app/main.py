@@ -5,23 +5,33 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from functools import partial
+from typing import Any
 
+import anyio.to_thread
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app import crud
-from app.api.routes import admin, pages, participants, viewer
+from app.api.routes import admin, health, pages, participants, viewer
 from app.api.routes.pages import STATIC_DIR
 from app.core.config import Settings, get_settings
-from app.core.db import make_engine, make_session_factory, session_scope
-from app.study import service
+from app.core.db import Database, DatabaseBusy
+from app.core.ratelimit import RateLimiter
+from app.core.security import SecurityHeadersMiddleware
 from app.study.definition import StudyDefinition, load_definition
+from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
+from app.study.playback import PlaybackRecorder, recover_interrupted_plays, view_of_token
 from app.study.runtime import build_runtime
-from app.viewer.hub import PlaybackHub, ViewState
+from app.study.viewer_events import ViewerEventLog
+from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
 
 log = logging.getLogger(__name__)
+
+BUSY_RETRY_AFTER_S = 1
 
 
 def create_app(
@@ -33,51 +43,24 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        engine = make_engine(settings.database_url)
-        factory = make_session_factory(engine)
+        # Requests run on this many threads, and the pool has a connection for each of them.
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.worker_threads
+        db = Database(settings.database_url, pool_size=settings.worker_threads)
         runtime = build_runtime(
             definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
         )
-        interrupted = service.recover_interrupted_plays(factory)
+        interrupted = recover_interrupted_plays(db)
         if interrupted:
             log.warning("%d section(s) were cut off by a restart and can be replayed", interrupted)
-
-        def view_provider(token: str) -> ViewState | None:
-            with session_scope(factory) as session:
-                participant = crud.get_participant(session, token=token)
-                return service.view_for(runtime, participant) if participant else None
-
-        def log_event(token: str, kind: str, detail: dict) -> None:
-            with session_scope(factory) as session:
-                participant = crud.get_participant(session, token=token)
-                if participant is not None:
-                    crud.add_event(session, participant_id=participant.id, kind=kind, detail=detail)
-
-        def on_viewer_event(token: str, kind: str, client_id: int) -> None:
-            log_event(token, kind, {"client": client_id})
-
         picks = PickBoard()
-
-        def on_pick(token: str, object_id: int) -> None:
-            seq = picks.add(token, object_id)
-            log_event(token, "object_clicked", {"object": object_id, "seq": seq})
-
-        def on_camera(token: str, client_id: int, position: tuple, look_at: tuple) -> None:
-            log_event(
-                token,
-                "camera_changed",
-                {"client": client_id, "position": list(position), "look_at": list(look_at)},
-            )
-
-        recorder = service.PlaybackRecorder(factory=factory, runtime=runtime)
+        viewer_log = ViewerEventLog(db=db, picks=picks)
         hub = PlaybackHub(
             rate_hz=settings.playback_hz,
             speed=settings.playback_speed,
             require_viewer=settings.require_viewer and settings.viewer_enabled,
-            listener=recorder,
-            view_provider=view_provider,
+            listener=PlaybackRecorder(db=db, runtime=runtime),
+            view_provider=partial(view_of_token, db, runtime),
         )
-        recorder.hub = hub
         viewer_server = None
         if settings.viewer_enabled:
             from app.viewer.scene import CameraSpec, robot_assets
@@ -90,49 +73,96 @@ def create_app(
                 port=settings.viser_port,
                 hub=hub,
                 assets=assets,
-                on_viewer_event=on_viewer_event,
+                on_viewer_event=viewer_log.viewer,
                 camera=CameraSpec(
                     position=viewer.camera_position,
                     look_at=viewer.camera_look_at,
                     allow_control=viewer.allow_camera_control,
                 ),
-                on_pick=on_pick,
-                on_camera=on_camera,
+                on_pick=viewer_log.pick,
+                on_camera=viewer_log.camera,
             )
         hub.start()
         app.state.settings = settings
-        app.state.engine = engine
-        app.state.session_factory = factory
+        app.state.db = db
         app.state.runtime = runtime
         app.state.hub = hub
         app.state.viewer = viewer_server
         app.state.picks = picks
+        app.state.enrol_limiter = (
+            RateLimiter(settings.enrol_rate_per_minute) if settings.enrol_rate_per_minute else None
+        )
         try:
             yield
         finally:
             hub.stop()
             if viewer_server is not None:
                 viewer_server.stop()
-            engine.dispose()
+            db.dispose()
 
     app = FastAPI(
         title="Legible motion study",
         version="0.1.0",
         description="Participant flow, 3D viewer relay and experimenter API of a legibility study.",
         lifespan=lifespan,
+        max_body_size=settings.max_body_bytes,
     )
-
-    @app.exception_handler(service.StepConflict)
-    async def _conflict(_request: Request, exc: service.StepConflict) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=409)
-
-    @app.exception_handler(service.InvalidAnswer)
-    async def _invalid(_request: Request, exc: service.InvalidAnswer) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=422)
-
+    _add_error_handlers(app, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(SecurityHeadersMiddleware)
     app.include_router(participants.router)
     app.include_router(admin.router)
     app.include_router(viewer.router)
+    app.include_router(health.router)
     app.include_router(pages.router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     return app
+
+
+def _problems(exc: RequestValidationError) -> list[dict[str, Any]]:
+    """Pydantic's errors without the input (and its context), which may be megabytes long."""
+    return [
+        {
+            "loc": [part if isinstance(part, int) else str(part)[:64] for part in error["loc"]],
+            "msg": str(error["msg"])[:300],
+            "type": str(error["type"]),
+        }
+        for error in exc.errors()[:20]
+    ]
+
+
+def _add_error_handlers(app: FastAPI, *, max_body_bytes: int) -> None:
+    """Every error is JSON {"detail": ...} with a readable message and nothing echoed back."""
+
+    @app.exception_handler(RequestValidationError)
+    async def _malformed(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        return JSONResponse({"detail": _problems(exc)}, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail
+        if exc.status_code == 413:
+            detail = f"the request body is larger than the limit of {max_body_bytes} bytes"
+        return JSONResponse(
+            {"detail": detail}, status_code=exc.status_code, headers=getattr(exc, "headers", None)
+        )
+
+    @app.exception_handler(StepConflict)
+    async def _conflict(_request: Request, exc: StepConflict) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(InvalidAnswer)
+    async def _invalid(_request: Request, exc: InvalidAnswer) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(EnrolmentRefused)
+    async def _refused(_request: Request, exc: EnrolmentRefused) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=403)
+
+    @app.exception_handler(DatabaseBusy)
+    async def _busy(_request: Request, exc: DatabaseBusy) -> JSONResponse:
+        log.warning("database busy, request refused for a retry: %s", exc)
+        return JSONResponse(
+            {"detail": "the study is busy right now; nothing was stored, please try again"},
+            status_code=503,
+            headers={"Retry-After": str(BUSY_RETRY_AFTER_S)},
+        )

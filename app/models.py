@@ -17,6 +17,9 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
+# A participant's status: taking part, declined consent, or through to the completion code.
+STATUS_ACTIVE, STATUS_DECLINED, STATUS_COMPLETED = "active", "declined", "completed"
+
 
 def utcnow() -> datetime:
     """Timezone-aware now in UTC (all stored times are server times in UTC)."""

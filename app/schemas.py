@@ -5,20 +5,79 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 MAX_URL_PARAMS = 20
+MAX_URL_PARAM_NAME_LENGTH = 64
 MAX_URL_PARAM_LENGTH = 200
+# Request bodies: every field has its exact type (a ranking of "1", "2" is refused, not read
+# as numbers), and unknown fields are errors.
+REQUEST = ConfigDict(extra="forbid", strict=True)
+
+
+def check_url_params(params: dict[str, str]) -> dict[str, str]:
+    """The study link's parameters within the limits (the form and the API share them)."""
+    if len(params) > MAX_URL_PARAMS:
+        raise ValueError(f"the link has more than {MAX_URL_PARAMS} parameters ({len(params)})")
+    too_long = [
+        name[:MAX_URL_PARAM_NAME_LENGTH]
+        for name, value in params.items()
+        if not 0 < len(name) <= MAX_URL_PARAM_NAME_LENGTH or len(value) > MAX_URL_PARAM_LENGTH
+    ]
+    if too_long:
+        raise ValueError(
+            f"link parameters with an empty or too long name (over {MAX_URL_PARAM_NAME_LENGTH}"
+            f" characters) or value (over {MAX_URL_PARAM_LENGTH}): {', '.join(too_long[:5])}"
+        )
+    return params
+
+
+class ErrorItem(BaseModel):
+    """One problem of a request: where (`loc`) and what (`msg`). The input is never echoed."""
+
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ErrorOut(BaseModel):
+    """Every error response: a readable message, or a list of problems for a malformed body."""
+
+    detail: str | list[ErrorItem]
+
+
+def error_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI entries for these error statuses, all with the ErrorOut body."""
+    descriptions = {
+        400: "The request is malformed.",
+        401: "Sign-in required.",
+        403: "Not allowed for this link.",
+        404: "Unknown participant token.",
+        409: "Valid, but not what the participant's current step allows.",
+        413: "The request body is larger than the limit.",
+        422: "The body does not validate, or the answer is not valid for the step.",
+        429: "Too many requests from this client; retry after the time in Retry-After.",
+        503: "Busy or closed for now; nothing was stored and the request may be retried.",
+    }
+    return {code: {"model": ErrorOut, "description": descriptions[code]} for code in statuses}
 
 
 class EnrolRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST
 
     url_params: dict[str, str] = Field(
         default_factory=dict,
-        description="Recruitment parameters from the study link (kept verbatim).",
-        max_length=MAX_URL_PARAMS,
+        description=(
+            f"Recruitment parameters from the study link (kept verbatim; at most {MAX_URL_PARAMS}"
+            f", names up to {MAX_URL_PARAM_NAME_LENGTH} and values up to {MAX_URL_PARAM_LENGTH}"
+            " characters)."
+        ),
     )
+
+    @field_validator("url_params")
+    @classmethod
+    def _within_limits(cls, value: dict[str, str]) -> dict[str, str]:
+        return check_url_params(value)
 
 
 class Enrolled(BaseModel):
@@ -28,7 +87,7 @@ class Enrolled(BaseModel):
 
 
 class PlayRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST
 
     trial: int = Field(ge=0, description="Trial position in the participant's schedule.")
     section: int = Field(ge=1, description="Section number, counting from 1.")
@@ -47,19 +106,20 @@ ClientTime = Field(
 
 
 class RankingRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST
 
     trial: int = Field(ge=0)
     section: int = Field(ge=1)
     ranking: list[int] = Field(
-        description="Object ids, rank 1 (first guess) first; distinct, one per rank."
+        description="Object ids (integers), rank 1 (first guess) first; distinct, one per rank.",
+        max_length=100,
     )
     client_response_time_ms: int | None = ClientTime
     idempotency_key: str | None = IdempotencyKey
 
 
 class AnswerRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST
 
     step: int = Field(ge=0, description="Index of the step being answered (the current one).")
     value: dict[str, Any] = Field(
@@ -82,9 +142,11 @@ class AnswerOut(BaseModel):
 
 
 class DraftRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST
 
-    ranking: list[int] = Field(description="Object ids ranked so far, rank 1 first.")
+    ranking: list[int] = Field(
+        description="Object ids ranked so far, rank 1 first.", max_length=100
+    )
 
 
 class RankingOut(BaseModel):

@@ -43,12 +43,54 @@ class Settings(BaseSettings):
         default=None, description="Study definition (TOML); default: the paper's study."
     )
     cache_dir: Path = Path("data") / "cache"
+    worker_threads: int = Field(
+        default=16,
+        ge=1,
+        le=256,
+        description="Threads serving requests; the database pool holds as many connections.",
+    )
+    max_body_bytes: int = Field(
+        default=64 * 1024,
+        ge=1024,
+        description="Largest request body accepted (413 above it, before anything is parsed).",
+    )
+    enrol_rate_per_minute: float = Field(
+        default=20.0,
+        ge=0,
+        description=(
+            "New participants per client address and minute (bursts of as many); 0: no limit. "
+            "Behind a proxy the address comes from X-Forwarded-For (STUDY_FORWARDED_ALLOW_IPS)."
+        ),
+    )
+    require_external_id: str | None = Field(
+        default=None,
+        description="Enrol only links that carry this parameter, e.g. PROLIFIC_PID.",
+    )
+    forwarded_allow_ips: str = Field(
+        default="127.0.0.1",
+        description="Proxies whose X-Forwarded-For/-Proto headers are trusted (uvicorn's).",
+    )
+    access_log: bool = Field(
+        default=False, description="Log every request (with client addresses) to stdout."
+    )
 
     @field_validator("database_url")
     @classmethod
     def _known_backend(cls, value: str) -> str:
         if not value.startswith(("sqlite", "postgresql")):
             raise ValueError("STUDY_DATABASE_URL must be a sqlite:// or postgresql:// URL")
+        return value
+
+    @field_validator("require_external_id")
+    @classmethod
+    def _parameter_name(cls, value: str | None) -> str | None:
+        if value is None or not value.strip():
+            return None
+        value = value.strip()
+        if len(value) > 64 or not value.replace("_", "").replace("-", "").isalnum():
+            raise ValueError(
+                "STUDY_REQUIRE_EXTERNAL_ID must be a link parameter name (letters, digits, _ -)"
+            )
         return value
 
     @property

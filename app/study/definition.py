@@ -223,69 +223,6 @@ def load_definition(path: str | Path | None = None) -> StudyDefinition:
     return _Loader(path).load()
 
 
-def validate_answer(
-    question: QuestionDef, value: Any, *, allow_prefer_not_to_say: bool = True
-) -> str | float | None:
-    """The answer normalised (stripped text, float, option, None) or a participant-readable error.
-
-    ``PREFER_NOT_TO_SAY`` is accepted for every item unless ``allow_prefer_not_to_say`` is False
-    (the participant page offers it on demographics items only).
-    """
-    if question.kind not in QUESTION_KINDS:
-        raise ValueError(f"unknown question kind {question.kind!r}")
-    if isinstance(value, str):
-        value = value.strip()
-        if allow_prefer_not_to_say and value == PREFER_NOT_TO_SAY:
-            return PREFER_NOT_TO_SAY
-    if value is None or value == "":
-        if question.required:
-            raise ValueError("please answer this question")
-        return None
-    if question.kind == "text":
-        if not isinstance(value, str):
-            raise ValueError("please answer in words")
-        if len(value) > question.max_length:
-            raise ValueError(
-                f"please shorten your answer to at most {question.max_length} characters "
-                f"(it has {len(value)})"
-            )
-        return value
-    if question.kind == "number":
-        number = _as_number(value)
-        if number is None:
-            raise ValueError("please enter a number")
-        low, high = question.min, question.max
-        if (low is not None and number < low) or (high is not None and number > high):
-            raise ValueError(f"please enter a number {_range_text(low, high)}")
-        return number
-    if not isinstance(value, str) or value not in question.options:
-        raise ValueError("please choose one of the options")
-    return value
-
-
-def _as_number(value: Any) -> float | None:
-    if isinstance(value, bool):
-        return None
-    if isinstance(value, int | float):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
-            number = float(value)
-        except ValueError:
-            return None
-    else:
-        return None
-    return number if math.isfinite(number) else None
-
-
-def _range_text(low: float | None, high: float | None) -> str:
-    if low is not None and high is not None:
-        return f"between {low:g} and {high:g}"
-    if low is not None:
-        return f"of at least {low:g}"
-    return f"of at most {high:g}"
-
-
 class _Loader:
     """Reads one TOML file; every check raises ValueError('<file>: <field>: <problem>')."""
 
@@ -655,5 +592,4 @@ __all__ = [
     "StudyDefinition",
     "ViewerDef",
     "load_definition",
-    "validate_answer",
 ]

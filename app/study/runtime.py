@@ -14,6 +14,7 @@ import numpy as np
 
 from app.study.definition import StudyDefinition
 from app.study.flow import Step, build_steps
+from app.study.page import StepPages, build_step_pages
 from planners import (
     Baxter,
     Layout,
@@ -55,6 +56,7 @@ class StudyRuntime:
     steps: tuple[Step, ...]
     layouts: Mapping[str, Layout]  # by block name
     motions: Mapping[MotionKey, Motion]
+    pages: StepPages  # the participant page's texts and objects, per step
 
     def motion(self, block: str, target_id: int, planner: str) -> Motion:
         """The precomputed motion of one trial."""
@@ -91,6 +93,11 @@ def build_runtime(definition: StudyDefinition, *, rate_hz: float, cache_dir: Pat
         key: Motion(trajectory=m.trajectory, arm_wxyz=arm_rotations(baxter, m.trajectory.q))
         for key, m in zip(keys, planned, strict=True)
     }
+    steps = build_steps(definition)
     return StudyRuntime(
-        definition=definition, steps=build_steps(definition), layouts=layouts, motions=motions
+        definition=definition,
+        steps=steps,
+        layouts=layouts,
+        motions=motions,
+        pages=build_step_pages(definition, steps, layouts),
     )

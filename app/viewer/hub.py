@@ -3,20 +3,24 @@
 The server decides what plays. A participant asks for a section; it waits until one of their
 viewers is attached (when required), then one player thread indexes the section's samples by
 wall clock and pushes the arm pose to that participant's viewers only. Late ticks skip samples
-instead of slowing down, so one busy participant cannot stretch another's playback. Callbacks
-(storage) run on a single worker thread, never on the player thread or inside viser callbacks.
+instead of slowing down, so one busy participant cannot stretch another's playback.
+
+Milestones (a section started, ended, was aborted) go to the listener (storage) on one worker
+thread, never the player thread or viser's callbacks, in batches: everything that happened
+since the last delivery arrives in one call, so storing them takes one transaction however many
+participants watch at once. The hub never calls out (to the database, say) holding its lock.
 """
 
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -36,14 +40,28 @@ class ClientView(Protocol):
         """Badge the ranked objects with their rank (ranking[0] is rank 1), no others."""
 
 
+MilestoneKind = Literal["started", "ended", "aborted"]
+
+
+@dataclass(frozen=True)
+class Milestone:
+    """A section of a participant started, ended or was aborted (server wall clock, UTC)."""
+
+    kind: MilestoneKind
+    token: str
+    play_id: int
+    at: datetime
+    reason: str = ""
+
+
 class PlaybackListener(Protocol):
-    """Receives playback milestones (server wall-clock times, UTC)."""
+    """Receives the milestones that happened since its last call, oldest first.
 
-    def on_started(self, token: str, play_id: int, at: datetime) -> None: ...
+    Returns what some participants' views should show now, by token (after a reach, say, the
+    next trial's table); the hub shows it once the listener is done (its storage committed).
+    """
 
-    def on_ended(self, token: str, play_id: int, at: datetime) -> None: ...
-
-    def on_aborted(self, token: str, play_id: int, at: datetime, reason: str) -> None: ...
+    def record(self, milestones: Sequence[Milestone]) -> Mapping[str, ViewState]: ...
 
 
 @dataclass(frozen=True)
@@ -97,39 +115,58 @@ class PlaybackHub:
         self._view_provider = view_provider
         self._lock = threading.RLock()
         self._participants: dict[str, _Participant] = {}
-        self._callbacks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="playback-events")
+        self._milestones: queue.SimpleQueue[Milestone | None] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
+        self._recorder: threading.Thread | None = None
 
     # -- lifecycle -------------------------------------------------------------------------
     def start(self) -> None:
-        """Start the player thread."""
+        """Start the player thread and the thread that delivers milestones."""
         if self._thread is None:
             self._thread = threading.Thread(target=self._run, name="player", daemon=True)
             self._thread.start()
+        if self._recorder is None:
+            self._recorder = threading.Thread(
+                target=self._deliver_milestones, name="playback-milestones", daemon=True
+            )
+            self._recorder.start()
 
     def stop(self) -> None:
-        """Stop the player thread and flush pending callbacks."""
+        """Stop the player thread and deliver the milestones still pending."""
         self._stop.set()
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
             self._thread = None
-        self._callbacks.shutdown(wait=True)
+        if self._recorder is not None:
+            self._milestones.put(None)
+            self._recorder.join(timeout=30)
+            self._recorder = None
+        else:
+            self.flush_milestones()
 
     # -- participants and viewers ----------------------------------------------------------
+    def _known(self, token: str) -> bool:
+        """True once the participant has an entry; asks `view_provider` (outside the lock)."""
+        with self._lock:
+            if token in self._participants:
+                return True
+        view = self._view_provider(token)  # may read the database: never under the lock
+        if view is None:
+            return False
+        with self._lock:
+            self._participants.setdefault(token, _Participant(view=view))
+        return True
+
     def _entry(self, token: str) -> _Participant | None:
-        entry = self._participants.get(token)
-        if entry is None:
-            view = self._view_provider(token)
-            if view is None:
-                return None
-            entry = self._participants[token] = _Participant(view=view)
-        return entry
+        return self._participants.get(token)
 
     def snapshot(self, token: str) -> tuple[ViewState, np.ndarray] | None:
         """(view, current arm pose (7, 4)) to build a new viewer with, or None if unknown."""
+        if not self._known(token):
+            return None
         with self._lock:
             entry = self._entry(token)
             if entry is None:
@@ -138,6 +175,7 @@ class PlaybackHub:
 
     def attach(self, token: str, client: ClientView) -> None:
         """Register a viewer built from `snapshot`; it gets the newest pose right away."""
+        self._known(token)
         with self._lock:
             entry = self._entry(token)
             if entry is None:
@@ -191,6 +229,7 @@ class PlaybackHub:
 
         Kept per participant, so a viewer that reconnects shows it too; a new layout clears it.
         """
+        self._known(token)
         with self._lock:
             entry = self._entry(token)
             if entry is None:
@@ -246,14 +285,54 @@ class PlaybackHub:
                 log.exception("viewer ranking update failed; detaching it")
                 self.detach(client)
 
-    def _notify(self, fn: Callable[..., None], *args: Any) -> None:
-        def call() -> None:
-            try:
-                fn(*args)
-            except Exception:
-                log.exception("playback callback failed")
+    def _notify(
+        self,
+        kind: Literal["started", "ended", "aborted"],
+        token: str,
+        play_id: int,
+        reason: str = "",
+    ) -> None:
+        self._milestones.put(Milestone(kind, token, play_id, _now_utc(), reason))
 
-        self._callbacks.submit(call)
+    def _drain(self) -> tuple[list[Milestone], bool]:
+        """Everything queued now, and whether the stop mark was among it."""
+        batch: list[Milestone] = []
+        stopped = False
+        while True:
+            try:
+                item = self._milestones.get_nowait()
+            except queue.Empty:
+                return batch, stopped
+            if item is None:
+                stopped = True
+            else:
+                batch.append(item)
+
+    def _deliver(self, batch: list[Milestone]) -> None:
+        if not batch:
+            return
+        try:
+            shows = self._listener.record(batch)
+        except Exception:
+            log.exception("storing %d playback milestone(s) failed", len(batch))
+            return
+        for token, view in shows.items():
+            self.show(token, view)
+
+    def flush_milestones(self) -> None:
+        """Deliver the pending milestones now, on the caller's thread (tests, shutdown)."""
+        self._deliver(self._drain()[0])
+
+    def _deliver_milestones(self) -> None:
+        stopped = False
+        while not stopped:
+            first = self._milestones.get()  # wait for one, then take all that piled up
+            batch, stopped = self._drain()
+            if first is None:
+                stopped = True
+            else:
+                batch.insert(0, first)
+            self._deliver(batch)
 
     def tick(self, now: float) -> None:
         """Advance every playback to wall-clock time `now` (monotonic seconds)."""
@@ -268,17 +347,13 @@ class PlaybackHub:
                     if attached or not self._require_viewer:
                         playback.t0 = now
                         playback.last_index = 0
-                        self._notify(self._listener.on_started, token, playback.play_id, _now_utc())
+                        self._notify("started", token, playback.play_id)
                     continue
                 if self._require_viewer and not attached:
                     # Nobody watches: the participant must see the whole section, so replay later.
                     entry.playback = None
                     self._notify(
-                        self._listener.on_aborted,
-                        token,
-                        playback.play_id,
-                        _now_utc(),
-                        "viewer disconnected during playback",
+                        "aborted", token, playback.play_id, "viewer disconnected during playback"
                     )
                     continue
                 last = len(playback.arm_wxyz) - 1
@@ -291,7 +366,7 @@ class PlaybackHub:
                         layout=entry.view.layout, arm_wxyz=playback.arm_wxyz[last]
                     )
                     entry.playback = None
-                    self._notify(self._listener.on_ended, token, playback.play_id, _now_utc())
+                    self._notify("ended", token, playback.play_id)
         for clients, pose in updates:
             self._push(clients, pose)
 
@@ -300,7 +375,8 @@ class PlaybackHub:
             return any(entry.playback for entry in self._participants.values())
 
     def _run(self) -> None:
-        period = 1.0 / (self._rate_hz * max(self._speed, 1.0))
+        # Ticks at the sample rate whatever the speed: a faster playback skips samples.
+        period = 1.0 / self._rate_hz
         next_tick = time.monotonic()
         while not self._stop.is_set():
             if not self._has_work():

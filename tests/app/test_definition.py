@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from app.study.answers import validate_answer
 from app.study.definition import (
     DEFAULT_DEFINITION_PATH,
     PREFER_NOT_TO_SAY,
@@ -24,7 +25,6 @@ from app.study.definition import (
     StudyDefinition,
     ViewerDef,
     load_definition,
-    validate_answer,
 )
 from planners import load_layout
 

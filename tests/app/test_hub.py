@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+import threading
+import time
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 
-from app.viewer.hub import PlaybackHub, ViewState
+from app.viewer.hub import Milestone, PlaybackHub, ViewState
 
 
 class FakeClient:
@@ -27,17 +29,16 @@ class FakeClient:
 
 
 class Recorder:
-    def __init__(self) -> None:
+    def __init__(self, shows: dict[str, ViewState] | None = None) -> None:
         self.events: list[tuple[str, str, int]] = []
+        self.batches: list[int] = []
+        self.shows = shows or {}
 
-    def on_started(self, token: str, play_id: int, at: datetime) -> None:
-        self.events.append(("started", token, play_id))
-
-    def on_ended(self, token: str, play_id: int, at: datetime) -> None:
-        self.events.append(("ended", token, play_id))
-
-    def on_aborted(self, token: str, play_id: int, at: datetime, reason: str) -> None:
-        self.events.append(("aborted", token, play_id))
+    def record(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
+        self.batches.append(len(milestones))
+        self.events.extend((m.kind, m.token, m.play_id) for m in milestones)
+        assert all(m.at.tzinfo is not None for m in milestones)
+        return self.shows
 
 
 def samples(n: int, offset: float = 0.0) -> np.ndarray:
@@ -62,7 +63,7 @@ def make_hub(
 
 
 def flush(hub: PlaybackHub) -> None:
-    hub._callbacks.submit(lambda: None).result(timeout=5)
+    hub.flush_milestones()
 
 
 def test_a_section_waits_for_a_viewer_then_plays_by_wall_clock() -> None:
@@ -178,3 +179,56 @@ def test_a_new_layout_is_sent_to_attached_viewers() -> None:
     hub.show("known-a", ViewState(layout="clutter", arm_wxyz=np.ones((7, 4))))
     assert client.layouts == ["clutter"]
     assert client.poses[-1][0, 0] == 1.0
+
+
+def test_milestones_arrive_in_one_batch_and_the_views_returned_are_shown() -> None:
+    later = ViewState(layout="next-table", arm_wxyz=np.zeros((7, 4)))
+    recorder = Recorder(shows={"known-a": later})
+    hub = make_hub(recorder, require_viewer=False)
+    client = FakeClient()
+    hub.attach("known-a", client)
+    hub.play("known-a", play_id=1, view=rest(), arm_wxyz=samples(3))
+    hub.play("known-b", play_id=2, view=rest(), arm_wxyz=samples(3))
+    hub.tick(0.0)
+    hub.tick(1.0)
+    flush(hub)
+    assert recorder.batches == [4]  # two starts and two ends, stored together
+    assert sorted(recorder.events) == [
+        ("ended", "known-a", 1),
+        ("ended", "known-b", 2),
+        ("started", "known-a", 1),
+        ("started", "known-b", 2),
+    ]
+    assert client.layouts == ["next-table"]  # shown once the listener returned
+
+
+def test_the_view_provider_runs_outside_the_hub_lock() -> None:
+    """The provider reads the database; the player thread must never wait for that."""
+    calls: list[bool] = []
+    hub: PlaybackHub
+
+    def provider(token: str) -> ViewState:
+        other = threading.Thread(target=lambda: calls.append(hub.is_playing("x")))
+        other.start()
+        other.join(timeout=2)  # would time out if the provider ran under the lock
+        calls.append(not other.is_alive())
+        return rest()
+
+    hub = PlaybackHub(
+        rate_hz=10, speed=1, require_viewer=True, listener=Recorder(), view_provider=provider
+    )
+    assert hub.snapshot("someone") is not None
+    assert calls == [False, True]
+
+
+def test_stop_delivers_pending_milestones() -> None:
+    recorder = Recorder()
+    hub = make_hub(recorder, require_viewer=False)
+    hub.start()
+    hub.play("known-a", play_id=5, view=rest(), arm_wxyz=samples(2))
+    deadline = time.monotonic() + 5
+    while hub.is_playing("known-a"):
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    hub.stop()
+    assert [e[0] for e in recorder.events] == ["started", "ended"]

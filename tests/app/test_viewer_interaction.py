@@ -35,11 +35,8 @@ FREE = CameraSpec(allow_control=True)
 
 
 class Silent:
-    def on_started(self, *args: object) -> None: ...
-
-    def on_ended(self, *args: object) -> None: ...
-
-    def on_aborted(self, *args: object) -> None: ...
+    def record(self, milestones: object) -> dict:
+        return {}
 
 
 @dataclass

@@ -12,11 +12,8 @@ from app.viewer.hub import PlaybackHub, ViewState
 
 
 class Silent:
-    def on_started(self, *args: object) -> None: ...
-
-    def on_ended(self, *args: object) -> None: ...
-
-    def on_aborted(self, *args: object) -> None: ...
+    def record(self, milestones: object) -> dict:
+        return {}
 
 
 class RankingClient:

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter
 
 from app import crud
-from app.api.deps import AdminDep, SessionDep
+from app.api.deps import AdminDep, DatabaseDep
 from app.models import Answer, Participant
 
 router = APIRouter(prefix="/api/admin", tags=["admin"], dependencies=[AdminDep])
@@ -75,14 +75,15 @@ def participant_record(participant: Participant, answers: list[Answer]) -> dict[
 
 
 @router.get("/participants")
-def list_participants(session: SessionDep) -> dict[str, Any]:
+def list_participants(db: DatabaseDep) -> dict[str, Any]:
     """Every participant, newest first, with counts of enrolled and completed."""
-    enrolled, completed = crud.count_participants(session)
-    return {
-        "enrolled": enrolled,
-        "completed": completed,
-        "participants": [
-            participant_record(p, crud.list_answers(session, participant_id=p.id))
-            for p in crud.list_participants(session)
-        ],
-    }
+    with db.read() as session:
+        enrolled, completed = crud.count_participants(session)
+        return {
+            "enrolled": enrolled,
+            "completed": completed,
+            "participants": [
+                participant_record(p, crud.list_answers(session, participant_id=p.id))
+                for p in crud.list_participants(session)
+            ],
+        }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import html
+from collections.abc import Mapping
 from pathlib import Path
 from urllib.parse import urlencode
 
@@ -10,10 +11,18 @@ from fastapi import APIRouter, HTTPException, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app import crud
-from app.api.deps import AdminDep, RuntimeDep, SessionDep
+from app.api.deps import (
+    AdminDep,
+    DatabaseDep,
+    RuntimeDep,
+    SettingsDep,
+    enrol_wait_s,
+    too_many_enrolments,
+)
 from app.api.routes.admin import participant_record
-from app.schemas import MAX_URL_PARAM_LENGTH, MAX_URL_PARAMS
-from app.study import service
+from app.schemas import check_url_params
+from app.study import enrolment
+from app.study.errors import EnrolmentRefused
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
 
@@ -28,53 +37,92 @@ def _page(name: str, **values: str) -> str:
     return text
 
 
+def _notice(
+    title: str, message: str, status_code: int, headers: Mapping[str, str] | None = None
+) -> HTMLResponse:
+    """A plain page that explains why the study cannot go on from this link right now."""
+    return HTMLResponse(
+        _page("notice.html", TITLE=title, MESSAGE=message),
+        status_code=status_code,
+        headers={**NO_INDEX, **(headers or {})},
+    )
+
+
 def _url_params(request: Request) -> dict[str, str]:
-    params = dict(request.query_params)
-    if len(params) > MAX_URL_PARAMS:
-        raise HTTPException(422, f"the link has more than {MAX_URL_PARAMS} parameters")
-    too_long = [k for k, v in params.items() if len(k) > 64 or len(v) > MAX_URL_PARAM_LENGTH]
-    if too_long:
-        raise HTTPException(422, f"link parameters too long: {', '.join(too_long)}")
-    return params
+    try:
+        return check_url_params(dict(request.query_params))
+    except ValueError as exc:
+        raise HTTPException(422, str(exc)) from exc
+
+
+INCOMPLETE_LINK = "This study link is incomplete"
 
 
 @router.get("/", response_class=HTMLResponse)
-def welcome(request: Request) -> HTMLResponse:
+def welcome(request: Request, settings: SettingsDep) -> HTMLResponse:
     """The link an experimenter shares. Creates nothing: only the Start button (a POST) does."""
     params = _url_params(request)
+    required = settings.require_external_id
+    if required and not params.get(required, "").strip():
+        return _notice(
+            INCOMPLETE_LINK,
+            f"The link you followed has no {required}. Please open the study from the "
+            "recruitment platform's page, so that your participation can be credited.",
+            status.HTTP_403_FORBIDDEN,
+        )
     action = "/start" + (f"?{urlencode(params)}" if params else "")
     return HTMLResponse(_page("welcome.html", START_ACTION=action), headers=NO_INDEX)
 
 
-@router.post("/start")
-def start(request: Request, session: SessionDep, runtime: RuntimeDep) -> RedirectResponse:
+@router.post("/start", response_model=None)
+def start(
+    request: Request, db: DatabaseDep, runtime: RuntimeDep, settings: SettingsDep
+) -> RedirectResponse | HTMLResponse:
     """Enrol a participant (keeping the link's parameters) and send them to their own page.
 
     A link whose PROLIFIC_PID or participant_label enrolled before resumes that participant.
     """
-    participant, _created = service.enrol(
-        session,
-        runtime=runtime,
-        url_params=_url_params(request),
-        user_agent=request.headers.get("user-agent", "")[:512] or None,
-    )
-    return RedirectResponse(f"/study/{participant.token}", status_code=status.HTTP_303_SEE_OTHER)
+    params = _url_params(request)
+    wait = enrol_wait_s(request)
+    if wait > 0:
+        error = too_many_enrolments(wait)
+        return _notice(
+            "Please wait a moment",
+            f"{error.detail[0].upper()}{error.detail[1:]}.",
+            429,
+            headers=error.headers,
+        )
+    try:
+        with db.write() as session:
+            token, _created = enrolment.enrol(
+                session,
+                runtime=runtime,
+                url_params=params,
+                user_agent=request.headers.get("user-agent", "")[:512] or None,
+                require_param=settings.require_external_id,
+            )
+    except EnrolmentRefused as exc:
+        return _notice(INCOMPLETE_LINK, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
+    return RedirectResponse(f"/study/{token}", status_code=status.HTTP_303_SEE_OTHER)
 
 
 @router.get("/study/{token}", response_class=HTMLResponse)
-def study_page(token: str, session: SessionDep) -> HTMLResponse:
+def study_page(token: str, db: DatabaseDep) -> HTMLResponse:
     """The participant's own page; reloading it resumes at the same step."""
-    if crud.get_participant(session, token=token) is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
+    with db.read() as session:
+        if crud.get_participant(session, token=token) is None:
+            raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
     return HTMLResponse(_page("study.html", TOKEN=token), headers=NO_INDEX)
 
 
 @router.get("/admin", response_class=HTMLResponse, dependencies=[AdminDep])
-def admin_page(session: SessionDep) -> HTMLResponse:
+def admin_page(db: DatabaseDep) -> HTMLResponse:
     """Experimenter overview: every participant, their schedule, playbacks and rankings."""
-    enrolled, completed = crud.count_participants(session)
+    with db.read() as session:
+        enrolled, completed = crud.count_participants(session)
+        participants = crud.list_participants(session)
     rows = []
-    for participant in crud.list_participants(session):
+    for participant in participants:
         record = participant_record(participant, [])
         for trial in record["trials"]:
             ranks = "; ".join(

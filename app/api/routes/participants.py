@@ -1,18 +1,28 @@
-"""The participant's REST API: enrol, read the current step, play, rank, answer the other steps."""
+"""The participant's REST API: enrol, read the current step, play, rank, answer the other steps.
+
+Each route runs one short transaction: reads take no locks, writes take the write lock (SQLite)
+or the participant's row (PostgreSQL) up front. Nothing waits while a transaction is open.
+
+The routes are `async` and run their database work in one call to the thread pool: a plain
+`def` route costs a second hop there, for the validation of its response.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Request, Response, status
+from fastapi import APIRouter, HTTPException, Request, Response, status
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import (
+    DatabaseDep,
+    EnrolGuardDep,
     HubDep,
-    ParticipantDep,
     PicksDep,
     RuntimeDep,
-    SessionDep,
     SettingsDep,
+    participant_or_404,
 )
 from app.schemas import (
     AnswerOut,
@@ -24,131 +34,174 @@ from app.schemas import (
     PlayRequest,
     RankingOut,
     RankingRequest,
+    error_responses,
 )
-from app.study import service
+from app.study import enrolment, page, steps
+from app.study.runtime import StudyRuntime
+from app.viewer.hub import PlaybackHub
+from app.viewer.picks import PickBoard
 
-router = APIRouter(prefix="/api/participants", tags=["participants"])
+router = APIRouter(
+    prefix="/api/participants",
+    tags=["participants"],
+    responses=error_responses(404, 413, 422, 503),
+)
 
 RETRY_RESPONSE: dict[int | str, dict[str, Any]] = {
     200: {"description": "Already stored (a retried request): the stored row."}
 }
+USER_AGENT_MAX = 512
 
 
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=Enrolled,
-    responses={200: {"description": "The link's external id enrolled before: resumed."}},
+    responses={
+        200: {"description": "The link's external id enrolled before: resumed."},
+        **error_responses(403, 429),
+    },
 )
-def enrol(
+async def enrol(
     body: EnrolRequest,
     request: Request,
     response: Response,
-    session: SessionDep,
+    db: DatabaseDep,
     runtime: RuntimeDep,
     settings: SettingsDep,
+    _guard: EnrolGuardDep,
 ) -> Enrolled:
     """Create a participant and store their complete schedule (or resume by external id)."""
-    participant, created = service.enrol(
-        session,
-        runtime=runtime,
-        url_params=body.url_params,
-        user_agent=request.headers.get("user-agent", "")[:512] or None,
-    )
+
+    def write() -> tuple[str, bool]:
+        with db.write() as session:
+            return enrolment.enrol(
+                session,
+                runtime=runtime,
+                url_params=body.url_params,
+                user_agent=request.headers.get("user-agent", "")[:USER_AGENT_MAX] or None,
+                require_param=settings.require_external_id,
+            )
+
+    token, created = await run_in_threadpool(write)
     if not created:
         response.status_code = status.HTTP_200_OK
     return Enrolled(
-        token=participant.token,
-        study_url=f"{settings.base_url}/study/{participant.token}",
-        viewer_url=f"{settings.base_url}/viewer/{participant.token}",
+        token=token,
+        study_url=f"{settings.base_url}/study/{token}",
+        viewer_url=f"{settings.base_url}/viewer/{token}",
     )
 
 
-def _state(session, runtime, hub, picks, participant) -> dict[str, Any]:  # type: ignore[no-untyped-def]
-    return service.participant_state(
+def _state_or_404(
+    session: Session, runtime: StudyRuntime, hub: PlaybackHub, picks: PickBoard, token: str
+) -> ParticipantState:
+    state = page.participant_state(
         session,
-        runtime=runtime,
-        hub=hub,
-        participant=participant,
-        picks=picks.recent(participant.token),
+        steps=runtime.steps,
+        pages=runtime.pages,
+        token=token,
+        viewers=hub.viewer_count(token),
+        picks=picks.recent(token),
     )
+    if state is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
+    return state
 
 
 @router.get("/{token}", response_model=ParticipantState)
-def read_state(
-    participant: ParticipantDep,
-    session: SessionDep,
-    runtime: RuntimeDep,
-    hub: HubDep,
-    picks: PicksDep,
-) -> dict[str, Any]:
+async def read_state(
+    token: str, db: DatabaseDep, runtime: RuntimeDep, hub: HubDep, picks: PicksDep
+) -> ParticipantState:
     """The participant's current step, its texts, progress, playback status and 3D clicks."""
-    return _state(session, runtime, hub, picks, participant)
+
+    def read() -> ParticipantState:
+        with db.read() as session:
+            return _state_or_404(session, runtime, hub, picks, token)
+
+    return await run_in_threadpool(read)
 
 
-@router.post("/{token}/play", status_code=status.HTTP_202_ACCEPTED, response_model=ParticipantState)
-def play_section(
+@router.post(
+    "/{token}/play",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=ParticipantState,
+    responses=error_responses(409),
+)
+async def play_section(
+    token: str,
     body: PlayRequest,
-    participant: ParticipantDep,
-    session: SessionDep,
+    db: DatabaseDep,
     runtime: RuntimeDep,
     hub: HubDep,
     picks: PicksDep,
-) -> dict[str, Any]:
+) -> ParticipantState:
     """Play the section due now in the participant's 3D view (once a view is attached)."""
-    service.request_play(
-        session,
-        runtime=runtime,
-        hub=hub,
-        participant=participant,
-        trial=body.trial,
-        section=body.section,
-    )
-    return _state(session, runtime, hub, picks, participant)
+
+    def write() -> ParticipantState:
+        with db.write() as session:
+            participant = participant_or_404(session, token, for_update=True)
+            order = steps.request_play(
+                session,
+                runtime=runtime,
+                participant=participant,
+                trial=body.trial,
+                section=body.section,
+            )
+            state = _state_or_404(session, runtime, hub, picks, token)
+        if order is not None:  # committed: the player may store its milestones now
+            steps.start_playback(hub, order)
+        return state
+
+    return await run_in_threadpool(write)
 
 
 @router.post(
     "/{token}/rankings",
     status_code=status.HTTP_201_CREATED,
     response_model=RankingOut,
-    responses=RETRY_RESPONSE,
+    responses={**RETRY_RESPONSE, **error_responses(409)},
 )
-def submit_ranking(
-    body: RankingRequest,
-    response: Response,
-    participant: ParticipantDep,
-    session: SessionDep,
-    runtime: RuntimeDep,
+async def submit_ranking(
+    token: str, body: RankingRequest, response: Response, db: DatabaseDep, runtime: RuntimeDep
 ) -> RankingOut:
     """Store the ranking of the objects after the section just played."""
-    row, created = service.submit_ranking(
-        session,
-        runtime=runtime,
-        participant=participant,
-        trial=body.trial,
-        section=body.section,
-        ranking=body.ranking,
-        client_response_time_ms=body.client_response_time_ms,
-        idempotency_key=body.idempotency_key,
-    )
-    if not created:
+
+    def write() -> steps.Stored:
+        with db.write() as session:
+            participant = participant_or_404(session, token, for_update=True)
+            return steps.submit_ranking(
+                session,
+                runtime=runtime,
+                participant=participant,
+                trial=body.trial,
+                section=body.section,
+                ranking=body.ranking,
+                client_response_time_ms=body.client_response_time_ms,
+                idempotency_key=body.idempotency_key,
+            )
+
+    stored = await run_in_threadpool(write)
+    if not stored.created:
         response.status_code = status.HTTP_200_OK
-    return RankingOut(
-        trial=body.trial,
-        section=row.section,
-        ranking=row.ranking,
-        submitted_at=row.submitted_at,
-        response_time_ms=row.response_time_ms,
-    )
+    return RankingOut(**stored.fields)
 
 
-@router.post("/{token}/draft", status_code=status.HTTP_204_NO_CONTENT)
-def show_draft(
-    body: DraftRequest, participant: ParticipantDep, runtime: RuntimeDep, hub: HubDep
+@router.post(
+    "/{token}/draft", status_code=status.HTTP_204_NO_CONTENT, responses=error_responses(409)
+)
+async def show_draft(
+    token: str, body: DraftRequest, db: DatabaseDep, runtime: RuntimeDep, hub: HubDep
 ) -> Response:
     """Show the ranking being made as rank badges over the objects in the 3D view (not stored)."""
-    service.validate_draft(runtime, participant, body.ranking)
-    hub.show_ranking(participant.token, body.ranking)
+
+    def show() -> None:
+        with db.read() as session:
+            participant = participant_or_404(session, token)
+            steps.validate_draft(session, runtime, participant, body.ranking)
+        hub.show_ranking(token, body.ranking)
+
+    await run_in_threadpool(show)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
@@ -156,31 +209,27 @@ def show_draft(
     "/{token}/answers",
     status_code=status.HTTP_201_CREATED,
     response_model=AnswerOut,
-    responses=RETRY_RESPONSE,
+    responses={**RETRY_RESPONSE, **error_responses(409)},
 )
-def submit_answer(
-    body: AnswerRequest,
-    response: Response,
-    participant: ParticipantDep,
-    session: SessionDep,
-    runtime: RuntimeDep,
+async def submit_answer(
+    token: str, body: AnswerRequest, response: Response, db: DatabaseDep, runtime: RuntimeDep
 ) -> AnswerOut:
     """Answer the current non-trial step: consent, check, instructions, a question, demographics."""
-    row, created = service.submit_answer(
-        session,
-        runtime=runtime,
-        participant=participant,
-        step_index=body.step,
-        value=body.value,
-        idempotency_key=body.idempotency_key,
-        client_response_time_ms=body.client_response_time_ms,
-    )
-    if not created:
+
+    def write() -> steps.Stored:
+        with db.write() as session:
+            participant = participant_or_404(session, token, for_update=True)
+            return steps.submit_answer(
+                session,
+                runtime=runtime,
+                participant=participant,
+                step_index=body.step,
+                value=body.value,
+                idempotency_key=body.idempotency_key,
+                client_response_time_ms=body.client_response_time_ms,
+            )
+
+    stored = await run_in_threadpool(write)
+    if not stored.created:
         response.status_code = status.HTTP_200_OK
-    return AnswerOut(
-        step=row.step_index,
-        kind=row.kind,
-        value=row.value,
-        submitted_at=row.submitted_at,
-        response_time_ms=row.response_time_ms,
-    )
+    return AnswerOut(**stored.fields)

@@ -6,14 +6,13 @@ from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, stat
 from starlette.concurrency import run_in_threadpool
 
 from app import crud
-from app.core.db import session_scope
 from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
 
 router = APIRouter(prefix="/viewer", tags=["viewer"], include_in_schema=False)
 
 
 def _known(app_state, token: str) -> bool:  # type: ignore[no-untyped-def]
-    with session_scope(app_state.session_factory) as session:
+    with app_state.db.read() as session:
         return crud.get_participant(session, token=token) is not None
 
 

@@ -1,0 +1,40 @@
+"""Operations: a health check for load balancers, container runtimes and monitoring."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, status
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from sqlalchemy import text
+from sqlalchemy.exc import SQLAlchemyError
+from starlette.concurrency import run_in_threadpool
+
+from app.api.deps import DatabaseDep
+from app.core.db import DatabaseBusy
+
+router = APIRouter(tags=["operations"])
+
+
+class Health(BaseModel):
+    status: str
+    database: str
+
+
+@router.get(
+    "/healthz",
+    response_model=Health,
+    responses={503: {"model": Health, "description": "The database cannot be reached."}},
+)
+async def healthz(db: DatabaseDep) -> Health | JSONResponse:
+    """200 while the server can read its database, 503 otherwise."""
+
+    def check() -> None:
+        with db.read() as session:
+            session.execute(text("SELECT 1"))
+
+    try:
+        await run_in_threadpool(check)
+    except (SQLAlchemyError, DatabaseBusy) as exc:
+        body = Health(status="unavailable", database=type(exc).__name__)
+        return JSONResponse(body.model_dump(), status_code=status.HTTP_503_SERVICE_UNAVAILABLE)
+    return Health(status="ok", database="ok")

@@ -1,0 +1,1 @@
+"""Scripted participants over HTTP: one walker per participant, and crowds of them."""

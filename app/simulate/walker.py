@@ -1,0 +1,253 @@
+"""A scripted participant that walks a study through the HTTP API as the participant page does.
+
+It reads its state, answers the step it is on, presses Play and polls until the section has
+played, ranks, and so on to the completion code. Like the page it retries a failed request
+(connection refused or dropped, a time-out, a 5xx or a 429) with the same body and the same
+idempotency key, with backoff, so a server restart in the middle loses nothing: every
+submission the server acknowledged is recorded in the run, to be checked against the database.
+
+Shared by the load and crash tests, `bench/http.py` and the command line.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import random
+import secrets
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import aiohttp
+
+# The page polls its state this often while a section plays or a ranking is made (study.js).
+PAGE_POLL_S = 0.4
+# Retries of a failed request: first wait, growth factor, longest wait (as the page).
+RETRY_FIRST_S = 0.1
+RETRY_FACTOR = 2.0
+RETRY_MAX_S = 2.0
+RETRY_STATUSES = frozenset({429, 500, 502, 503, 504})
+SCREEN = {"webgl": True, "width": 1400, "height": 900}
+
+RankPolicy = Callable[[dict[str, Any], random.Random], list[int]]
+
+
+def random_ranking(state: dict[str, Any], rng: random.Random) -> list[int]:
+    """A uniformly random ranking of the trial's objects (a participant who guesses)."""
+    ids = [obj["id"] for obj in state["trial"]["objects"]]
+    return rng.sample(ids, state["ranking_size"])
+
+
+@dataclass(frozen=True)
+class RequestRecord:
+    """One HTTP attempt: what it was, its status (0: no response) and how long it took."""
+
+    kind: str  # enrol, state, play, ranking, answer
+    status: int
+    seconds: float
+
+
+@dataclass
+class ParticipantRun:
+    """What one scripted participant did and what the server acknowledged."""
+
+    token: str | None = None
+    url_params: dict[str, str] = field(default_factory=dict)
+    rankings: dict[tuple[int, int], list[int]] = field(default_factory=dict)  # (trial, section)
+    answers: dict[int, dict[str, Any]] = field(default_factory=dict)  # step index -> stored value
+    plays: int = 0
+    requests: list[RequestRecord] = field(default_factory=list)
+    finished: str | None = None  # "done" or "declined" once the completion page was reached
+    error: str | None = None
+
+    def count(self, predicate: Callable[[RequestRecord], bool]) -> int:
+        return sum(1 for r in self.requests if predicate(r))
+
+
+class GaveUp(Exception):
+    """The server did not answer a request within the run's deadline."""
+
+
+@dataclass(frozen=True)
+class Reply:
+    """A response: status and the JSON body (None when the body is not JSON)."""
+
+    method: str
+    path: str
+    status: int
+    body: Any
+    text: str
+
+    def json(self) -> Any:
+        return self.body
+
+
+def answer_for(question: dict[str, Any]) -> Any:
+    """A valid answer to a question of the page (numbers at their minimum, the first option)."""
+    if question["kind"] == "number":
+        return question["min"] if question["min"] is not None else 1
+    if question["kind"] == "choice":
+        return question["options"][0]
+    return "It could slow down near the object it wants."
+
+
+class Walker:
+    """One participant: a loop over the state the server reports."""
+
+    def __init__(
+        self,
+        http: aiohttp.ClientSession,
+        *,
+        url_params: dict[str, str] | None = None,
+        rank: RankPolicy = random_ranking,
+        seed: int | None = None,
+        poll_s: float = PAGE_POLL_S,
+        think_s: float = 0.0,
+        deadline_s: float = 600.0,
+    ) -> None:
+        self.http = http
+        self.rank = rank
+        self.rng = random.Random(seed)
+        self.poll_s = poll_s
+        self.think_s = think_s
+        self.deadline = time.monotonic() + deadline_s
+        self.run = ParticipantRun(url_params=dict(url_params or {}))
+
+    async def request(
+        self, kind: str, method: str, path: str, body: dict[str, Any] | None = None
+    ) -> Reply:
+        """Send until the server answers with anything but a retryable failure."""
+        wait = RETRY_FIRST_S
+        while True:
+            started = time.perf_counter()
+            try:
+                async with self.http.request(method, path, json=body) as response:
+                    text = await response.text()
+                    status = response.status
+            except (TimeoutError, aiohttp.ClientError) as exc:
+                self.run.requests.append(RequestRecord(kind, 0, time.perf_counter() - started))
+                reason = f"{type(exc).__name__}"
+            else:
+                elapsed = time.perf_counter() - started
+                self.run.requests.append(RequestRecord(kind, status, elapsed))
+                if status not in RETRY_STATUSES:
+                    return Reply(method, path, status, _json_or_none(text), text)
+                reason = f"HTTP {status}"
+            if time.monotonic() + wait > self.deadline:
+                raise GaveUp(f"{method} {path}: {reason}, still failing at the deadline")
+            await asyncio.sleep(wait * (0.5 + self.rng.random()))
+            wait = min(wait * RETRY_FACTOR, RETRY_MAX_S)
+
+    async def state(self) -> dict[str, Any]:
+        response = await self.request("state", "GET", self._api())
+        _expect(response, 200)
+        return response.json()
+
+    def _api(self, suffix: str = "") -> str:
+        assert self.run.token is not None
+        return f"/api/participants/{self.run.token}{suffix}"
+
+    async def enrol(self) -> None:
+        # A retried enrolment is safe only for links with an external id (it resumes).
+        response = await self.request(
+            "enrol", "POST", "/api/participants", {"url_params": self.run.url_params}
+        )
+        _expect(response, 200, 201)
+        self.run.token = response.json()["token"]
+
+    async def walk(self) -> ParticipantRun:
+        """Enrol, then do every step until the completion page."""
+        try:
+            await self.enrol()
+            state = await self.state()
+            while state["step"]["kind"] not in ("done", "declined"):
+                if time.monotonic() > self.deadline:
+                    raise GaveUp(f"still at step {state['step']} at the deadline")
+                state = await self.do_step(state)
+            self.run.finished = state["step"]["kind"]
+        except (GaveUp, AssertionError) as exc:
+            self.run.error = str(exc)
+        return self.run
+
+    async def do_step(self, state: dict[str, Any]) -> dict[str, Any]:
+        step = state["step"]
+        kind = step["kind"]
+        if kind == "play":
+            return await self.play(state)
+        if kind == "rank":
+            await self.think(state)
+            ranking = self.rank(state, self.rng)
+            body = {"trial": step["trial"], "section": step["section"], "ranking": ranking}
+            stored = await self.submit("ranking", self._api("/rankings"), body)
+            if stored is not None:
+                self.run.rankings[(step["trial"], step["section"])] = stored["ranking"]
+            return await self.state()
+        value: dict[str, Any]
+        if kind == "consent":
+            value = {"agree": True}
+        elif kind == "check":
+            value = dict(SCREEN)
+        elif kind in ("question", "demographics"):
+            value = {q["id"]: answer_for(q) for q in state["page"]["questions"]}
+        else:  # instructions
+            value = {}
+        await self.think(state)
+        stored = await self.submit(
+            "answer", self._api("/answers"), {"step": step["index"], "value": value}
+        )
+        if stored is not None:
+            self.run.answers[stored["step"]] = stored["value"]
+        return await self.state()
+
+    async def submit(self, kind: str, path: str, body: dict[str, Any]) -> dict[str, Any] | None:
+        """POST with a fresh idempotency key (kept across retries); the stored row, or None.
+
+        None means the step had moved on (409): a lost response whose retry came too late is
+        resolved by reading the state again, as the page does.
+        """
+        body = {**body, "idempotency_key": secrets.token_hex(12)}
+        response = await self.request(kind, "POST", path, body)
+        if response.status == 409:
+            return None
+        _expect(response, 200, 201)
+        return response.json()
+
+    async def play(self, state: dict[str, Any]) -> dict[str, Any]:
+        step = state["step"]
+        body = {"trial": step["trial"], "section": step["section"]}
+        while state["step"] == step:
+            if state["playback"] == "idle":  # not queued (or cleared by a restart): press Play
+                response = await self.request("play", "POST", self._api("/play"), body)
+                if response.status != 409:
+                    _expect(response, 202)
+                    self.run.plays += 1
+            await asyncio.sleep(self.poll_s)
+            state = await self.state()
+            if time.monotonic() > self.deadline:
+                raise GaveUp(f"section {step} never finished playing")
+        return state
+
+    async def think(self, state: dict[str, Any]) -> None:
+        """Take `think_s` before answering, polling like the page does while ranking."""
+        end = time.monotonic() + self.think_s
+        while time.monotonic() < end:
+            await asyncio.sleep(min(self.poll_s, max(0.0, end - time.monotonic())))
+            if state["step"]["kind"] == "rank":
+                await self.state()
+
+
+def _json_or_none(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
+
+
+def _expect(response: Reply, *statuses: int) -> None:
+    if response.status not in statuses:
+        raise AssertionError(
+            f"{response.method} {response.path}: expected "
+            f"{'/'.join(map(str, statuses))}, got {response.status}: {response.text[:300]}"
+        )

@@ -1,0 +1,15 @@
+"""Why a participant's request is refused; the API maps each to its HTTP status."""
+
+from __future__ import annotations
+
+
+class StepConflict(Exception):
+    """The request is valid but not what the participant's current step allows (HTTP 409)."""
+
+
+class InvalidAnswer(Exception):
+    """The answer itself is malformed for this step (HTTP 422)."""
+
+
+class EnrolmentRefused(Exception):
+    """This link may not enrol anyone (HTTP 403), e.g. it lacks the required external id."""

@@ -1,0 +1,140 @@
+"""Playback records: the player's milestones stored, what a view shows, restarts recovered."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app import crud
+from app.core.db import Database, DatabaseBusy
+from app.study.flow import Step
+from app.study.runtime import StudyRuntime
+from app.study.steps import advance, current_step, trial_at
+from app.viewer.hub import Milestone, ViewState
+
+log = logging.getLogger(__name__)
+
+# Storing milestones is idempotent, so a busy database is retried this often.
+MILESTONE_ATTEMPTS = 5
+MILESTONE_RETRY_S = 0.2
+
+
+def view_for(
+    session: Session, runtime: StudyRuntime, *, participant_id: int, step_index: int
+) -> ViewState:
+    """What the participant's 3D view shows at rest at this step."""
+    step_index = min(step_index, len(runtime.steps) - 1)
+    # The table of the trial at hand, else of the last trial before this step, else the first.
+    position, section, after = 0, 1, False
+    for index in range(step_index, -1, -1):
+        step = runtime.steps[index]
+        if step.trial is not None and step.section is not None:
+            position, section = step.trial, step.section
+            after = index < step_index or step.kind == "rank"
+            break
+    trial = trial_at(session, participant_id, position)
+    motion = runtime.motion(trial.setup, trial.target_id, trial.planner)
+    pose = motion.rest_after(section) if after else motion.rest_before(section)
+    return ViewState(layout=runtime.layouts[trial.setup], arm_wxyz=pose)
+
+
+def view_of_token(db: Database, runtime: StudyRuntime, token: str) -> ViewState | None:
+    """`view_for` the participant with this token (None if unknown), in its own read."""
+    with db.read() as session:
+        participant = crud.get_participant_row(session, token=token)
+        if participant is None:
+            return None
+        return view_for(
+            session, runtime, participant_id=participant.id, step_index=participant.step_index
+        )
+
+
+@dataclass(frozen=True)
+class PlaybackRecorder:
+    """Stores the player's milestones, a batch in one transaction (on the hub's milestone
+    thread), and tells the hub what to show next: after a reach, the next trial's table."""
+
+    db: Database
+    runtime: StudyRuntime
+
+    def record(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
+        for attempt in range(1, MILESTONE_ATTEMPTS + 1):
+            try:
+                with self.db.write() as session:
+                    events: list[tuple[int, str, dict[str, Any]]] = []
+                    shows: dict[str, ViewState] = {}
+                    for milestone in milestones:
+                        view = self._store(session, milestone, events)
+                        if view is not None:
+                            shows[milestone.token] = view
+                    crud.add_events(session, events=events)
+                return shows
+            except DatabaseBusy:  # idempotent: a milestone stored twice changes nothing
+                if attempt == MILESTONE_ATTEMPTS:
+                    raise
+                log.warning("database busy storing playback milestones; retrying")
+                time.sleep(MILESTONE_RETRY_S * attempt)
+        return {}
+
+    def _store(
+        self, session: Session, milestone: Milestone, events: list[tuple[int, str, dict[str, Any]]]
+    ) -> ViewState | None:
+        play = crud.get_play_by_id(session, play_id=milestone.play_id)
+        if play is None:
+            return None
+        detail: dict[str, Any] = {"trial": play.position, "section": play.section}
+        if milestone.kind == "started":
+            crud.set_play_started(session, play_id=play.id, at=milestone.at)
+            events.append((play.participant_id, "playback_started", detail))
+            return None
+        if milestone.kind == "aborted":
+            events.append(
+                (play.participant_id, "playback_aborted", {**detail, "reason": milestone.reason})
+            )
+            crud.delete_play(session, play_id=play.id)
+            return None
+        crud.set_play_ended(session, play_id=play.id, at=milestone.at)
+        events.append((play.participant_id, "playback_ended", detail))
+        participant = crud.get_participant_row(session, token=milestone.token, for_update=True)
+        if participant is None:
+            return None
+        if current_step(self.runtime, participant.step_index) != Step(
+            "play", play.position, play.section
+        ):
+            return None
+        crud.add_events(session, events=events)  # keep the log in order: ended, then completed
+        events.clear()
+        upcoming = advance(session, runtime=self.runtime, participant=participant, at=milestone.at)
+        if upcoming.kind == "play" and upcoming.section == 1:
+            # The reach is over: set the next table and the home pose now, not when the
+            # participant presses Play (which would make the arm jump at the start).
+            return view_for(
+                session,
+                self.runtime,
+                participant_id=participant.id,
+                step_index=participant.step_index + 1,
+            )
+        return None
+
+
+def recover_interrupted_plays(db: Database) -> int:
+    """At start-up: sections that never finished (server stopped) become playable again."""
+    with db.write() as session:
+        plays = crud.delete_unfinished_plays(session)
+        crud.add_events(
+            session,
+            events=[
+                (
+                    play.participant_id,
+                    "playback_interrupted",
+                    {"trial": play.position, "section": play.section},
+                )
+                for play in plays
+            ],
+        )
+        return len(plays)

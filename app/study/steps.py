@@ -1,0 +1,302 @@
+"""The step machine: what a participant may do at their current step, and moving on.
+
+Routes stay thin and call these. Every check happens before anything is written, and each
+function runs in the caller's single write transaction (whose data access locks the
+participant's row), so a rejected request stores nothing. A retried submission (same
+idempotency key, or the same answer again) returns what was stored.
+
+`participant` is the row of `crud.get_participant_row`; it is not updated in place.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+from sqlalchemy import Row
+from sqlalchemy.orm import Session
+
+from app import crud
+from app.models import STATUS_COMPLETED, STATUS_DECLINED, utcnow
+from app.study.answers import ANSWER_STEPS, normalise_answer
+from app.study.errors import InvalidAnswer, StepConflict
+from app.study.flow import Step
+from app.study.runtime import StudyRuntime
+from app.viewer.hub import PlaybackHub, ViewState
+
+
+def current_step(runtime: StudyRuntime, step_index: int) -> Step:
+    """The step at this index (the last one, done, for anything past it)."""
+    return runtime.steps[min(step_index, len(runtime.steps) - 1)]
+
+
+def describe(step: Step) -> str:
+    """The step in words, for messages."""
+    if step.kind == "done":
+        return "'done' (the study is complete)"
+    if step.kind in ("play", "rank"):
+        return f"'{step.kind}' of trial {step.trial}, section {step.section}"
+    return f"'{step.kind}'" + (f" ({step.item})" if step.item else "")
+
+
+def check_active(runtime: StudyRuntime, participant: Row) -> None:
+    """StepConflict unless the participant may still take steps of this study."""
+    if participant.status == STATUS_DECLINED:
+        raise StepConflict("this participant declined to take part; the study has ended")
+    if participant.study_hash != runtime.definition.hash:
+        raise StepConflict(
+            "the study definition changed after this participant enrolled; "
+            "please contact the experimenter"
+        )
+
+
+def _require_step(runtime: StudyRuntime, participant: Row, wanted: Step) -> None:
+    check_active(runtime, participant)
+    step = current_step(runtime, participant.step_index)
+    if step != wanted:
+        raise StepConflict(f"this participant is at step {describe(step)}, not {describe(wanted)}")
+
+
+def trial_at(session: Session, participant_id: int, position: int) -> Row:
+    """The participant's trial at this schedule position, or InvalidAnswer."""
+    trial = crud.get_trial(session, participant_id=participant_id, position=position)
+    if trial is None:
+        raise InvalidAnswer(f"trial {position} does not exist for this participant")
+    return trial
+
+
+def _ms_since(start: datetime, now: datetime) -> int:
+    return max(0, round((now - start).total_seconds() * 1000))
+
+
+def advance(session: Session, *, runtime: StudyRuntime, participant: Row, at: datetime) -> Step:
+    """Move the participant to their next step (completing the study at 'done'); returns it."""
+    index = min(participant.step_index + 1, len(runtime.steps) - 1)
+    crud.set_participant_step(
+        session, participant_id=participant.id, step_index=index, step_started_at=at
+    )
+    step = runtime.steps[index]
+    if step.kind == "done" and participant.completed_at is None:
+        crud.set_participant_status(
+            session, participant_id=participant.id, status=STATUS_COMPLETED, completed_at=at
+        )
+        crud.add_event(session, participant_id=participant.id, kind="completed")
+    return step
+
+
+@dataclass(frozen=True)
+class PlayOrder:
+    """A section to hand to the player once its row is committed."""
+
+    token: str
+    play_id: int
+    view: ViewState
+    arm_wxyz: np.ndarray  # Shape: (S, 7, 4)
+
+
+def request_play(
+    session: Session, *, runtime: StudyRuntime, participant: Row, trial: int, section: int
+) -> PlayOrder | None:
+    """Record the request of the section the participant is due to watch.
+
+    Returns the order to start with `start_playback` after the commit (the player's callbacks
+    need the row), or None when the section is already queued or playing (a repeat).
+    """
+    _require_step(runtime, participant, Step("play", trial, section))
+    row = trial_at(session, participant.id, trial)
+    if crud.get_play(session, trial_id=row.id, section=section) is not None:
+        return None  # already queued or playing: the player holds it
+    play_id = crud.create_play(session, trial_id=row.id, section=section)
+    crud.add_event(
+        session,
+        participant_id=participant.id,
+        kind="playback_requested",
+        detail={"trial": trial, "section": section},
+    )
+    motion = runtime.motion(row.setup, row.target_id, row.planner)
+    return PlayOrder(
+        token=participant.token,
+        play_id=play_id,
+        view=ViewState(layout=runtime.layouts[row.setup], arm_wxyz=motion.rest_before(section)),
+        arm_wxyz=motion.section_samples(section),
+    )
+
+
+def start_playback(hub: PlaybackHub, order: PlayOrder) -> None:
+    """Hand a committed play to the player; a new section starts a new ranking."""
+    hub.show_ranking(order.token, [])
+    hub.play(order.token, play_id=order.play_id, view=order.view, arm_wxyz=order.arm_wxyz)
+
+
+@dataclass(frozen=True)
+class Stored:
+    """A stored ranking or answer as the API returns it, and whether this request stored it."""
+
+    fields: Mapping[str, Any]
+    created: bool
+
+
+def submit_ranking(
+    session: Session,
+    *,
+    runtime: StudyRuntime,
+    participant: Row,
+    trial: int,
+    section: int,
+    ranking: list[int],
+    client_response_time_ms: int | None,
+    idempotency_key: str | None = None,
+) -> Stored:
+    """Store the ranking of the current rank step.
+
+    Resending the stored ranking (or the same idempotency key) returns it again; anything else
+    for a step that is not the current one is a StepConflict.
+    """
+    row = trial_at(session, participant.id, trial)
+    stored = crud.get_ranking(session, trial_id=row.id, section=section)
+    if stored is not None:
+        same_key = idempotency_key is not None and stored.idempotency_key == idempotency_key
+        if same_key or stored.ranking == ranking:
+            return Stored(_ranking_fields(trial, stored), created=False)
+        raise StepConflict(f"trial {trial}, section {section} was already ranked")
+    _require_step(runtime, participant, Step("rank", trial, section))
+    _validate_ranking(runtime, row.setup, ranking)
+    now = utcnow()
+    response_ms = _ms_since(participant.step_started_at, now)
+    fields = {
+        "trial": trial,
+        "section": section,
+        "ranking": ranking,
+        "submitted_at": now,
+        "response_time_ms": response_ms,
+    }
+    crud.create_ranking(
+        session,
+        trial_id=row.id,
+        section=section,
+        ranking=ranking,
+        submitted_at=now,
+        response_time_ms=response_ms,
+        client_response_time_ms=client_response_time_ms,
+        idempotency_key=idempotency_key,
+    )
+    advance(session, runtime=runtime, participant=participant, at=now)
+    return Stored(fields, created=True)
+
+
+def _ranking_fields(trial: int, row: Row) -> dict[str, Any]:
+    return {
+        "trial": trial,
+        "section": row.section,
+        "ranking": row.ranking,
+        "submitted_at": row.submitted_at,
+        "response_time_ms": row.response_time_ms,
+    }
+
+
+def _validate_ranking(runtime: StudyRuntime, block: str, ranking: list[int]) -> None:
+    size = runtime.definition.ranking_size
+    if len(ranking) != size:
+        raise InvalidAnswer(f"a ranking lists exactly {size} object ids, got {len(ranking)}")
+    if len(set(ranking)) != len(ranking):
+        raise InvalidAnswer("each object may be ranked only once; the ranks must be distinct")
+    known = {obj.id for obj in runtime.layouts[block].objects}
+    unknown = sorted(set(ranking) - known)
+    if unknown:
+        raise InvalidAnswer(f"unknown object ids {unknown}; this table has objects {sorted(known)}")
+
+
+def validate_draft(
+    session: Session, runtime: StudyRuntime, participant: Row, ranking: list[int]
+) -> None:
+    """Check a partial ranking to show as badges in 3D while the participant ranks."""
+    check_active(runtime, participant)
+    step = current_step(runtime, participant.step_index)
+    if step.kind != "rank" or step.trial is None:
+        raise StepConflict(f"this participant is at step {describe(step)}, not ranking")
+    if len(ranking) > runtime.definition.ranking_size or len(set(ranking)) != len(ranking):
+        raise InvalidAnswer("a draft lists distinct object ids, at most one per rank")
+    trial = trial_at(session, participant.id, step.trial)
+    known = {obj.id for obj in runtime.layouts[trial.setup].objects}
+    if set(ranking) - known:
+        raise InvalidAnswer(f"unknown object ids {sorted(set(ranking) - known)}")
+
+
+def submit_answer(
+    session: Session,
+    *,
+    runtime: StudyRuntime,
+    participant: Row,
+    step_index: int,
+    value: Mapping[str, Any],
+    idempotency_key: str | None,
+    client_response_time_ms: int | None,
+) -> Stored:
+    """Store the answer of a non-trial step (consent, check, instructions, question, ...)."""
+    if not 0 <= step_index < len(runtime.steps):
+        raise InvalidAnswer(f"step {step_index} does not exist")
+    step = runtime.steps[step_index]
+    stored = crud.get_answer(session, participant_id=participant.id, step_index=step_index)
+    if stored is not None:
+        same_key = idempotency_key is not None and stored.idempotency_key == idempotency_key
+        if same_key:
+            return Stored(_answer_fields(stored), created=False)
+        try:
+            if stored.value == normalise_answer(runtime.definition, step, value):
+                return Stored(_answer_fields(stored), created=False)
+        except InvalidAnswer:
+            pass
+        raise StepConflict(f"step {step_index} ({describe(step)}) was already answered")
+    check_active(runtime, participant)
+    if step_index != participant.step_index:
+        raise StepConflict(
+            f"this participant is at step {participant.step_index} "
+            f"({describe(current_step(runtime, participant.step_index))}), not step {step_index}"
+        )
+    if step.kind not in ANSWER_STEPS:
+        raise InvalidAnswer(
+            f"step {step_index} is a '{step.kind}' step: use the play or rankings endpoint"
+        )
+    normalised = normalise_answer(runtime.definition, step, value)
+    now = utcnow()
+    response_ms = _ms_since(participant.step_started_at, now)
+    fields = {
+        "step": step_index,
+        "kind": step.kind,
+        "value": normalised,
+        "submitted_at": now,
+        "response_time_ms": response_ms,
+    }
+    crud.create_answer(
+        session,
+        participant_id=participant.id,
+        step_index=step_index,
+        kind=step.kind,
+        item=step.item,
+        value=normalised,
+        submitted_at=now,
+        response_time_ms=response_ms,
+        client_response_time_ms=client_response_time_ms,
+        idempotency_key=idempotency_key,
+    )
+    if step.kind == "consent" and not normalised["agree"]:
+        crud.set_participant_status(
+            session, participant_id=participant.id, status=STATUS_DECLINED, completed_at=now
+        )
+        crud.add_event(session, participant_id=participant.id, kind="declined")
+    else:
+        advance(session, runtime=runtime, participant=participant, at=now)
+    return Stored(fields, created=True)
+
+
+def _answer_fields(row: Row) -> dict[str, Any]:
+    return {
+        "step": row.step_index,
+        "kind": row.kind,
+        "value": row.value,
+        "submitted_at": row.submitted_at,
+        "response_time_ms": row.response_time_ms,
+    }

@@ -1,0 +1,43 @@
+"""What participants do in their 3D view, stored as events (called on the viewer's threads)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from app import crud
+from app.core.db import Database
+from app.viewer.picks import PickBoard
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ViewerEventLog:
+    """Logs viewer attach/detach, 3D clicks (also kept for the page) and camera moves."""
+
+    db: Database
+    picks: PickBoard
+
+    def _log(self, token: str, kind: str, detail: dict[str, Any]) -> None:
+        with self.db.write() as session:
+            participant = crud.get_participant_row(session, token=token)
+            if participant is not None:
+                crud.add_event(session, participant_id=participant.id, kind=kind, detail=detail)
+
+    def viewer(self, token: str, kind: str, client_id: int) -> None:
+        """A viewer attached or detached."""
+        self._log(token, kind, {"client": client_id})
+
+    def pick(self, token: str, object_id: int) -> None:
+        """An object was clicked: the page picks it up by polling, and the click is logged."""
+        seq = self.picks.add(token, object_id)
+        self._log(token, "object_clicked", {"object": object_id, "seq": seq})
+
+    def camera(self, token: str, client_id: int, position: Vec3, look_at: Vec3) -> None:
+        """The camera moved (throttled by the viewer server)."""
+        self._log(
+            token,
+            "camera_changed",
+            {"client": client_id, "position": list(position), "look_at": list(look_at)},
+        )
