@@ -13,14 +13,13 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
-from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api.routes import admin, health, pages, participants, viewer
 from app.api.routes.pages import STATIC_DIR
 from app.core.config import Settings, get_settings
 from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
-from app.core.security import SecurityHeadersMiddleware
+from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
 from app.study.definition import StudyDefinition, load_definition
 from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
 from app.study.playback import PlaybackRecorder, recover_interrupted_plays, view_of_token
@@ -105,10 +104,10 @@ def create_app(
         version="0.1.0",
         description="Participant flow, 3D viewer relay and experimenter API of a legibility study.",
         lifespan=lifespan,
-        max_body_size=settings.max_body_bytes,
     )
-    _add_error_handlers(app, max_body_bytes=settings.max_body_bytes)
-    app.add_middleware(SecurityHeadersMiddleware)
+    _add_error_handlers(app)
+    app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(SecurityHeadersMiddleware)  # outermost: on every response, 413s too
     app.include_router(participants.router)
     app.include_router(admin.router)
     app.include_router(viewer.router)
@@ -130,21 +129,12 @@ def _problems(exc: RequestValidationError) -> list[dict[str, Any]]:
     ]
 
 
-def _add_error_handlers(app: FastAPI, *, max_body_bytes: int) -> None:
+def _add_error_handlers(app: FastAPI) -> None:
     """Every error is JSON {"detail": ...} with a readable message and nothing echoed back."""
 
     @app.exception_handler(RequestValidationError)
     async def _malformed(_request: Request, exc: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": _problems(exc)}, status_code=422)
-
-    @app.exception_handler(StarletteHTTPException)
-    async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        detail = exc.detail
-        if exc.status_code == 413:
-            detail = f"the request body is larger than the limit of {max_body_bytes} bytes"
-        return JSONResponse(
-            {"detail": detail}, status_code=exc.status_code, headers=getattr(exc, "headers", None)
-        )
 
     @app.exception_handler(StepConflict)
     async def _conflict(_request: Request, exc: StepConflict) -> JSONResponse:

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 MAX_URL_PARAMS = 20
 MAX_URL_PARAM_NAME_LENGTH = 64
@@ -13,10 +13,18 @@ MAX_URL_PARAM_LENGTH = 200
 # Request bodies: every field has its exact type (a ranking of "1", "2" is refused, not read
 # as numbers), and unknown fields are errors.
 REQUEST = ConfigDict(extra="forbid", strict=True)
+# Bounds of the numbers a request may carry (far beyond any study; they keep every value within
+# the database's integer columns).
+MAX_TRIAL = 10_000
+MAX_SECTION = 100
+MAX_STEP = 100_000
+MAX_OBJECT_ID = 2**31 - 1
+ObjectId = Annotated[int, Field(ge=0, le=MAX_OBJECT_ID)]
 
 
 def check_url_params(params: dict[str, str]) -> dict[str, str]:
-    """The study link's parameters within the limits (the form and the API share them)."""
+    """The study link's parameters within the limits (the form's check; the API's schema
+    states the same limits, so its errors name the parameter)."""
     if len(params) > MAX_URL_PARAMS:
         raise ValueError(f"the link has more than {MAX_URL_PARAMS} parameters ({len(params)})")
     too_long = [
@@ -62,22 +70,22 @@ def error_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
     return {code: {"model": ErrorOut, "description": descriptions[code]} for code in statuses}
 
 
+UrlParamName = Annotated[str, StringConstraints(min_length=1, max_length=MAX_URL_PARAM_NAME_LENGTH)]
+UrlParamValue = Annotated[str, StringConstraints(max_length=MAX_URL_PARAM_LENGTH)]
+
+
 class EnrolRequest(BaseModel):
     model_config = REQUEST
 
-    url_params: dict[str, str] = Field(
+    url_params: dict[UrlParamName, UrlParamValue] = Field(
         default_factory=dict,
+        max_length=MAX_URL_PARAMS,
         description=(
             f"Recruitment parameters from the study link (kept verbatim; at most {MAX_URL_PARAMS}"
             f", names up to {MAX_URL_PARAM_NAME_LENGTH} and values up to {MAX_URL_PARAM_LENGTH}"
             " characters)."
         ),
     )
-
-    @field_validator("url_params")
-    @classmethod
-    def _within_limits(cls, value: dict[str, str]) -> dict[str, str]:
-        return check_url_params(value)
 
 
 class Enrolled(BaseModel):
@@ -89,8 +97,10 @@ class Enrolled(BaseModel):
 class PlayRequest(BaseModel):
     model_config = REQUEST
 
-    trial: int = Field(ge=0, description="Trial position in the participant's schedule.")
-    section: int = Field(ge=1, description="Section number, counting from 1.")
+    trial: int = Field(
+        ge=0, le=MAX_TRIAL, description="Trial position in the participant's schedule."
+    )
+    section: int = Field(ge=1, le=MAX_SECTION, description="Section number, counting from 1.")
 
 
 IdempotencyKey = Field(
@@ -108,10 +118,11 @@ ClientTime = Field(
 class RankingRequest(BaseModel):
     model_config = REQUEST
 
-    trial: int = Field(ge=0)
-    section: int = Field(ge=1)
-    ranking: list[int] = Field(
+    trial: int = Field(ge=0, le=MAX_TRIAL)
+    section: int = Field(ge=1, le=MAX_SECTION)
+    ranking: list[ObjectId] = Field(
         description="Object ids (integers), rank 1 (first guess) first; distinct, one per rank.",
+        min_length=1,
         max_length=100,
     )
     client_response_time_ms: int | None = ClientTime
@@ -121,7 +132,9 @@ class RankingRequest(BaseModel):
 class AnswerRequest(BaseModel):
     model_config = REQUEST
 
-    step: int = Field(ge=0, description="Index of the step being answered (the current one).")
+    step: int = Field(
+        ge=0, le=MAX_STEP, description="Index of the step being answered (the current one)."
+    )
     value: dict[str, Any] = Field(
         default_factory=dict,
         description=(
@@ -144,7 +157,7 @@ class AnswerOut(BaseModel):
 class DraftRequest(BaseModel):
     model_config = REQUEST
 
-    ranking: list[int] = Field(
+    ranking: list[ObjectId] = Field(
         description="Object ids ranked so far, rank 1 first.", max_length=100
     )
 

@@ -16,6 +16,7 @@ from app.study.page import questions_of
 
 # The step kinds answered through POST /answers (play and rank have their own endpoints).
 ANSWER_STEPS = frozenset({"consent", "check", "instructions", "question", "demographics"})
+MAX_SCREEN_PX = 100_000  # a window size beyond any screen is not a measurement
 # The fields each fixed step sends; question pages send one field per question id.
 ANSWER_KEYS = {"consent": {"agree"}, "check": {"webgl", "width", "height"}, "instructions": set()}
 
@@ -100,7 +101,8 @@ def normalise_answer(
     if step.kind == "check":
         webgl, width, height = value.get("webgl"), value.get("width"), value.get("height")
         if not isinstance(webgl, bool) or not all(
-            isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in (width, height)
+            isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_SCREEN_PX
+            for v in (width, height)
         ):
             raise InvalidAnswer("the check sends {'webgl': bool, 'width': int, 'height': int}")
         viewer = definition.viewer

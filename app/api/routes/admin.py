@@ -9,8 +9,14 @@ from fastapi import APIRouter
 from app import crud
 from app.api.deps import AdminDep, DatabaseDep
 from app.models import Answer, Participant
+from app.schemas import error_responses
 
-router = APIRouter(prefix="/api/admin", tags=["admin"], dependencies=[AdminDep])
+router = APIRouter(
+    prefix="/api/admin",
+    tags=["admin"],
+    dependencies=[AdminDep],
+    responses=error_responses(401, 503),
+)
 
 
 def _iso(value: Any) -> str | None:

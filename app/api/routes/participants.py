@@ -44,7 +44,7 @@ from app.viewer.picks import PickBoard
 router = APIRouter(
     prefix="/api/participants",
     tags=["participants"],
-    responses=error_responses(404, 413, 422, 503),
+    responses=error_responses(400, 404, 413, 422, 503),
 )
 
 RETRY_RESPONSE: dict[int | str, dict[str, Any]] = {
