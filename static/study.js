@@ -1,10 +1,16 @@
 // The participant page: renders the server's current step and sends the participant's actions.
 // The server owns the order of steps; this page only shows what the state endpoint says, and
-// every answer carries an idempotency key, so a retried request is stored once.
+// every answer carries an idempotency key, so a retried request is stored once. A request that
+// fails on the way (no connection, a time-out, a busy or restarting server) is sent again, with
+// the same body and key, until the server answers: the page shows "Reconnecting…" meanwhile and
+// never drops an answer the participant gave.
 const token = document.body.dataset.token;
 const api = `/api/participants/${encodeURIComponent(token)}`;
 const POLL_MS = 400;
-const RETRY_MS = 2000;
+const REQUEST_TIMEOUT_MS = 15000;
+const RETRY_FIRST_MS = 500;
+const RETRY_MAX_MS = 8000;
+const RETRY_STATUSES = new Set([429, 500, 502, 503, 504]);
 const ORDINALS = ["1st", "2nd", "3rd", "4th", "5th", "6th", "7th", "8th", "9th", "10th"];
 
 const $ = (id) => document.getElementById(id);
@@ -31,23 +37,67 @@ function stepKey(index) {
   return key;
 }
 
-async function call(method, url, body) {
-  const response = await fetch(url, {
-    method,
-    headers: body ? { "Content-Type": "application/json" } : {},
-    body: body ? JSON.stringify(body) : undefined,
-  });
-  if (response.status === 204) return {};
-  const data = await response.json().catch(() => ({}));
-  if (!response.ok) {
-    const detail = Array.isArray(data.detail)
-      ? data.detail.map((d) => d.msg).join("; ")
-      : data.detail || response.statusText;
-    const error = new Error(detail);
-    error.status = response.status;
-    throw error;
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+let reconnecting = 0; // requests waiting to be sent again
+
+function showReconnecting(delta) {
+  reconnecting += delta;
+  $("connection").hidden = reconnecting === 0;
+}
+
+async function send(method, url, body) {
+  const abort = new AbortController();
+  const timer = setTimeout(() => abort.abort(), REQUEST_TIMEOUT_MS);
+  try {
+    return await fetch(url, {
+      method,
+      headers: body ? { "Content-Type": "application/json" } : {},
+      body: body ? JSON.stringify(body) : undefined,
+      signal: abort.signal,
+    });
+  } finally {
+    clearTimeout(timer);
   }
-  return data;
+}
+
+// Sends until the server answers with anything but a retryable failure; then returns the body,
+// or throws an Error with the server's message and .status. With retry false (the 3D badges of
+// a draft, a convenience only), a failure is thrown at once. A 409 after a retry means an earlier
+// attempt got through and the step moved on: .retried tells the caller to re-read the state.
+async function call(method, url, body, { retry = true } = {}) {
+  let wait = RETRY_FIRST_MS;
+  let attempts = 0;
+  try {
+    for (;;) {
+      attempts += 1;
+      let response = null;
+      try {
+        response = await send(method, url, body);
+      } catch (err) {
+        if (!retry) throw err;
+      }
+      if (response && !(retry && RETRY_STATUSES.has(response.status))) {
+        if (response.status === 204) return {};
+        const data = await response.json().catch(() => ({}));
+        if (!response.ok) {
+          const detail = Array.isArray(data.detail)
+            ? data.detail.map((d) => d.msg).join("; ")
+            : data.detail || response.statusText;
+          const error = new Error(detail);
+          error.status = response.status;
+          error.retried = attempts > 1;
+          throw error;
+        }
+        return data;
+      }
+      if (attempts === 1) showReconnecting(1);
+      const after = Number(response && response.headers.get("Retry-After")) * 1000;
+      await sleep(Math.max(after || 0, wait * (0.75 + Math.random() / 2)));
+      wait = Math.min(wait * 2, RETRY_MAX_MS);
+    }
+  } finally {
+    if (attempts > 1) showReconnecting(-1);
+  }
 }
 
 function setStatus(text) { $("status").textContent = text || ""; }
@@ -85,27 +135,37 @@ function renderProgress(s) {
   $("progress-fill").style.width = `${Math.round((100 * done) / Math.max(total, 1))}%`;
 }
 
+// A 409 after a retry: an earlier attempt was stored and the step moved on.
+function movedOn(err) {
+  return err.status === 409 && err.retried;
+}
+
 async function answer(value) {
   const s = state;
   setError("");
-  const data = await call("POST", `${api}/answers`, {
-    step: s.step.index,
-    value,
-    idempotency_key: stepKey(s.step.index),
-    client_response_time_ms: Math.round(performance.now() - shownAt),
-  });
+  try {
+    await call("POST", `${api}/answers`, {
+      step: s.step.index,
+      value,
+      idempotency_key: stepKey(s.step.index),
+      client_response_time_ms: Math.round(performance.now() - shownAt),
+    });
+  } catch (err) {
+    if (!movedOn(err)) throw err;
+  }
   await refresh();
-  return data;
 }
 
+// While an answer is on its way (retries included), no other answer to the step can be given.
 function busyButton(button, action) {
   button.addEventListener("click", async () => {
-    button.disabled = true;
+    const buttons = [...$("step").querySelectorAll("button")];
+    for (const b of buttons) b.disabled = true;
     try {
       await action();
     } catch (err) {
       setError(err.message);
-      button.disabled = false;
+      for (const b of buttons) b.disabled = false;
     }
   });
 }
@@ -173,7 +233,12 @@ function renderPlay(s) {
     : `Press Play to see section ${s.step.section} of the motion.`;
   const button = el("button", { id: "play", textContent: `Play section ${s.step.section}` });
   busyButton(button, async () => {
-    update(await call("POST", `${api}/play`, { trial: s.step.trial, section: s.step.section }));
+    try {
+      update(await call("POST", `${api}/play`, { trial: s.step.trial, section: s.step.section }));
+    } catch (err) {
+      if (!movedOn(err)) throw err;
+      await refresh();
+    }
   });
   $("step").replaceChildren(el("p", { textContent: text }), button);
 }
@@ -188,7 +253,8 @@ function currentRanking() {
 
 function sendDraft() {
   const ranking = currentRanking().filter((v) => v !== null);
-  call("POST", `${api}/draft`, { ranking }).catch(() => {}); // badges are a convenience only
+  // Badges are a convenience only: not retried, and a failure is not shown.
+  call("POST", `${api}/draft`, { ranking }, { retry: false }).catch(() => {});
 }
 
 // A click in the 3D view fills the next empty rank; clicking a ranked object removes it.
@@ -247,11 +313,14 @@ function renderRank(s) {
         idempotency_key: stepKey(s.step.index),
         client_response_time_ms: Math.round(performance.now() - shownAt),
       });
-      await refresh();
     } catch (err) {
-      setError(err.message);
-      submit.disabled = false;
+      if (!movedOn(err)) {
+        setError(err.message);
+        submit.disabled = false;
+        return;
+      }
     }
+    await refresh();
   });
   $("step").replaceChildren(form);
   // Clicks made before this render (another tab, before a reload) are not replayed.
@@ -390,11 +459,9 @@ function schedulePoll() {
 
 async function refresh() {
   try {
-    update(await call("GET", api));
+    update(await call("GET", api)); // retried until the server answers
   } catch (err) {
-    setError(`Connection problem: ${err.message}. Retrying…`);
-    clearTimeout(pollTimer);
-    pollTimer = setTimeout(refresh, RETRY_MS);
+    setError(err.message); // e.g. an unknown link
   }
 }
 
