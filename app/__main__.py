@@ -1,4 +1,4 @@
-"""Command line: `python -m app serve` (later: simulate, export, backup)."""
+"""Command line: `python -m app serve|backup`."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import secrets  # noqa: E402
+import sqlite3  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -84,6 +85,31 @@ def serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def backup(args: argparse.Namespace) -> int:
+    """Copy the live database to a new file (SQLite), or say how to (PostgreSQL)."""
+    from app.core.backup import backup_sqlite, pg_dump_command
+
+    settings = Settings()
+    if settings.database_url.startswith("postgresql"):
+        print(
+            "error: python -m app backup copies SQLite databases; back up PostgreSQL with "
+            f"pg_dump (the password from PGPASSWORD or ~/.pgpass):\n"
+            f"  {pg_dump_command(settings.database_url, args.out)}",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        report = backup_sqlite(settings.database_url, args.out)
+    except (RuntimeError, sqlite3.Error) as exc:
+        print(f"error: the backup failed, nothing was written: {exc}", file=sys.stderr)
+        return 1
+    print(
+        f"Backed up {report.participants} participants to {report.path} "
+        f"({report.size_bytes / 1e6:.1f} MB in {report.seconds:.2f} s; integrity check ok)"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m app", description="Legible motion study server"
@@ -93,6 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     p_serve.add_argument("--host", help="bind address (default STUDY_HOST or 127.0.0.1)")
     p_serve.add_argument("--port", type=int, help="port (default STUDY_PORT or 8000)")
     p_serve.set_defaults(func=serve)
+    p_backup = sub.add_parser(
+        "backup", help="copy the SQLite database to a file while the study runs"
+    )
+    p_backup.add_argument("--out", required=True, type=Path, help="the new backup file")
+    p_backup.set_defaults(func=backup)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
