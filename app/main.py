@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -45,6 +46,7 @@ def create_app(
         # Requests run on this many threads, and the pool has a connection for each of them.
         anyio.to_thread.current_default_thread_limiter().total_tokens = settings.worker_threads
         db = Database(settings.database_url, pool_size=settings.worker_threads)
+        db.bind(asyncio.get_running_loop())
         runtime = build_runtime(
             definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
         )

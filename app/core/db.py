@@ -4,35 +4,45 @@ Two kinds of transaction, both short and owned by the caller:
 - `Database.read()`: no locks. On SQLite a deferred transaction reads one snapshot beside any
   writer (WAL); on PostgreSQL plain reads never lock rows.
 - `Database.write()`: on SQLite it takes the write lock up front (`BEGIN IMMEDIATE`), so a
-  transaction that has read can never fail to upgrade to a write ("database is locked"), and
-  writers of this process queue on a lock of their own instead of SQLite's sleeping busy
-  handler (which made waits of up to 100 ms per retry); the busy timeout is left for other
-  processes (a backup, a second server). On PostgreSQL, the data access of a write locks the
-  participant's row (`SELECT ... FOR UPDATE`), so one participant's steps serialise.
+  transaction that has read can never fail to upgrade to a write ("database is locked"); on
+  PostgreSQL, the data access of a write locks the participant's row (`SELECT ... FOR UPDATE`),
+  so one participant's steps serialise.
 
-The connection pool holds one connection per worker thread plus the background threads, so a
-request never waits for a connection while a thread is free.
+Where the participant's requests run them (`run`, and `call` from other threads):
+- SQLite: on the server's event loop, one after the other. A participant's read or write takes
+  well under a millisecond and never waits (one process owns the file, WAL readers never block),
+  while handing it to a worker thread costs more than the work itself: measured, the state poll
+  served 930 requests/s through the thread pool and 1940/s on the loop. All writes then come
+  from one thread, so writers never queue for SQLite's lock (whose busy handler sleeps up to
+  100 ms between tries); the busy timeout is left for other processes, e.g. a backup.
+- PostgreSQL: on a pool of worker threads (each a pooled connection), as its round trips wait
+  on the network and its writers run concurrently.
 """
 
 from __future__ import annotations
 
+import asyncio
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
-SQLITE_BUSY_TIMEOUT_MS = 10_000
-# Threads outside the request pool that use the database: playback milestones, viewer events,
-# viewer connections (the hub reads a new viewer's scene), start-up and health checks.
-BACKGROUND_CONNECTIONS = 6
+# Long enough for another process's short transaction; short enough that the event loop, which
+# runs SQLite's transactions, is never held up long: past it the request gets a 503 to retry.
+SQLITE_BUSY_TIMEOUT_MS = 2_000
+# Threads beside the request workers that use the database: playback milestones, viewer
+# events, viewer connections (the hub reads a new viewer's scene), the experimenter's pages.
+BACKGROUND_CONNECTIONS = 8
 POOL_TIMEOUT_S = 10.0
 _BEGIN_OPTION = "sqlite_begin"
+T = TypeVar("T")
 
 
 class DatabaseBusy(Exception):
@@ -51,7 +61,7 @@ def _is_busy(exc: DBAPIError) -> bool:
 
 
 class Database:
-    """An engine with its read and write transactions."""
+    """An engine with its read and write transactions, and where to run them."""
 
     def __init__(self, url: str, *, pool_size: int = 16) -> None:
         if pool_size < 1:
@@ -66,8 +76,39 @@ class Database:
         )
         self._read = sessionmaker(self.engine, expire_on_commit=False, autoflush=False)
         self._write = sessionmaker(writer, expire_on_commit=False)
-        # One writer at a time on SQLite anyway; queueing here wakes the next at once.
+        # Should two threads write to SQLite at once, the second waits here, not in SQLite.
         self._write_lock = threading.Lock() if self.is_sqlite else None
+        self._workers = (
+            None
+            if self.is_sqlite
+            else ThreadPoolExecutor(max_workers=pool_size, thread_name_prefix="db")
+        )
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    def bind(self, loop: asyncio.AbstractEventLoop) -> None:
+        """The event loop that serves requests (SQLite's transactions run on it)."""
+        self._loop = loop
+
+    async def run(self, fn: Callable[[], T]) -> T:
+        """Run `fn` (short transactions) for a request: on the loop (SQLite) or a worker."""
+        if self._workers is None:
+            return fn()
+        return await asyncio.get_running_loop().run_in_executor(self._workers, fn)
+
+    def call(self, fn: Callable[[], T]) -> T:
+        """Run `fn` from a thread other than the loop's and wait for it.
+
+        On SQLite it runs on the loop, with the requests, so all writes come from one thread;
+        without a bound loop (or on the loop itself) it runs right here.
+        """
+        loop = self._loop
+        if self._workers is not None or loop is None or _on_loop(loop) or loop.is_closed():
+            return fn()
+
+        async def job() -> T:
+            return fn()
+
+        return asyncio.run_coroutine_threadsafe(job(), loop).result()
 
     @contextmanager
     def read(self) -> Iterator[Session]:
@@ -107,8 +148,17 @@ class Database:
                 lock.release()
 
     def dispose(self) -> None:
-        """Close every pooled connection."""
+        """Stop the workers and close every pooled connection."""
+        if self._workers is not None:
+            self._workers.shutdown(wait=True)
         self.engine.dispose()
+
+
+def _on_loop(loop: asyncio.AbstractEventLoop) -> bool:
+    try:
+        return asyncio.get_running_loop() is loop
+    except RuntimeError:
+        return False
 
 
 def make_engine(database_url: str, *, pool_size: int = 5) -> Engine:

@@ -20,6 +20,7 @@ import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -176,7 +177,7 @@ class StudyDefinition:
     completion: CompletionDef
     source: str
 
-    @property
+    @cached_property  # checked on every step of every participant
     def hash(self) -> str:
         """SHA-256 (hex) of the definition's content: formatting, comments and location aside."""
         content = asdict(self)

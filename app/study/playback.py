@@ -65,21 +65,24 @@ class PlaybackRecorder:
     def record(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
         for attempt in range(1, MILESTONE_ATTEMPTS + 1):
             try:
-                with self.db.write() as session:
-                    events: list[tuple[int, str, dict[str, Any]]] = []
-                    shows: dict[str, ViewState] = {}
-                    for milestone in milestones:
-                        view = self._store(session, milestone, events)
-                        if view is not None:
-                            shows[milestone.token] = view
-                    crud.add_events(session, events=events)
-                return shows
+                return self.db.call(lambda: self._store_all(milestones))
             except DatabaseBusy:  # idempotent: a milestone stored twice changes nothing
                 if attempt == MILESTONE_ATTEMPTS:
                     raise
                 log.warning("database busy storing playback milestones; retrying")
                 time.sleep(MILESTONE_RETRY_S * attempt)
         return {}
+
+    def _store_all(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
+        with self.db.write() as session:
+            events: list[tuple[int, str, dict[str, Any]]] = []
+            shows: dict[str, ViewState] = {}
+            for milestone in milestones:
+                view = self._store(session, milestone, events)
+                if view is not None:
+                    shows[milestone.token] = view
+            crud.add_events(session, events=events)
+        return shows
 
     def _store(
         self, session: Session, milestone: Milestone, events: list[tuple[int, str, dict[str, Any]]]

@@ -20,10 +20,13 @@ class ViewerEventLog:
     picks: PickBoard
 
     def _log(self, token: str, kind: str, detail: dict[str, Any]) -> None:
-        with self.db.write() as session:
-            participant = crud.get_participant_row(session, token=token)
-            if participant is not None:
-                crud.add_event(session, participant_id=participant.id, kind=kind, detail=detail)
+        def write() -> None:
+            with self.db.write() as session:
+                participant = crud.get_participant_row(session, token=token)
+                if participant is not None:
+                    crud.add_event(session, participant_id=participant.id, kind=kind, detail=detail)
+
+        self.db.call(write)
 
     def viewer(self, token: str, kind: str, client_id: int) -> None:
         """A viewer attached or detached."""

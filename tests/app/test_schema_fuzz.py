@@ -29,7 +29,7 @@ SEED = 7
 
 
 def test_the_api_keeps_to_its_schema_under_generated_requests(
-    database_url: str, mesh_cache: Path
+    database_url: str, mesh_cache: Path, tmp_path: Path
 ) -> None:
     env = {
         "STUDY_DATABASE_URL": database_url,
@@ -62,6 +62,7 @@ def test_the_api_keeps_to_its_schema_under_generated_requests(
             capture_output=True,
             text=True,
             timeout=600,
+            cwd=tmp_path,  # schemathesis keeps a cache in its working folder
         )
     summary = re.search(r"(\d+) generated, (\d+) passed", result.stdout)
     assert result.returncode == 0 and summary, result.stdout[-6000:]

@@ -7,7 +7,6 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy import text
 from sqlalchemy.exc import SQLAlchemyError
-from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import DatabaseDep
 from app.core.db import DatabaseBusy
@@ -33,7 +32,7 @@ async def healthz(db: DatabaseDep) -> Health | JSONResponse:
             session.execute(text("SELECT 1"))
 
     try:
-        await run_in_threadpool(check)
+        await db.run(check)
     except (SQLAlchemyError, DatabaseBusy) as exc:
         body = Health(status="unavailable", database=type(exc).__name__)
         return JSONResponse(body.model_dump(), status_code=status.HTTP_503_SERVICE_UNAVAILABLE)

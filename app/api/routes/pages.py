@@ -75,7 +75,7 @@ def welcome(request: Request, settings: SettingsDep) -> HTMLResponse:
 
 
 @router.post("/start", response_model=None)
-def start(
+async def start(
     request: Request, db: DatabaseDep, runtime: RuntimeDep, settings: SettingsDep
 ) -> RedirectResponse | HTMLResponse:
     """Enrol a participant (keeping the link's parameters) and send them to their own page.
@@ -92,26 +92,35 @@ def start(
             429,
             headers=error.headers,
         )
-    try:
+    user_agent = request.headers.get("user-agent", "")[:512] or None
+
+    def write() -> tuple[str, bool]:
         with db.write() as session:
-            token, _created = enrolment.enrol(
+            return enrolment.enrol(
                 session,
                 runtime=runtime,
                 url_params=params,
-                user_agent=request.headers.get("user-agent", "")[:512] or None,
+                user_agent=user_agent,
                 require_param=settings.require_external_id,
             )
+
+    try:
+        token, _created = await db.run(write)
     except EnrolmentRefused as exc:
         return _notice(INCOMPLETE_LINK, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
     return RedirectResponse(f"/study/{token}", status_code=status.HTTP_303_SEE_OTHER)
 
 
 @router.get("/study/{token}", response_class=HTMLResponse)
-def study_page(token: str, db: DatabaseDep) -> HTMLResponse:
+async def study_page(token: str, db: DatabaseDep) -> HTMLResponse:
     """The participant's own page; reloading it resumes at the same step."""
-    with db.read() as session:
-        if crud.get_participant(session, token=token) is None:
-            raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
+
+    def known() -> bool:
+        with db.read() as session:
+            return crud.get_participant_row(session, token=token) is not None
+
+    if not await db.run(known):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
     return HTMLResponse(_page("study.html", TOKEN=token), headers=NO_INDEX)
 
 

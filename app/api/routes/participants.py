@@ -3,8 +3,8 @@
 Each route runs one short transaction: reads take no locks, writes take the write lock (SQLite)
 or the participant's row (PostgreSQL) up front. Nothing waits while a transaction is open.
 
-The routes are `async` and run their database work in one call to the thread pool: a plain
-`def` route costs a second hop there, for the validation of its response.
+The routes are `async` and hand their database work to `Database.run` in one piece: on the
+event loop for SQLite, on a worker thread for PostgreSQL (see app/core/db.py).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request, Response, status
 from sqlalchemy.orm import Session
-from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import (
     DatabaseDep,
@@ -83,7 +82,7 @@ async def enrol(
                 require_param=settings.require_external_id,
             )
 
-    token, created = await run_in_threadpool(write)
+    token, created = await db.run(write)
     if not created:
         response.status_code = status.HTTP_200_OK
     return Enrolled(
@@ -119,7 +118,7 @@ async def read_state(
         with db.read() as session:
             return _state_or_404(session, runtime, hub, picks, token)
 
-    return await run_in_threadpool(read)
+    return await db.run(read)
 
 
 @router.post(
@@ -153,7 +152,7 @@ async def play_section(
             steps.start_playback(hub, order)
         return state
 
-    return await run_in_threadpool(write)
+    return await db.run(write)
 
 
 @router.post(
@@ -181,7 +180,7 @@ async def submit_ranking(
                 idempotency_key=body.idempotency_key,
             )
 
-    stored = await run_in_threadpool(write)
+    stored = await db.run(write)
     if not stored.created:
         response.status_code = status.HTTP_200_OK
     return RankingOut(**stored.fields)
@@ -201,7 +200,7 @@ async def show_draft(
             steps.validate_draft(session, runtime, participant, body.ranking)
         hub.show_ranking(token, body.ranking)
 
-    await run_in_threadpool(show)
+    await db.run(show)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
@@ -229,7 +228,7 @@ async def submit_answer(
                 client_response_time_ms=body.client_response_time_ms,
             )
 
-    stored = await run_in_threadpool(write)
+    stored = await db.run(write)
     if not stored.created:
         response.status_code = status.HTTP_200_OK
     return AnswerOut(**stored.fields)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, status
-from starlette.concurrency import run_in_threadpool
 
 from app import crud
 from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
@@ -13,7 +12,7 @@ router = APIRouter(prefix="/viewer", tags=["viewer"], include_in_schema=False)
 
 def _known(app_state, token: str) -> bool:  # type: ignore[no-untyped-def]
     with app_state.db.read() as session:
-        return crud.get_participant(session, token=token) is not None
+        return crud.get_participant_row(session, token=token) is not None
 
 
 @router.get("/{token}")
@@ -36,7 +35,7 @@ def viewer_page(token: str, request: Request) -> Response:
 async def viewer_socket(websocket: WebSocket, token: str) -> None:
     """Relay to the internal viser server; unknown tokens are refused at the handshake."""
     state = websocket.app.state
-    if state.viewer is None or not await run_in_threadpool(_known, state, token):
+    if state.viewer is None or not await state.db.run(lambda: _known(state, token)):
         await websocket.close(code=CLOSE_UNKNOWN_TOKEN)
         return
     await relay(websocket, f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{token}")
