@@ -8,11 +8,23 @@ ORM's unit of work, costs several times more than the database's own work. Rows 
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import CursorResult, Row, bindparam, delete, func, insert, select, update
+from sqlalchemy import (
+    CursorResult,
+    Row,
+    String,
+    bindparam,
+    cast,
+    delete,
+    func,
+    insert,
+    select,
+    update,
+)
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import (
@@ -216,15 +228,16 @@ def get_trial(session: Session, *, participant_id: int, position: int) -> Row | 
 
 def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ...], int]:
     """How many participants of this kind completed the study with each block order."""
-    counts: dict[tuple[str, ...], int] = {}
-    rows = session.scalars(
-        select(Participant.block_order).where(
-            Participant.kind == kind, Participant.status == STATUS_COMPLETED
-        )
+    order_text = cast(Participant.block_order, String)  # JSON has no equality on PostgreSQL
+    rows = session.execute(
+        select(order_text, func.count())
+        .where(Participant.kind == kind, Participant.status == STATUS_COMPLETED)
+        .group_by(order_text)
     )
-    for order in rows:
-        key = tuple(order)
-        counts[key] = counts.get(key, 0) + 1
+    counts: dict[tuple[str, ...], int] = {}
+    for text, count in rows:
+        key = tuple(json.loads(text))
+        counts[key] = counts.get(key, 0) + int(count)
     return counts
 
 
