@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/meshes.py
 	$(BIN)/python bench/planners.py
 	$(BIN)/python bench/viewer.py
+	$(BIN)/python bench/http.py
 
 clean:
 	rm -rf $(VENV) data/cache

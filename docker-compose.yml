@@ -13,6 +13,11 @@ services:
       STUDY_PUBLIC_URL: ${STUDY_PUBLIC_URL:-}
     volumes:
       - study-data:/app/data
+    healthcheck: &healthcheck
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
     restart: unless-stopped
 
   postgres:
@@ -44,6 +49,7 @@ services:
     depends_on:
       postgres:
         condition: service_healthy
+    healthcheck: *healthcheck
     restart: unless-stopped
 
 volumes:

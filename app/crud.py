@@ -98,7 +98,6 @@ _INSERT_PLAY = insert(SectionPlay)
 _INSERT_RANKING = insert(Ranking)
 _INSERT_ANSWER = insert(Answer)
 _INSERT_EVENT = insert(Event)
-_PLAY_WITH_ID = _PLAY_BY_ID.where(SectionPlay.id == bindparam("play_id"))
 _UNFINISHED_PLAYS = _PLAY_BY_ID.where(SectionPlay.ended_at.is_(None))
 # (Bound parameters in SET clauses may not share a column's name.)
 _SET_STEP = (
@@ -184,6 +183,25 @@ def get_participant_row(session: Session, *, token: str, for_update: bool = Fals
     return session.connection().execute(statement, {"token": token}).one_or_none()
 
 
+def get_participant_rows(
+    session: Session, *, tokens: Sequence[str], for_update: bool = False
+) -> dict[str, Row]:
+    """The participants with these tokens (step columns), by token; see get_participant_row.
+
+    Rows are locked in id order, so two transactions never wait for each other in a cycle.
+    """
+    if not tokens:
+        return {}
+    statement = (
+        select(*_STEP_COLUMNS)
+        .where(Participant.token.in_(sorted(set(tokens))))
+        .order_by(Participant.id)
+    )
+    if for_update:
+        statement = statement.with_for_update()
+    return {row.token: row for row in session.connection().execute(statement)}
+
+
 def get_participant_row_by_external_id(session: Session, *, external_id: str) -> Row | None:
     """The participant enrolled under this recruitment id (step columns), or None."""
     return (
@@ -250,11 +268,6 @@ def get_play(session: Session, *, trial_id: int, section: int) -> Row | None:
     )
 
 
-def get_play_by_id(session: Session, *, play_id: int) -> Row | None:
-    """A playback row with its trial's position and participant id, or None."""
-    return session.connection().execute(_PLAY_WITH_ID, {"play_id": play_id}).one_or_none()
-
-
 def create_play(session: Session, *, trial_id: int, section: int) -> int:
     """Record that a section's playback was requested; returns the play's id."""
     result = session.connection().execute(
@@ -263,19 +276,34 @@ def create_play(session: Session, *, trial_id: int, section: int) -> int:
     return _new_id(result)
 
 
-def set_play_started(session: Session, *, play_id: int, at: datetime) -> None:
-    """Store when a playback started (a viewer was attached)."""
-    session.connection().execute(_SET_PLAY_STARTED, {"play_id": play_id, "at": at})
+def get_plays_by_id(session: Session, *, play_ids: Sequence[int]) -> dict[int, Row]:
+    """Playback rows with their trial's position and participant id, by play id."""
+    if not play_ids:
+        return {}
+    statement = _PLAY_BY_ID.where(SectionPlay.id.in_(sorted(set(play_ids))))
+    return {row.id: row for row in session.connection().execute(statement)}
 
 
-def set_play_ended(session: Session, *, play_id: int, at: datetime) -> None:
-    """Store when a playback ended."""
-    session.connection().execute(_SET_PLAY_ENDED, {"play_id": play_id, "at": at})
+def set_plays_started(session: Session, *, started: Sequence[tuple[int, datetime]]) -> None:
+    """Store when playbacks started (a viewer was attached): (play id, time) each."""
+    if started:
+        session.connection().execute(
+            _SET_PLAY_STARTED, [{"play_id": play_id, "at": at} for play_id, at in started]
+        )
 
 
-def delete_play(session: Session, *, play_id: int) -> None:
-    """Forget a playback (aborted: the section is played again from its start)."""
-    session.connection().execute(_DELETE_PLAY, {"play_id": play_id})
+def set_plays_ended(session: Session, *, ended: Sequence[tuple[int, datetime]]) -> None:
+    """Store when playbacks ended: (play id, time) each."""
+    if ended:
+        session.connection().execute(
+            _SET_PLAY_ENDED, [{"play_id": play_id, "at": at} for play_id, at in ended]
+        )
+
+
+def delete_plays(session: Session, *, play_ids: Sequence[int]) -> None:
+    """Forget playbacks (aborted: the section is played again from its start)."""
+    if play_ids:
+        session.connection().execute(_DELETE_PLAY, [{"play_id": i} for i in play_ids])
 
 
 def get_ranking(session: Session, *, trial_id: int, section: int) -> Row | None:

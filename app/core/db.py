@@ -46,13 +46,16 @@ T = TypeVar("T")
 
 
 class DatabaseBusy(Exception):
-    """The database could not take this transaction now (locked, serialisation failure).
+    """The database could not take this transaction now (locked, serialisation failure, a
+    dropped connection).
 
     Nothing was stored: the transaction was rolled back, so the request may be retried.
     """
 
 
 def _is_busy(exc: DBAPIError) -> bool:
+    if exc.connection_invalidated:  # the server restarted or dropped us: a new one next time
+        return True
     text = str(exc.orig).lower()
     # SQLite: another process held the write lock past the busy timeout. PostgreSQL:
     # serialization_failure (40001) or deadlock_detected (40P01).
@@ -167,7 +170,9 @@ def make_engine(database_url: str, *, pool_size: int = 5) -> Engine:
     options: dict[str, Any] = {"pool_size": pool_size, "max_overflow": 0}
     options["pool_timeout"] = POOL_TIMEOUT_S
     if url.get_backend_name() != "sqlite":
-        return create_engine(database_url, pool_pre_ping=True, **options)
+        # No pre-ping (a round trip per transaction): a connection found dropped fails its
+        # transaction with DatabaseBusy (a 503 the page retries) and the pool starts afresh.
+        return create_engine(database_url, **options)
     if url.database and url.database != ":memory:":
         Path(url.database).parent.mkdir(parents=True, exist_ok=True)
     engine = create_engine(

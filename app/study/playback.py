@@ -6,8 +6,9 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, get_args
 
+from sqlalchemy import Row
 from sqlalchemy.orm import Session
 
 from app import crud
@@ -15,7 +16,9 @@ from app.core.db import Database, DatabaseBusy
 from app.study.flow import Step
 from app.study.runtime import StudyRuntime
 from app.study.steps import advance, current_step, trial_at
-from app.viewer.hub import Milestone, ViewState
+from app.viewer.hub import Milestone, MilestoneKind, ViewState
+
+MILESTONE_KINDS: tuple[MilestoneKind, ...] = get_args(MilestoneKind)
 
 log = logging.getLogger(__name__)
 
@@ -74,44 +77,45 @@ class PlaybackRecorder:
         return {}
 
     def _store_all(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
+        """One transaction, a few statements however long the batch (each a round trip on
+        PostgreSQL): the plays, then the participants whose section ended, read at once."""
         with self.db.write() as session:
+            plays = crud.get_plays_by_id(session, play_ids=[m.play_id for m in milestones])
+            known = [m for m in milestones if m.play_id in plays]
             events: list[tuple[int, str, dict[str, Any]]] = []
+            for milestone in known:
+                play = plays[milestone.play_id]
+                detail: dict[str, Any] = {"trial": play.position, "section": play.section}
+                if milestone.kind == "aborted":
+                    detail["reason"] = milestone.reason
+                events.append((play.participant_id, f"playback_{milestone.kind}", detail))
+            by_kind = {kind: [m for m in known if m.kind == kind] for kind in MILESTONE_KINDS}
+            crud.set_plays_started(session, started=[(m.play_id, m.at) for m in by_kind["started"]])
+            crud.set_plays_ended(session, ended=[(m.play_id, m.at) for m in by_kind["ended"]])
+            crud.delete_plays(session, play_ids=[m.play_id for m in by_kind["aborted"]])
+            crud.add_events(session, events=events)  # the log in order: these, then completions
+            participants = crud.get_participant_rows(
+                session, tokens=[m.token for m in by_kind["ended"]], for_update=True
+            )
             shows: dict[str, ViewState] = {}
-            for milestone in milestones:
-                view = self._store(session, milestone, events)
-                if view is not None:
-                    shows[milestone.token] = view
-            crud.add_events(session, events=events)
+            for milestone in by_kind["ended"]:
+                participant = participants.get(milestone.token)
+                if participant is not None:
+                    view = self._advance_past(
+                        session, participant, plays[milestone.play_id], milestone
+                    )
+                    if view is not None:
+                        shows[milestone.token] = view
         return shows
 
-    def _store(
-        self, session: Session, milestone: Milestone, events: list[tuple[int, str, dict[str, Any]]]
+    def _advance_past(
+        self, session: Session, participant: Row, play: Row, milestone: Milestone
     ) -> ViewState | None:
-        play = crud.get_play_by_id(session, play_id=milestone.play_id)
-        if play is None:
-            return None
-        detail: dict[str, Any] = {"trial": play.position, "section": play.section}
-        if milestone.kind == "started":
-            crud.set_play_started(session, play_id=play.id, at=milestone.at)
-            events.append((play.participant_id, "playback_started", detail))
-            return None
-        if milestone.kind == "aborted":
-            events.append(
-                (play.participant_id, "playback_aborted", {**detail, "reason": milestone.reason})
-            )
-            crud.delete_play(session, play_id=play.id)
-            return None
-        crud.set_play_ended(session, play_id=play.id, at=milestone.at)
-        events.append((play.participant_id, "playback_ended", detail))
-        participant = crud.get_participant_row(session, token=milestone.token, for_update=True)
-        if participant is None:
-            return None
+        """The section was seen to its end: on to the next step (if still at this one)."""
         if current_step(self.runtime, participant.step_index) != Step(
             "play", play.position, play.section
         ):
             return None
-        crud.add_events(session, events=events)  # keep the log in order: ended, then completed
-        events.clear()
         upcoming = advance(session, runtime=self.runtime, participant=participant, at=milestone.at)
         if upcoming.kind == "play" and upcoming.section == 1:
             # The reach is over: set the next table and the home pose now, not when the
