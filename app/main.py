@@ -45,7 +45,11 @@ def create_app(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Requests run on this many threads, and the pool has a connection for each of them.
         anyio.to_thread.current_default_thread_limiter().total_tokens = settings.worker_threads
-        db = Database(settings.database_url, pool_size=settings.worker_threads)
+        db = Database(
+            settings.database_url,
+            pool_size=settings.worker_threads,
+            sqlite_synchronous=settings.sqlite_synchronous,
+        )
         db.bind(asyncio.get_running_loop())
         runtime = build_runtime(
             definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir

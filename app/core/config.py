@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -44,10 +45,20 @@ class Settings(BaseSettings):
     )
     cache_dir: Path = Path("data") / "cache"
     worker_threads: int = Field(
-        default=16,
+        default=8,
         ge=1,
         le=256,
-        description="Threads serving requests; the database pool holds as many connections.",
+        description=(
+            "PostgreSQL: threads running the requests' transactions, each with a pooled "
+            "connection (more only add contention for Python's interpreter lock)."
+        ),
+    )
+    sqlite_synchronous: Literal["full", "normal"] = Field(
+        default="full",
+        description=(
+            "SQLite: 'full' writes every answer to the disk before acknowledging it (survives "
+            "a power cut); 'normal' is faster and survives a crashed server, not a power cut."
+        ),
     )
     max_body_bytes: int = Field(
         default=64 * 1024,

@@ -66,12 +66,16 @@ def _is_busy(exc: DBAPIError) -> bool:
 class Database:
     """An engine with its read and write transactions, and where to run them."""
 
-    def __init__(self, url: str, *, pool_size: int = 16) -> None:
+    def __init__(self, url: str, *, pool_size: int = 8, sqlite_synchronous: str = "full") -> None:
         if pool_size < 1:
             raise ValueError("pool_size must be at least 1")
         self.url = url
         self.is_sqlite = make_url(url).get_backend_name() == "sqlite"
-        self.engine = make_engine(url, pool_size=pool_size + BACKGROUND_CONNECTIONS)
+        self.engine = make_engine(
+            url,
+            pool_size=pool_size + BACKGROUND_CONNECTIONS,
+            sqlite_synchronous=sqlite_synchronous,
+        )
         writer = (
             self.engine.execution_options(**{_BEGIN_OPTION: "IMMEDIATE"})
             if self.is_sqlite
@@ -164,8 +168,20 @@ def _on_loop(loop: asyncio.AbstractEventLoop) -> bool:
         return False
 
 
-def make_engine(database_url: str, *, pool_size: int = 5) -> Engine:
-    """Engine for the URL; on SQLite creates the folder and sets the pragmas and BEGIN mode."""
+SQLITE_SYNCHRONOUS = ("full", "normal")
+
+
+def make_engine(
+    database_url: str, *, pool_size: int = 5, sqlite_synchronous: str = "full"
+) -> Engine:
+    """Engine for the URL; on SQLite creates the folder and sets the pragmas and BEGIN mode.
+
+    `sqlite_synchronous`: "full" flushes every commit to the disk before it returns (an
+    acknowledged answer survives a power cut); "normal" leaves that to the operating system in
+    WAL mode (a crashed process loses nothing, a power cut may lose the last commits).
+    """
+    if sqlite_synchronous not in SQLITE_SYNCHRONOUS:
+        raise ValueError(f"sqlite_synchronous must be one of {SQLITE_SYNCHRONOUS}")
     url = make_url(database_url)
     options: dict[str, Any] = {"pool_size": pool_size, "max_overflow": 0}
     options["pool_timeout"] = POOL_TIMEOUT_S
@@ -189,6 +205,7 @@ def make_engine(database_url: str, *, pool_size: int = 5) -> Engine:
         cursor.execute("PRAGMA journal_mode=WAL")  # readers never wait for the writer
         cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
         cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute(f"PRAGMA synchronous={sqlite_synchronous.upper()}")
         cursor.close()
 
     @event.listens_for(engine, "begin")
