@@ -101,7 +101,11 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
     for rank, object_id in enumerate([2, 1, 3, 4, 5], start=1):
         page.select_option(f"#rank-{rank}", str(object_id))
     page.click("#submit-ranking")
-    wait_step(page, "play")
+    wait_step(page, "play")  # a poll may see the stored ranking before the retry is sent
+    for _ in range(100):
+        if len(ranking_bodies) == 2:
+            break
+        page.wait_for_timeout(100)
     page.unroute("**/rankings")
     assert len(ranking_bodies) == 2
     assert ranking_bodies[0] == ranking_bodies[1]  # same ranking, same key
