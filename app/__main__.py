@@ -46,7 +46,7 @@ def serve(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
     settings = Settings(**overrides) if overrides else Settings()
     settings, password_note = _admin_password(settings)
-    from app.study.definition import load_definition
+    from app.study.definition_loader import load_definition
     from app.study.runtime import build_runtime
 
     definition = load_definition(settings.definition)  # fail before touching the database

@@ -57,7 +57,7 @@ _PARTICIPANT_BY_EXTERNAL_ID = select(*_STEP_COLUMNS).where(
     Participant.external_id == bindparam("external_id")
 )
 _TRIAL = select(
-    Trial.id, Trial.position, Trial.setup, Trial.target_id, Trial.planner, Trial.is_practice
+    Trial.id, Trial.position, Trial.block, Trial.target_id, Trial.planner, Trial.is_practice
 ).where(
     Trial.participant_id == bindparam("participant_id"), Trial.position == bindparam("position")
 )
@@ -144,7 +144,7 @@ def create_participant(
 ) -> int:
     """Insert a participant together with their complete trial schedule; returns their id.
 
-    `trials`: one mapping per trial with position, setup, target_id, planner and is_practice.
+    `trials`: one mapping per trial with position, block, target_id, planner and is_practice.
     """
     connection = session.connection()
     now = utcnow()

@@ -21,7 +21,8 @@ from app.core.config import Settings, get_settings
 from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
 from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
-from app.study.definition import StudyDefinition, load_definition
+from app.study.definition import StudyDefinition
+from app.study.definition_loader import load_definition
 from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
 from app.study.playback import PlaybackRecorder, recover_interrupted_plays, view_of_token
 from app.study.runtime import build_runtime
@@ -32,6 +33,12 @@ from app.viewer.picks import PickBoard
 log = logging.getLogger(__name__)
 
 BUSY_RETRY_AFTER_S = 1
+# The study's refusals, whose messages are written for the participant, and their statuses.
+REFUSALS: dict[type[Exception], int] = {
+    StepConflict: 409,
+    InvalidAnswer: 422,
+    EnrolmentRefused: 403,
+}
 
 
 def create_app(
@@ -142,17 +149,11 @@ def _add_error_handlers(app: FastAPI) -> None:
     async def _malformed(_request: Request, exc: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": _problems(exc)}, status_code=422)
 
-    @app.exception_handler(StepConflict)
-    async def _conflict(_request: Request, exc: StepConflict) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=409)
+    async def _refused(_request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=REFUSALS[type(exc)])
 
-    @app.exception_handler(InvalidAnswer)
-    async def _invalid(_request: Request, exc: InvalidAnswer) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=422)
-
-    @app.exception_handler(EnrolmentRefused)
-    async def _refused(_request: Request, exc: EnrolmentRefused) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=403)
+    for refusal in REFUSALS:
+        app.add_exception_handler(refusal, _refused)
 
     @app.exception_handler(DatabaseBusy)
     async def _busy(_request: Request, exc: DatabaseBusy) -> JSONResponse:

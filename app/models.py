@@ -75,7 +75,7 @@ class Participant(Base):
 
 
 class Trial(Base):
-    """One scheduled (setup, target, planner) motion of a participant, stored at enrolment."""
+    """One scheduled (block, target, planner) motion of a participant, stored at enrolment."""
 
     __tablename__ = "trials"
     __table_args__ = (UniqueConstraint("participant_id", "position"),)
@@ -85,7 +85,7 @@ class Trial(Base):
         ForeignKey("participants.id", ondelete="CASCADE"), index=True
     )
     position: Mapped[int] = mapped_column(Integer)
-    setup: Mapped[str] = mapped_column(String(64))
+    block: Mapped[str] = mapped_column(String(64))  # the block (table layout) it belongs to
     target_id: Mapped[int] = mapped_column(Integer)
     planner: Mapped[str] = mapped_column(String(64))
     is_practice: Mapped[bool] = mapped_column(Boolean, default=False)

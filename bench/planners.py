@@ -1,7 +1,7 @@
 """Planner benchmark: time per path and per trajectory, IK throughput, full study cache (cold).
 
 Goals: potential-field path under 5 ms, Bodden path under 1 s, the full study cache
-(2 setups, all targets, 3 planners, with IK) under 30 s cold on 2 cores.
+(2 layouts, all targets, 3 planners, with IK) under 30 s cold on 2 cores.
 
     .venv/bin/python bench/planners.py
 """
@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planners import PLANNERS, Q_HOME_RIGHT, MotionRequest, load_baxter, load_layout  # noqa: E402
-from planners.study import Timing, compute_motion, plan_path, study_motions  # noqa: E402
+from planners.motions import Timing, compute_motion, plan_path, study_motions  # noqa: E402
 
 GOALS_S = {"potential_field": 0.005, "bodden": 1.0}
 CACHE_GOAL_S = 30.0

@@ -1,7 +1,7 @@
 """Viewer benchmark: robot bytes per client, server CPU with N live viewers, time to first frame.
 
 Starts `python -m app serve` on a scratch database, then
-1. one scripted viser client (tests/app/fake_viewer.py) counts the bytes it receives until its
+1. one scripted viser client (app/simulate/viewer_client.py) counts the bytes it receives until its
    scene is complete;
 2. N scripted clients watch all three sections of their own participant at the same time,
    while the server process's CPU time is read from /proc;
@@ -30,8 +30,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.app import fake_viewer  # noqa: E402
-from tests.browser.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+from app.simulate import viewer_client  # noqa: E402
+from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 
 QUIET_S = 1.5  # no message for this long: the scene is complete
 POLL_S = 0.5  # state polling of the scripted viewers (the page polls at 0.4 s)
@@ -93,7 +93,7 @@ def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
 async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
     token = await ready_participant(http)
     t0 = time.perf_counter()
-    ws = await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{token}")
+    ws = await viewer_client.connect(base.replace("http", "ws") + f"/viewer/{token}")
     total, last = 0, time.perf_counter()
     try:
         while True:
@@ -110,7 +110,7 @@ async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
 async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dict[str, float]:
     tokens = [await ready_participant(http) for _ in range(n)]
     sockets = [
-        await fake_viewer.connect(base.replace("http", "ws") + f"/viewer/{t}") for t in tokens
+        await viewer_client.connect(base.replace("http", "ws") + f"/viewer/{t}") for t in tokens
     ]
     arrivals: list[list[float]] = [[] for _ in range(n)]
 

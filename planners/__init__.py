@@ -46,7 +46,7 @@ from planners.potential_field import (
     plan_potential_field,
 )
 from planners.straight import plan_straight_line
-from planners.study import (
+from planners.motions import (
     PLANNERS,
     Motion,
     MotionRequest,

@@ -21,7 +21,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from planners.layouts import available_layouts, load_layout  # noqa: E402
-from planners.study import PLANNERS, MotionRequest, study_motions  # noqa: E402
+from planners.motions import PLANNERS, MotionRequest, study_motions  # noqa: E402
 
 DEFAULT_CACHE_DIR = Path("data") / "cache"
 DEFAULT_LAYOUTS = ("uncluttered-row", "cluttered-tools")

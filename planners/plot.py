@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 
 from planners.baxter import OBJECT_SIZE  # noqa: E402
 from planners.layouts import Layout  # noqa: E402
-from planners.study import Motion  # noqa: E402
+from planners.motions import Motion  # noqa: E402
 
 PLANNER_STYLE = {
     "straight_line": {"color": "#888888", "linestyle": "--", "label": "straight line"},

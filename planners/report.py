@@ -16,7 +16,7 @@ import numpy as np
 from planners.clutter import CLUTTER_VARIANTS, clutteredness
 from planners.layouts import Layout
 from planners.legibility import legibility, point_position_ranking
-from planners.study import PLANNERS, Motion, MotionRequest, Timing, study_motions
+from planners.motions import PLANNERS, Motion, MotionRequest, Timing, study_motions
 
 
 @dataclass(frozen=True)

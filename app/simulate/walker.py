@@ -230,8 +230,9 @@ class Walker:
         return state
 
     async def think(self, state: dict[str, Any]) -> None:
-        """Take `think_s` before answering, polling like the page does while ranking."""
-        end = time.monotonic() + self.think_s
+        """Take about `think_s` (0.5 to 1.5 times it: people differ) before answering, polling
+        like the page does while ranking."""
+        end = time.monotonic() + self.think_s * self.rng.uniform(0.5, 1.5)
         while time.monotonic() < end:
             await asyncio.sleep(min(self.poll_s, max(0.0, end - time.monotonic())))
             if state["step"]["kind"] == "rank":

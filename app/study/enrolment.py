@@ -83,7 +83,7 @@ def enrol(
                 trials=[
                     {
                         "position": spec.position,
-                        "setup": spec.block,
+                        "block": spec.block,
                         "target_id": spec.target_id,
                         "planner": spec.planner,
                         "is_practice": spec.is_practice,

@@ -119,7 +119,7 @@ _STEP_OF = select(Participant.step_index, Participant.status, Participant.id).wh
     Participant.token == bindparam("token")
 )
 _TRIAL_AND_PLAY = (
-    select(Trial.setup, Trial.is_practice, SectionPlay.id, SectionPlay.started_at)
+    select(Trial.block, Trial.is_practice, SectionPlay.id, SectionPlay.started_at)
     .outerjoin(
         SectionPlay,
         and_(SectionPlay.trial_id == Trial.id, SectionPlay.section == bindparam("section")),

@@ -41,9 +41,9 @@ def view_for(
             after = index < step_index or step.kind == "rank"
             break
     trial = trial_at(session, participant_id, position)
-    motion = runtime.motion(trial.setup, trial.target_id, trial.planner)
+    motion = runtime.motion(trial.block, trial.target_id, trial.planner)
     pose = motion.rest_after(section) if after else motion.rest_before(section)
-    return ViewState(layout=runtime.layouts[trial.setup], arm_wxyz=pose)
+    return ViewState(layout=runtime.layouts[trial.block], arm_wxyz=pose)
 
 
 def view_of_token(db: Database, runtime: StudyRuntime, token: str) -> ViewState | None:

@@ -30,7 +30,7 @@ MotionKey = tuple[str, int, str]  # (block, target id, planner)
 
 
 @dataclass(frozen=True)
-class Motion:
+class PlayableMotion:
     """A trial's trajectory and, per sample, the viewer's arm joint rotations (7, 4)."""
 
     trajectory: Trajectory
@@ -55,10 +55,10 @@ class StudyRuntime:
     definition: StudyDefinition
     steps: tuple[Step, ...]
     layouts: Mapping[str, Layout]  # by block name
-    motions: Mapping[MotionKey, Motion]
+    motions: Mapping[MotionKey, PlayableMotion]
     pages: StepPages  # the participant page's texts and objects, per step
 
-    def motion(self, block: str, target_id: int, planner: str) -> Motion:
+    def motion(self, block: str, target_id: int, planner: str) -> PlayableMotion:
         """The precomputed motion of one trial."""
         return self.motions[(block, target_id, planner)]
 
@@ -90,7 +90,7 @@ def build_runtime(definition: StudyDefinition, *, rate_hz: float, cache_dir: Pat
         baxter=baxter,
     )
     motions = {
-        key: Motion(trajectory=m.trajectory, arm_wxyz=arm_rotations(baxter, m.trajectory.q))
+        key: PlayableMotion(trajectory=m.trajectory, arm_wxyz=arm_rotations(baxter, m.trajectory.q))
         for key, m in zip(keys, planned, strict=True)
     }
     steps = build_steps(definition)

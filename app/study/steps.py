@@ -116,11 +116,11 @@ def request_play(
         kind="playback_requested",
         detail={"trial": trial, "section": section},
     )
-    motion = runtime.motion(row.setup, row.target_id, row.planner)
+    motion = runtime.motion(row.block, row.target_id, row.planner)
     return PlayOrder(
         token=participant.token,
         play_id=play_id,
-        view=ViewState(layout=runtime.layouts[row.setup], arm_wxyz=motion.rest_before(section)),
+        view=ViewState(layout=runtime.layouts[row.block], arm_wxyz=motion.rest_before(section)),
         arm_wxyz=motion.section_samples(section),
     )
 
@@ -163,7 +163,7 @@ def submit_ranking(
             return Stored(_ranking_fields(trial, stored), created=False)
         raise StepConflict(f"trial {trial}, section {section} was already ranked")
     _require_step(runtime, participant, Step("rank", trial, section))
-    _validate_ranking(runtime, row.setup, ranking)
+    _validate_ranking(runtime, row.block, ranking)
     now = utcnow()
     response_ms = _ms_since(participant.step_started_at, now)
     fields = {
@@ -220,7 +220,7 @@ def validate_draft(
     if len(ranking) > runtime.definition.ranking_size or len(set(ranking)) != len(ranking):
         raise InvalidAnswer("a draft lists distinct object ids, at most one per rank")
     trial = trial_at(session, participant.id, step.trial)
-    known = {obj.id for obj in runtime.layouts[trial.setup].objects}
+    known = {obj.id for obj in runtime.layouts[trial.block].objects}
     if set(ranking) - known:
         raise InvalidAnswer(f"unknown object ids {sorted(set(ranking) - known)}")
 

@@ -77,7 +77,7 @@ def test_start_creates_a_participant_with_their_whole_schedule(client: TestClien
     (participant,) = _admin_record(client)["participants"]
     assert participant["url_params"] == {"PROLIFIC_PID": "p1", "SESSION_ID": "x"}
     trials = participant["trials"]
-    assert [(t["setup"], t["target_id"], t["planner"]) for t in trials] == [
+    assert [(t["block"], t["target_id"], t["planner"]) for t in trials] == [
         ("uncluttered", 4, "straight_line"),  # the practice trial comes first
         ("uncluttered", 2, "straight_line"),
     ]

@@ -11,7 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from app.study.assignment import Schedule, TrialSpec, assign_schedule, block_orders
-from app.study.definition import BlockDef, StudyDefinition, load_definition
+from app.study.definition import BlockDef, StudyDefinition
+from app.study.definition_loader import load_definition
 
 DEFAULT = load_definition()
 UC = ("uncluttered", "cluttered")

@@ -68,10 +68,10 @@ def test_bot_walks_the_whole_default_study(settings: Settings) -> None:
         (participant,) = [p for p in record["participants"] if p["token"] == run.token]
         trials = participant["trials"]
         assert trials[0]["is_practice"] and not any(t["is_practice"] for t in trials[1:])
-        blocks = [t["setup"] for t in trials[1:]]
+        blocks = [t["block"] for t in trials[1:]]
         assert participant["block_order"] == list(dict.fromkeys(blocks))  # grouped by block
-        assert sorted({(t["setup"], t["target_id"], t["planner"]) for t in trials[1:]}) == sorted(
-            (t["setup"], t["target_id"], t["planner"]) for t in trials[1:]
+        assert sorted({(t["block"], t["target_id"], t["planner"]) for t in trials[1:]}) == sorted(
+            (t["block"], t["target_id"], t["planner"]) for t in trials[1:]
         )
         assert participant["status"] == "completed"
         print(f"a scripted participant took the whole default study in {seconds:.1f} s")

@@ -24,8 +24,8 @@ from app.study.definition import (
     QuestionDef,
     StudyDefinition,
     ViewerDef,
-    load_definition,
 )
+from app.study.definition_loader import load_definition
 from planners import load_layout
 
 DELETE = object()  # marks a key to remove in a mutation

@@ -7,7 +7,8 @@ from collections import Counter
 
 import pytest
 
-from app.study.definition import QuestionDef, load_definition
+from app.study.definition import QuestionDef
+from app.study.definition_loader import load_definition
 from app.study.flow import STEP_KINDS, Step, build_steps
 
 DEFAULT = load_definition()

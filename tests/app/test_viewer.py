@@ -13,9 +13,9 @@ import viser
 import websockets
 
 from app.core.config import Settings
+from app.simulate import viewer_client
 from app.viewer.relay import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
-from tests.app import fake_viewer
 from tests.conftest import serve_in_thread, with_viewer
 
 
@@ -45,7 +45,7 @@ def test_viser_still_exposes_the_request_path_we_read() -> None:
 def test_unknown_tokens_are_refused_at_the_handshake(viewer_server: str) -> None:
     async def attempt() -> None:
         with pytest.raises(websockets.InvalidStatus) as info:
-            await fake_viewer.connect(f"ws://{viewer_server}/viewer/not-a-token")
+            await viewer_client.connect(f"ws://{viewer_server}/viewer/not-a-token")
         assert info.value.response.status_code == 403
 
     asyncio.run(attempt())
@@ -82,7 +82,7 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
         first = advance_to_first_play(http, token)
 
         async def watch() -> int:
-            ws = await fake_viewer.connect(f"ws://{viewer_server}/viewer/{token}")
+            ws = await viewer_client.connect(f"ws://{viewer_server}/viewer/{token}")
             received = 0
             try:
                 deadline = time.monotonic() + 60

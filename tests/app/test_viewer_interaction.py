@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from app.simulate import viewer_client
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
 from app.viewer.scene import CameraSpec, RobotAssets, object_node_name, robot_assets
@@ -25,7 +26,6 @@ from app.viewer.server import (
     camera_drifted,
 )
 from planners import load_layout
-from tests.app import fake_viewer
 
 LAYOUT = "uncluttered-row"  # objects 1..5
 LAST_OBJECT = 5
@@ -96,11 +96,11 @@ def locked_rig(bare_assets: RobotAssets) -> Iterator[Rig]:
     rig.hub.stop()
 
 
-async def attach(rig: Rig, token: str) -> tuple[fake_viewer.FakeViewer, str]:
+async def attach(rig: Rig, token: str) -> tuple[viewer_client.FakeViewer, str]:
     """Connect a fake viewer and wait until its scene is built; returns (viewer, owner id)."""
-    ws = await fake_viewer.open_viewer(rig.url(token))
+    ws = await viewer_client.open_viewer(rig.url(token))
     built = await ws.receive_until(
-        fake_viewer.is_message("SetSceneNodeClickBindingsMessage", object_node_name(LAST_OBJECT)),
+        viewer_client.is_message("SetSceneNodeClickBindingsMessage", object_node_name(LAST_OBJECT)),
     )
     return ws, built["owner"]
 
@@ -112,7 +112,9 @@ def drain(q: queue.Queue) -> list:
     return items
 
 
-def camera_commands(messages: list[fake_viewer.ServerMessage]) -> list[fake_viewer.ServerMessage]:
+def camera_commands(
+    messages: list[viewer_client.ServerMessage],
+) -> list[viewer_client.ServerMessage]:
     """Camera moves the server orders (not the initial viewpoint every client gets)."""
     kinds = {"SetCameraPositionMessage", "SetCameraLookAtMessage"}
     return [m for m in messages if m["type"] in kinds and not m["initial"]]
@@ -122,7 +124,7 @@ def camera_commands(messages: list[fake_viewer.ServerMessage]) -> list[fake_view
 def test_a_click_on_an_object_reaches_on_pick(free_rig: Rig) -> None:
     async def scenario() -> None:
         ws, owner = await attach(free_rig, "known-a")
-        await ws.send(fake_viewer.click_message(object_node_name(3), owner))
+        await ws.send(viewer_client.click_message(object_node_name(3), owner))
         assert await asyncio.to_thread(free_rig.picks.get, timeout=5) == ("known-a", 3)
         await ws.close()
 
@@ -133,9 +135,9 @@ def test_every_object_is_clickable_and_the_table_is_not(free_rig: Rig) -> None:
     async def scenario() -> None:
         ws, owner = await attach(free_rig, "known-a")
         for object_id in range(1, LAST_OBJECT + 1):
-            await ws.send(fake_viewer.click_message(object_node_name(object_id), owner))
-        await ws.send(fake_viewer.click_message("/table/top", owner))
-        await ws.send(fake_viewer.click_message(f"{object_node_name(2)}/pick", owner))
+            await ws.send(viewer_client.click_message(object_node_name(object_id), owner))
+        await ws.send(viewer_client.click_message("/table/top", owner))
+        await ws.send(viewer_client.click_message(f"{object_node_name(2)}/pick", owner))
         await asyncio.sleep(QUIET_S)
         await ws.close()
 
@@ -149,10 +151,10 @@ def test_a_click_reaches_only_the_clicking_participant(free_rig: Rig) -> None:
         ws_b, owner_b = await attach(free_rig, "known-b")
         assert owner_a != owner_b
         # b's connection aimed at a's scene: dropped, it never reaches a's objects.
-        await ws_b.send(fake_viewer.click_message(object_node_name(3), owner_a))
+        await ws_b.send(viewer_client.click_message(object_node_name(3), owner_a))
         await asyncio.sleep(QUIET_S)
         assert drain(free_rig.picks) == []
-        await ws_b.send(fake_viewer.click_message(object_node_name(3), owner_b))
+        await ws_b.send(viewer_client.click_message(object_node_name(3), owner_b))
         assert await asyncio.to_thread(free_rig.picks.get, timeout=5) == ("known-b", 3)
         await ws_a.close()
         await ws_b.close()
@@ -164,12 +166,12 @@ def test_a_click_reaches_only_the_clicking_participant(free_rig: Rig) -> None:
 def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) -> None:
     poses = [((1.5 + 0.02 * k, -0.45, 1.5), (0.45, -0.45, 0.9)) for k in range(8)]
 
-    async def scenario() -> list[fake_viewer.ServerMessage]:
+    async def scenario() -> list[viewer_client.ServerMessage]:
         ws, _ = await attach(free_rig, "known-a")
         await asyncio.sleep(CAMERA_LOG_INTERVAL_S + 0.1)  # the first pose may have been reported
         drain(free_rig.cameras)
         for position, look_at in poses:  # one move over 0.35 s
-            await ws.send(fake_viewer.camera_message(position, look_at))
+            await ws.send(viewer_client.camera_message(position, look_at))
             await asyncio.sleep(0.05)
         received = await ws.receive_all(1.0)
         await ws.close()
@@ -193,10 +195,10 @@ def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
 
     async def scenario() -> tuple[list, list]:
         ws, _ = await attach(locked_rig, "known-a")
-        await ws.send(fake_viewer.camera_message(spec.position, spec.look_at))
-        await ws.send(fake_viewer.camera_message(nudged, spec.look_at))
+        await ws.send(viewer_client.camera_message(spec.position, spec.look_at))
+        await ws.send(viewer_client.camera_message(nudged, spec.look_at))
         after_nudge = await ws.receive_all(QUIET_S)
-        await ws.send(fake_viewer.camera_message(moved, spec.look_at))
+        await ws.send(viewer_client.camera_message(moved, spec.look_at))
         after_move = await ws.receive_all(QUIET_S)
         await ws.close()
         return camera_commands(after_nudge), camera_commands(after_move)
@@ -214,13 +216,13 @@ def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
 def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
     spec = locked_rig.server.camera
 
-    async def scenario() -> fake_viewer.ServerMessage:
-        ws = await fake_viewer.open_viewer(locked_rig.url("known-a"))
+    async def scenario() -> viewer_client.ServerMessage:
+        ws = await viewer_client.open_viewer(locked_rig.url("known-a"))
         initial = await ws.receive_until(
             lambda m: m["type"] == "SetCameraPositionMessage" and m["initial"]
         )
         await ws.receive_until(  # let the scene build before leaving
-            fake_viewer.is_message("SetSceneNodeClickBindingsMessage", object_node_name(3))
+            viewer_client.is_message("SetSceneNodeClickBindingsMessage", object_node_name(3))
         )
         await ws.close()
         return initial
@@ -264,8 +266,8 @@ def test_the_camera_throttle_reports_first_and_last() -> None:
 
 
 # -- rank badges ---------------------------------------------------------------------------------
-def badge(name: str) -> Callable[[fake_viewer.ServerMessage], bool]:
-    return fake_viewer.is_message("LabelMessage", f"{name}/rank")
+def badge(name: str) -> Callable[[viewer_client.ServerMessage], bool]:
+    return viewer_client.is_message("LabelMessage", f"{name}/rank")
 
 
 def test_badges_are_drawn_above_the_ranked_objects(free_rig: Rig) -> None:
@@ -281,7 +283,7 @@ def test_badges_are_drawn_above_the_ranked_objects(free_rig: Rig) -> None:
         # Unranking object 3 removes its badge; object 1 moves up.
         free_rig.hub.show_ranking("known-a", [1])
         removed = await ws.receive_until(
-            fake_viewer.is_message("RemoveSceneNodeMessage", f"{object_node_name(3)}/rank")
+            viewer_client.is_message("RemoveSceneNodeMessage", f"{object_node_name(3)}/rank")
         )
         assert removed
         moved_up = await ws.receive_until(badge(object_node_name(1)))

@@ -10,40 +10,23 @@ from __future__ import annotations
 import io
 import math
 import shutil
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app.core.config import Settings
+from app.simulate.chromium import CHROMIUM
 from planners import BASE_HEIGHT_IN_WORLD, load_layout
-from tests.browser.chromium import CHROMIUM, CHROMIUM_ARGS
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
+from tests.conftest import ADMIN_PASSWORD
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
 VIEWPORT = {"width": 1400, "height": 850}
 FOV_Y_DEG = 75.0  # viser's (three.js) default vertical field of view
 STEP_TIMEOUT_MS = 60_000
 
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
-
-
-@pytest.fixture
-def server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=4.0)) as address:
-        yield f"http://{address}"
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with playwright_api.sync_playwright() as p:
-        instance = p.chromium.launch(
-            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
-        )
-        yield instance
-        instance.close()
 
 
 def screen_point(
@@ -92,7 +75,7 @@ def test_a_participant_takes_the_study_in_chromium(
 ) -> None:  # type: ignore[no-untyped-def]
     import httpx
 
-    from app.study.definition import load_definition
+    from app.study.definition_loader import load_definition
 
     definition = load_definition(settings.definition)
     camera = definition.viewer

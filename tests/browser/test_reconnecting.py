@@ -6,14 +6,11 @@ under the security headers without a single CSP violation."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
-from pathlib import Path
 
 import httpx
 import pytest
 
-from app.core.config import Settings
-from tests.browser.chromium import CHROMIUM, CHROMIUM_ARGS
+from app.simulate.chromium import CHROMIUM
 from tests.browser.test_participant_browser import (
     VIEWPORT,
     play_section,
@@ -21,26 +18,10 @@ from tests.browser.test_participant_browser import (
     shot,
     wait_step,
 )
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
+from tests.conftest import ADMIN_PASSWORD
 
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
-
-
-@pytest.fixture
-def server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=4.0)) as address:
-        yield f"http://{address}"
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with playwright_api.sync_playwright() as p:
-        instance = p.chromium.launch(
-            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
-        )
-        yield instance
-        instance.close()
 
 
 def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) -> None:  # type: ignore[no-untyped-def]

@@ -45,7 +45,7 @@ def read_stored(database_url: str) -> dict[str, StoredParticipant]:
             entry.answers[step] = _json(value)
         for token, position, block, target, planner in connection.execute(
             text(
-                "SELECT p.token, t.position, t.setup, t.target_id, t.planner FROM trials t "
+                "SELECT p.token, t.position, t.block, t.target_id, t.planner FROM trials t "
                 "JOIN participants p ON p.id = t.participant_id ORDER BY p.token, t.position"
             )
         ):

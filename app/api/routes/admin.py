@@ -52,7 +52,7 @@ def participant_record(participant: Participant, answers: list[Answer]) -> dict[
             {
                 "position": trial.position,
                 "is_practice": trial.is_practice,
-                "setup": trial.setup,
+                "block": trial.block,
                 "target_id": trial.target_id,
                 "planner": trial.planner,
                 "plays": [

@@ -149,7 +149,7 @@ def admin_page(db: DatabaseDep) -> HTMLResponse:
                         record["token"][:10] + "…",
                         record["created_at"][:19].replace("T", " "),
                         record["status"],
-                        trial["setup"],
+                        trial["block"],
                         trial["target_id"],
                         trial["planner"],
                         plays or "-",

@@ -1,5 +1,7 @@
 """A scripted stand-in for viser's browser client: connects, sends one camera message, reads.
 
+Shared by the tests and the viewer benchmark.
+
 It speaks the same protocol as the browser (subprotocol `viser-v<version>`, msgpack messages),
 so the relay, the token binding and the hub are exercised without a browser. It can also click
 a scene node and move the camera like the browser does, and decode what the server sends.
@@ -18,8 +20,9 @@ import viser
 import websockets
 import zstandard
 from viser._messages import SceneNodeClickMessage, ViewerCameraMessage
+from websockets.typing import Subprotocol
 
-SUBPROTOCOL = f"viser-v{viser.__version__}"
+SUBPROTOCOL = Subprotocol(f"viser-v{viser.__version__}")
 DEFAULT_POSITION = (2.0, -0.4, 1.5)
 DEFAULT_LOOK_AT = (0.5, -0.4, 0.9)
 FRAME_HEADER_BYTES = 16  # decompressed size, compressed size (little-endian uint64 each)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import planners.study as study
+import planners.motions as motions
 from planners import (
     PLANNERS,
     MotionRequest,
@@ -41,7 +41,7 @@ def all_motions(cache: Path) -> list:
 
 
 def test_every_study_motion_is_playable(all_motions: list) -> None:
-    # 2 setups x all targets x 3 planners, with IK, continuity and section cuts.
+    # 2 layouts x all targets x 3 planners, with IK, continuity and section cuts.
     assert len(all_motions) == (5 + 10) * 3
     for motion in all_motions:
         trajectory = motion.trajectory
@@ -59,7 +59,7 @@ def test_a_warm_cache_returns_equal_motions_without_planning(
     def refuse(*_args, **_kwargs):  # type: ignore[no-untyped-def]
         raise AssertionError("a warm cache must not plan")
 
-    monkeypatch.setattr(study, "compute_motion", refuse)
+    monkeypatch.setattr(motions, "compute_motion", refuse)
     again = study_motions([m.request for m in all_motions[:6]], cache_dir=cache, progress=None)
     for a, b in zip(again, all_motions[:6], strict=True):
         assert a.key == b.key
@@ -70,22 +70,22 @@ def test_a_warm_cache_returns_equal_motions_without_planning(
 
 def test_the_key_changes_with_every_input() -> None:
     request = MotionRequest(ROW, 1, "bodden")
-    base = study.motion_key(request, q_start=study.Q_HOME_RIGHT, timing=Timing())
+    base = motions.motion_key(request, q_start=motions.Q_HOME_RIGHT, timing=Timing())
     variants = [
-        study.motion_key(
-            MotionRequest(ROW, 2, "bodden"), q_start=study.Q_HOME_RIGHT, timing=Timing()
+        motions.motion_key(
+            MotionRequest(ROW, 2, "bodden"), q_start=motions.Q_HOME_RIGHT, timing=Timing()
         ),
-        study.motion_key(
-            MotionRequest(ROW, 1, "straight_line"), q_start=study.Q_HOME_RIGHT, timing=Timing()
+        motions.motion_key(
+            MotionRequest(ROW, 1, "straight_line"), q_start=motions.Q_HOME_RIGHT, timing=Timing()
         ),
-        study.motion_key(
+        motions.motion_key(
             MotionRequest(ROW, 1, "bodden", {"w_G": 1.0}),
-            q_start=study.Q_HOME_RIGHT,
+            q_start=motions.Q_HOME_RIGHT,
             timing=Timing(),
         ),
-        study.motion_key(request, q_start=study.Q_HOME_RIGHT + 0.01, timing=Timing()),
-        study.motion_key(request, q_start=study.Q_HOME_RIGHT, timing=Timing(rate_hz=60.0)),
-        study.motion_key(request, q_start=study.Q_HOME_RIGHT, timing=Timing(peak_speed=0.2)),
+        motions.motion_key(request, q_start=motions.Q_HOME_RIGHT + 0.01, timing=Timing()),
+        motions.motion_key(request, q_start=motions.Q_HOME_RIGHT, timing=Timing(rate_hz=60.0)),
+        motions.motion_key(request, q_start=motions.Q_HOME_RIGHT, timing=Timing(peak_speed=0.2)),
     ]
     assert len({base, *variants}) == len(variants) + 1
 
