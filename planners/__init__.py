@@ -40,12 +40,6 @@ from planners.legibility import (
     observer_rankings,
     point_position_ranking,
 )
-from planners.potential_field import (
-    PotentialFieldError,
-    PotentialFieldParams,
-    plan_potential_field,
-)
-from planners.straight import plan_straight_line
 from planners.motions import (
     PLANNERS,
     Motion,
@@ -54,6 +48,12 @@ from planners.motions import (
     keep_in_workspace,
     study_motions,
 )
+from planners.potential_field import (
+    PotentialFieldError,
+    PotentialFieldParams,
+    plan_potential_field,
+)
+from planners.straight import plan_straight_line
 from planners.trajectory import SectionCut, Trajectory, build_trajectory, sample_path
 
 __all__ = [
