@@ -28,8 +28,6 @@ from sqlalchemy import (
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import (
-    STATUS_ACTIVE,
-    STATUS_COMPLETED,
     Answer,
     Event,
     Participant,
@@ -38,6 +36,7 @@ from app.models import (
     Trial,
     utcnow,
 )
+from app.vocabulary import ParticipantStatus
 
 # Participant columns the step machine works with (not the link parameters or the browser).
 _STEP_COLUMNS = (
@@ -162,7 +161,7 @@ def create_participant(
             "kind": kind,
             "external_id": external_id,
             "block_order": block_order,
-            "status": STATUS_ACTIVE,
+            "status": ParticipantStatus.ACTIVE,
         },
     )
     participant_id = _new_id(result)
@@ -249,7 +248,7 @@ def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ..
     order_text = cast(Participant.block_order, String)  # JSON has no equality on PostgreSQL
     rows = session.execute(
         select(order_text, func.count())
-        .where(Participant.kind == kind, Participant.status == STATUS_COMPLETED)
+        .where(Participant.kind == kind, Participant.status == ParticipantStatus.COMPLETED)
         .group_by(order_text)
     )
     counts: dict[tuple[str, ...], int] = {}
@@ -447,7 +446,9 @@ def count_participants(session: Session) -> tuple[int, int]:
     enrolled = session.scalar(select(func.count(Participant.id))) or 0
     completed = (
         session.scalar(
-            select(func.count(Participant.id)).where(Participant.status == STATUS_COMPLETED)
+            select(func.count(Participant.id)).where(
+                Participant.status == ParticipantStatus.COMPLETED
+            )
         )
         or 0
     )

@@ -10,6 +10,7 @@ from sqlalchemy import (
     Boolean,
     DateTime,
     ForeignKey,
+    Index,
     Integer,
     String,
     TypeDecorator,
@@ -17,8 +18,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-# A participant's status: taking part, declined consent, or through to the completion code.
-STATUS_ACTIVE, STATUS_DECLINED, STATUS_COMPLETED = "active", "declined", "completed"
+from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
 
 
 def utcnow() -> datetime:
@@ -51,6 +51,7 @@ class Participant(Base):
     """One person taking the study, identified by an unguessable token."""
 
     __tablename__ = "participants"
+    __table_args__ = (Index("ix_participants_kind_status", "kind", "status"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
@@ -59,15 +60,20 @@ class Participant(Base):
     url_params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     user_agent: Mapped[str | None] = mapped_column(String(512), default=None)
     step_index: Mapped[int] = mapped_column(Integer, default=0)
-    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
     completed_at: Mapped[datetime | None] = mapped_column(default=None)
     # live, pilot or simulated: counterbalancing counts each kind apart.
-    kind: Mapped[str] = mapped_column(String(16), default="live")
+    kind: Mapped[str] = mapped_column(String(16), default=ParticipantKind.LIVE)
     # PROLIFIC_PID or participant_label: one enrolment per external id (a second visit resumes).
     external_id: Mapped[str | None] = mapped_column(String(128), unique=True, default=None)
     block_order: Mapped[list[str]] = mapped_column(JSON, default=list)
-    status: Mapped[str] = mapped_column(String(16), default="active")  # active/declined/completed
+    status: Mapped[str] = mapped_column(String(16), default=ParticipantStatus.ACTIVE)
     step_started_at: Mapped[datetime] = mapped_column(default=utcnow)
+    # The participant page's polls, persisted at most every HEARTBEAT_PERSIST_S.
+    last_seen_at: Mapped[datetime | None] = mapped_column(default=utcnow, index=True)
+    # Excluded people stay in the data, flagged, and out of the analysis and balance counts.
+    excluded_at: Mapped[datetime | None] = mapped_column(default=None)
+    exclusion_reason: Mapped[str | None] = mapped_column(String(500), default=None)
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="participant", order_by="Trial.position", cascade="all, delete-orphan"
@@ -157,6 +163,7 @@ class Event(Base):
     """Timestamped log of what happened to a participant (playback, viewer, interruptions)."""
 
     __tablename__ = "events"
+    __table_args__ = (Index("ix_events_participant_at", "participant_id", "at"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     participant_id: Mapped[int] = mapped_column(
@@ -164,4 +171,26 @@ class Event(Base):
     )
     at: Mapped[datetime] = mapped_column(default=utcnow)
     kind: Mapped[str] = mapped_column(String(64))
+    detail: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+
+class StudyControl(Base):
+    """The study's one row of experimenter control: open/paused/closed and the live quota."""
+
+    __tablename__ = "study_control"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    state: Mapped[str] = mapped_column(String(16), default=StudyState.OPEN)
+    quota: Mapped[int | None] = mapped_column(Integer, default=None)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class AuditEntry(Base):
+    """What an experimenter did (erasures, study control), without personal data."""
+
+    __tablename__ = "audit_log"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    at: Mapped[datetime] = mapped_column(default=utcnow)
+    action: Mapped[str] = mapped_column(String(32))
     detail: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)

@@ -15,8 +15,8 @@ from types import MappingProxyType
 import numpy as np
 
 from app.study.definition import StudyDefinition
+from app.vocabulary import BlockOrderPolicy
 
-COUNTERBALANCED, FIXED, RANDOM = "counterbalanced", "fixed", "random"
 NO_COMPLETIONS: Mapping[tuple[str, ...], int] = MappingProxyType({})
 
 
@@ -65,7 +65,7 @@ def assign_schedule(
     bad = {order: n for order, n in completed.items() if not isinstance(n, int) or n < 0}
     if bad:
         raise ValueError(f"completed counts must be non-negative integers, got {bad}")
-    if definition.block_order not in (COUNTERBALANCED, FIXED, RANDOM):
+    if definition.block_order not in tuple(BlockOrderPolicy):
         raise ValueError(f"unknown block_order {definition.block_order!r}")
 
     # Independent streams: the order draw and each block's shuffle (by definition index) do not
@@ -93,9 +93,9 @@ def _block_order(
     completed: Mapping[tuple[str, ...], int],
 ) -> tuple[str, ...]:
     names = tuple(block.name for block in definition.blocks)
-    if definition.block_order == FIXED:
+    if definition.block_order == BlockOrderPolicy.FIXED:
         return names
-    if definition.block_order == RANDOM:
+    if definition.block_order == BlockOrderPolicy.RANDOM:
         return tuple(names[i] for i in rng.permutation(len(names)))
     orders = block_orders(definition)
     counts = [completed.get(order, 0) for order in orders]

@@ -19,7 +19,6 @@ from pathlib import Path
 
 DEFAULT_DEFINITION_PATH = Path(__file__).resolve().parent / "default.toml"
 PREFER_NOT_TO_SAY = "Prefer not to say"
-BLOCK_ORDERS: tuple[str, ...] = ("counterbalanced", "fixed", "random")
 QUESTION_KINDS: tuple[str, ...] = ("text", "number", "choice")
 DEFAULT_MAX_LENGTH = 2000
 MIN_SECTIONS = 2  # a ranking needs a section after it that completes the reach

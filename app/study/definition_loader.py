@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from app.study.definition import (
-    BLOCK_ORDERS,
     DEFAULT_DEFINITION_PATH,
     DEFAULT_MAX_LENGTH,
     LAYOUT_FILE_SUFFIX,
@@ -35,6 +34,7 @@ from app.study.definition import (
     StudyDefinition,
     ViewerDef,
 )
+from app.vocabulary import BlockOrderPolicy
 from planners import PLANNERS, load_layout
 
 # Names end up in URLs, DOM ids (#answer-<id>) and stored block orders: keep them plain.
@@ -129,8 +129,11 @@ class _Loader:
         n_sections = self.integer("study.sections", study["sections"], minimum=MIN_SECTIONS)
         rank_after = self.rank_after("study.rank_after_sections", study, n_sections)
         block_order = study["block_order"]
-        if block_order not in BLOCK_ORDERS:
-            raise self.fail("study.block_order", f"must be one of {_quoted(BLOCK_ORDERS)}")
+        if block_order not in tuple(BlockOrderPolicy):
+            raise self.fail(
+                "study.block_order",
+                f"must be one of {_quoted(tuple(p.value for p in BlockOrderPolicy))}",
+            )
 
         blocks, object_counts, block_ids = self.blocks(raw["blocks"])
         ranking_size = self.integer(

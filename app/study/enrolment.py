@@ -12,6 +12,7 @@ from app import crud
 from app.study.assignment import assign_schedule
 from app.study.errors import EnrolmentRefused
 from app.study.runtime import StudyRuntime
+from app.vocabulary import ParticipantKind
 
 TOKEN_BYTES = 24  # 192 bits: unguessable participant links
 SEED_MAX = 2**31 - 1
@@ -38,9 +39,10 @@ def external_id_of(url_params: Mapping[str, str], required: str | None = None) -
     return None
 
 
-def kind_of(url_params: Mapping[str, str]) -> str:
+def kind_of(url_params: Mapping[str, str]) -> ParticipantKind:
     """ "pilot" when the link says so, else "live" ("simulated" is set by the simulator)."""
-    return "pilot" if url_params.get(PILOT_PARAM, "").lower() in TRUE_WORDS else "live"
+    pilot = url_params.get(PILOT_PARAM, "").lower() in TRUE_WORDS
+    return ParticipantKind.PILOT if pilot else ParticipantKind.LIVE
 
 
 def enrol(

@@ -14,10 +14,11 @@ from typing import Any
 from sqlalchemy import and_, bindparam, select
 from sqlalchemy.orm import Session
 
-from app.models import STATUS_COMPLETED, STATUS_DECLINED, Participant, SectionPlay, Trial
+from app.models import Participant, SectionPlay, Trial
 from app.schemas import ObjectOut, ParticipantState, ProgressOut, StepOut, TrialOut
 from app.study.definition import PREFER_NOT_TO_SAY, QuestionDef, StudyDefinition
 from app.study.flow import Step
+from app.vocabulary import ParticipantStatus
 from planners import Layout
 
 
@@ -147,7 +148,7 @@ def participant_state(
     step_index, status, participant_id = row
     index = min(step_index, len(steps) - 1)
     step = steps[index]
-    declined = status == STATUS_DECLINED
+    declined = status == ParticipantStatus.DECLINED
     trial_info = None
     playback = "idle"
     if step.trial is not None and step.section is not None:
@@ -185,5 +186,5 @@ def participant_state(
         playback=playback,
         viewers=viewers,
         picks=[list(p) for p in picks] if step.kind == "rank" else [],
-        completed=status == STATUS_COMPLETED,
+        completed=status == ParticipantStatus.COMPLETED,
     )

@@ -20,12 +20,13 @@ from sqlalchemy import Row
 from sqlalchemy.orm import Session
 
 from app import crud
-from app.models import STATUS_COMPLETED, STATUS_DECLINED, utcnow
+from app.models import utcnow
 from app.study.answers import ANSWER_STEPS, normalise_answer
 from app.study.errors import InvalidAnswer, StepConflict
 from app.study.flow import Step
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub, ViewState
+from app.vocabulary import ParticipantStatus
 
 
 def current_step(runtime: StudyRuntime, step_index: int) -> Step:
@@ -44,7 +45,7 @@ def describe(step: Step) -> str:
 
 def check_active(runtime: StudyRuntime, participant: Row) -> None:
     """StepConflict unless the participant may still take steps of this study."""
-    if participant.status == STATUS_DECLINED:
+    if participant.status == ParticipantStatus.DECLINED:
         raise StepConflict("this participant declined to take part; the study has ended")
     if participant.study_hash != runtime.definition.hash:
         raise StepConflict(
@@ -81,7 +82,10 @@ def advance(session: Session, *, runtime: StudyRuntime, participant: Row, at: da
     step = runtime.steps[index]
     if step.kind == "done" and participant.completed_at is None:
         crud.set_participant_status(
-            session, participant_id=participant.id, status=STATUS_COMPLETED, completed_at=at
+            session,
+            participant_id=participant.id,
+            status=ParticipantStatus.COMPLETED,
+            completed_at=at,
         )
         crud.add_event(session, participant_id=participant.id, kind="completed")
     return step
@@ -284,7 +288,10 @@ def submit_answer(
     )
     if step.kind == "consent" and not normalised["agree"]:
         crud.set_participant_status(
-            session, participant_id=participant.id, status=STATUS_DECLINED, completed_at=now
+            session,
+            participant_id=participant.id,
+            status=ParticipantStatus.DECLINED,
+            completed_at=now,
         )
         crud.add_event(session, participant_id=participant.id, kind="declined")
     else:

@@ -11,7 +11,8 @@ from alembic import command
 from app import crud
 from app.core.db import Database
 from app.core.migrate import alembic_config, upgrade_to_head
-from app.models import STATUS_COMPLETED, utcnow
+from app.models import utcnow
+from app.vocabulary import ParticipantStatus
 
 POSTGRES_URL = os.environ.get("STUDY_TEST_POSTGRES_URL")
 
@@ -48,7 +49,7 @@ def _participant(db: Database, n: int, *, order: list[str], kind: str, done: boo
             crud.set_participant_status(
                 session,
                 participant_id=participant_id,
-                status=STATUS_COMPLETED,
+                status=ParticipantStatus.COMPLETED,
                 completed_at=utcnow(),
             )
 

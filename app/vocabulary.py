@@ -1,0 +1,38 @@
+"""The study's words, each defined once: participant statuses and kinds, block-order policies,
+the experimenter's study states. StrEnums, so they compare equal to (and store as) their text."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class ParticipantStatus(StrEnum):
+    """Taking part, declined consent, or through to the completion code."""
+
+    ACTIVE = "active"
+    DECLINED = "declined"
+    COMPLETED = "completed"
+
+
+class ParticipantKind(StrEnum):
+    """Who a participant is: counterbalancing and the analysis count each kind apart."""
+
+    LIVE = "live"
+    PILOT = "pilot"
+    SIMULATED = "simulated"
+
+
+class BlockOrderPolicy(StrEnum):
+    """How a participant's block order is chosen."""
+
+    COUNTERBALANCED = "counterbalanced"  # the least-completed row of a cyclic Latin square
+    FIXED = "fixed"  # the definition's order
+    RANDOM = "random"  # a random permutation from the participant's seed
+
+
+class StudyState(StrEnum):
+    """Whether the study enrols: open; paused (people in progress finish); closed."""
+
+    OPEN = "open"
+    PAUSED = "paused"
+    CLOSED = "closed"
