@@ -60,10 +60,6 @@ def serve(args: argparse.Namespace) -> int:
     print(
         f"Study: {definition.name} ({definition.source}), {definition.n_trials} trials", flush=True
     )
-    import os as _os
-
-    if _os.environ.get("XSWITCH"):
-        sys.setswitchinterval(float(_os.environ["XSWITCH"]))
     app = create_app(settings, definition)
     base = settings.base_url
     print(

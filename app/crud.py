@@ -102,7 +102,16 @@ _UNFINISHED_PLAYS = _PLAY_BY_ID.where(SectionPlay.ended_at.is_(None))
 _SET_STEP = (
     update(Participant)
     .where(Participant.id == bindparam("participant_id"))
-    .values(step_index=bindparam("new_step"), step_started_at=bindparam("new_step_started_at"))
+    .values(
+        step_index=bindparam("new_step"),
+        step_started_at=bindparam("new_step_started_at"),
+        last_seen_at=bindparam("new_step_started_at"),
+    )
+)
+_SET_LAST_SEEN = (
+    update(Participant)
+    .where(Participant.token == bindparam("participant_token"))
+    .values(last_seen_at=bindparam("seen_at"))
 )
 _SET_STATUS = (
     update(Participant)
@@ -158,6 +167,7 @@ def create_participant(
             "step_index": 0,
             "created_at": now,
             "step_started_at": now,
+            "last_seen_at": now,
             "kind": kind,
             "external_id": external_id,
             "block_order": block_order,
@@ -224,6 +234,11 @@ def set_participant_step(
     )
 
 
+def set_last_seen(session: Session, *, token: str, at: datetime) -> None:
+    """Record that the participant's page was seen (polled) at this time."""
+    session.connection().execute(_SET_LAST_SEEN, {"participant_token": token, "seen_at": at})
+
+
 def set_participant_status(
     session: Session, *, participant_id: int, status: str, completed_at: datetime
 ) -> None:
@@ -244,11 +259,15 @@ def get_trial(session: Session, *, participant_id: int, position: int) -> Row | 
 
 
 def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ...], int]:
-    """How many participants of this kind completed the study with each block order."""
+    """How many participants of this kind completed the study (not excluded), per block order."""
     order_text = cast(Participant.block_order, String)  # JSON has no equality on PostgreSQL
     rows = session.execute(
         select(order_text, func.count())
-        .where(Participant.kind == kind, Participant.status == ParticipantStatus.COMPLETED)
+        .where(
+            Participant.kind == kind,
+            Participant.status == ParticipantStatus.COMPLETED,
+            Participant.excluded_at.is_(None),  # excluded people do not count for balance
+        )
         .group_by(order_text)
     )
     counts: dict[tuple[str, ...], int] = {}

@@ -4,19 +4,23 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import secrets
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from functools import partial
 from typing import Any
+from urllib.parse import urlencode
 
 import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.api.routes import admin, health, pages, participants, viewer
+from app.api.deps import SignInRequired
+from app.api.routes import admin, dashboard_auth, health, pages, participants, viewer
 from app.api.routes.pages import STATIC_DIR
+from app.core.auth import SessionSigner
 from app.core.config import Settings, get_settings
 from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
@@ -24,6 +28,7 @@ from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
 from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
+from app.study.heartbeat import Heartbeats
 from app.study.playback import PlaybackRecorder, recover_interrupted_plays, view_of_token
 from app.study.runtime import build_runtime
 from app.study.viewer_events import ViewerEventLog
@@ -104,6 +109,9 @@ def create_app(
         app.state.enrol_limiter = (
             RateLimiter(settings.enrol_rate_per_minute) if settings.enrol_rate_per_minute else None
         )
+        app.state.heartbeats = Heartbeats()
+        app.state.signer = session_signer(settings)
+        app.state.login_limiter = RateLimiter(settings.login_attempts_per_minute)
         try:
             yield
         finally:
@@ -123,11 +131,20 @@ def create_app(
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: on every response, 413s too
     app.include_router(participants.router)
     app.include_router(admin.router)
+    app.include_router(dashboard_auth.router)
     app.include_router(viewer.router)
     app.include_router(health.router)
     app.include_router(pages.router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     return app
+
+
+def session_signer(settings: Settings) -> SessionSigner:
+    """The dashboard's cookie signer: STUDY_SECRET_KEY, else a random key for this process."""
+    key = settings.secret_key.get_secret_value() if settings.secret_key else None
+    return SessionSigner(
+        key or secrets.token_urlsafe(32), max_age_s=int(settings.admin_session_hours * 3600)
+    )
 
 
 def _problems(exc: RequestValidationError) -> list[dict[str, Any]]:
@@ -154,6 +171,14 @@ def _add_error_handlers(app: FastAPI) -> None:
 
     for refusal in REFUSALS:
         app.add_exception_handler(refusal, _refused)
+
+    @app.exception_handler(SignInRequired)
+    async def _sign_in(_request: Request, exc: SignInRequired) -> RedirectResponse:
+        return RedirectResponse(
+            f"/admin/login?{urlencode({'next': exc.next_path})}",
+            status_code=303,
+            headers={"Cache-Control": "no-store"},
+        )
 
     @app.exception_handler(DatabaseBusy)
     async def _busy(_request: Request, exc: DatabaseBusy) -> JSONResponse:

@@ -12,8 +12,18 @@ from sqlalchemy import Row
 from sqlalchemy.orm import Session
 
 from app import crud
+from app.core.auth import (
+    COOKIE_NAME,
+    CSRF_FIELD,
+    CSRF_HEADER,
+    AdminSession,
+    SessionSigner,
+    csrf_matches,
+    password_matches,
+)
 from app.core.config import Settings
 from app.core.db import Database
+from app.study.heartbeat import Heartbeats
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
@@ -43,11 +53,16 @@ async def get_picks(request: Request) -> PickBoard:
     return request.app.state.picks
 
 
+async def get_heartbeats(request: Request) -> Heartbeats:
+    return request.app.state.heartbeats
+
+
 DatabaseDep = Annotated[Database, Depends(get_database)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RuntimeDep = Annotated[StudyRuntime, Depends(get_runtime)]
 HubDep = Annotated[PlaybackHub, Depends(get_hub)]
 PicksDep = Annotated[PickBoard, Depends(get_picks)]
+HeartbeatsDep = Annotated[Heartbeats, Depends(get_heartbeats)]
 
 
 def enrol_wait_s(request: Request) -> float:
@@ -91,27 +106,111 @@ def participant_or_404(session: Session, token: str, *, for_update: bool = False
 
 
 _basic = HTTPBasic(realm="study admin", auto_error=False)
+BASIC_CHALLENGE = {"WWW-Authenticate": 'Basic realm="study admin"'}
 
 
-async def require_admin(
-    settings: SettingsDep,
-    credentials: Annotated[HTTPBasicCredentials | None, Depends(_basic)],
-) -> None:
-    """HTTP Basic auth as user 'admin' with STUDY_ADMIN_PASSWORD."""
-    challenge = {"WWW-Authenticate": 'Basic realm="study admin"'}
+class SignInRequired(Exception):
+    """A dashboard page was asked for without a sign-in: the handler sends the login page."""
+
+    def __init__(self, next_path: str) -> None:
+        super().__init__(next_path)
+        self.next_path = next_path
+
+
+async def get_signer(request: Request) -> SessionSigner:
+    return request.app.state.signer
+
+
+SignerDep = Annotated[SessionSigner, Depends(get_signer)]
+
+
+def admin_password(settings: Settings) -> str:
+    """The dashboard password; 503 when none is configured."""
     if settings.admin_password is None:
         raise HTTPException(
             status.HTTP_503_SERVICE_UNAVAILABLE,
             "no admin password is configured (STUDY_ADMIN_PASSWORD)",
         )
+    return settings.admin_password.get_secret_value()
+
+
+def signed_in(request: Request, signer: SessionSigner) -> AdminSession | None:
+    """The dashboard session of the request's cookie, if any."""
+    return signer.check(request.cookies.get(COOKIE_NAME))
+
+
+def basic_ok(credentials: HTTPBasicCredentials | None, password: str) -> bool:
+    """HTTP Basic as user 'admin' with the dashboard password (both compared in constant time)."""
     if credentials is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "admin login required", challenge)
+        return False
     good_user = secrets.compare_digest(credentials.username.encode(), ADMIN_USER.encode())
-    good_password = secrets.compare_digest(
-        credentials.password.encode(), settings.admin_password.get_secret_value().encode()
-    )
-    if not (good_user and good_password):
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "wrong admin user or password", challenge)
+    return password_matches(credentials.password, password) and good_user
+
+
+async def require_admin(
+    request: Request,
+    settings: SettingsDep,
+    signer: SignerDep,
+    credentials: Annotated[HTTPBasicCredentials | None, Depends(_basic)],
+) -> AdminSession | None:
+    """The API's guard: a dashboard session, or HTTP Basic as 'admin' (scripts); else 401.
+
+    Returns the session (None for Basic); state-changing requests with a session must carry
+    its CSRF token (see `require_csrf`).
+    """
+    password = admin_password(settings)
+    session = signed_in(request, signer)
+    if session is not None:
+        return session
+    if credentials is None:
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "admin sign-in required", BASIC_CHALLENGE)
+    if not basic_ok(credentials, password):
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED, "wrong admin user or password", BASIC_CHALLENGE
+        )
+    return None
+
+
+async def require_admin_page(
+    request: Request,
+    settings: SettingsDep,
+    signer: SignerDep,
+    credentials: Annotated[HTTPBasicCredentials | None, Depends(_basic)],
+) -> AdminSession:
+    """The dashboard pages' guard: a session, else the login page (no Basic: forms need CSRF)."""
+    admin_password(settings)
+    session = signed_in(request, signer)
+    if session is None:
+        path = request.url.path
+        query = request.url.query
+        raise SignInRequired(path + (f"?{query}" if query else ""))
+    return session
+
+
+async def require_csrf(
+    request: Request, session: Annotated[AdminSession | None, Depends(require_admin)]
+) -> None:
+    """A state-changing API request with a session carries its CSRF token in X-CSRF-Token."""
+    if session is not None and not csrf_matches(session, request.headers.get(CSRF_HEADER)):
+        raise HTTPException(
+            status.HTTP_403_FORBIDDEN,
+            f"missing or wrong CSRF token (send the page's token in the {CSRF_HEADER} header)",
+        )
+
+
+async def require_page_csrf(request: Request, session: AdminPageDep) -> None:
+    """Every dashboard form POST carries the session's CSRF token in its hidden field."""
+    form = await request.form()
+    given = form.get(CSRF_FIELD)
+    if not isinstance(given, str) or not csrf_matches(session, given):
+        raise HTTPException(
+            status.HTTP_403_FORBIDDEN,
+            "this form had expired or did not come from the dashboard; reload the page and retry",
+        )
 
 
 AdminDep = Depends(require_admin)
+AdminSessionDep = Annotated[AdminSession | None, Depends(require_admin)]
+AdminPageDep = Annotated[AdminSession, Depends(require_admin_page)]
+CsrfDep = Depends(require_csrf)
+PageCsrfDep = Depends(require_page_csrf)

@@ -24,6 +24,29 @@ class Settings(BaseSettings):
     admin_password: SecretStr | None = Field(
         default=None, description="Password of the admin dashboard (user 'admin')."
     )
+    secret_key: SecretStr | None = Field(
+        default=None,
+        description=(
+            "Key that signs the dashboard's session cookies; default: random per process "
+            "(sign-ins end at a restart). Set it when several processes serve one study."
+        ),
+    )
+    admin_session_hours: float = Field(
+        default=12.0, gt=0, le=24 * 30, description="How long a dashboard sign-in lasts."
+    )
+    login_attempts_per_minute: float = Field(
+        default=5.0, gt=0, description="Wrong dashboard passwords allowed per client and minute."
+    )
+    online_minutes: float = Field(
+        default=3.0,
+        gt=0,
+        description="A participant seen (their page polls) within this many minutes is online.",
+    )
+    stalled_minutes: float = Field(
+        default=30.0,
+        gt=0,
+        description="A participant in progress not seen for this long counts as stalled.",
+    )
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
     public_url: str | None = Field(
@@ -103,6 +126,11 @@ class Settings(BaseSettings):
                 "STUDY_REQUIRE_EXTERNAL_ID must be a link parameter name (letters, digits, _ -)"
             )
         return value
+
+    @property
+    def secure_cookies(self) -> bool:
+        """Cookies only over HTTPS when participants and experimenters reach us over HTTPS."""
+        return bool(self.public_url and self.public_url.startswith("https://"))
 
     @property
     def base_url(self) -> str:

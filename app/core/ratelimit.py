@@ -45,6 +45,14 @@ class RateLimiter:
             self._buckets[key] = (tokens, now)
             return (1.0 - tokens) / self.rate_per_s
 
+    def wait_s(self, key: str) -> float:
+        """0.0 if `key` may have an event now, else the seconds until it may (takes nothing)."""
+        now = self._clock()
+        with self._lock:
+            tokens, at = self._buckets.get(key, (self.burst, now))
+        tokens = min(self.burst, tokens + (now - at) * self.rate_per_s)
+        return 0.0 if tokens >= 1.0 else (1.0 - tokens) / self.rate_per_s
+
     def _prune(self, now: float) -> None:
         full_after = self.burst / self.rate_per_s
         self._buckets = {k: v for k, v in self._buckets.items() if now - v[1] < full_after}

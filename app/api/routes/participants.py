@@ -14,15 +14,19 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Request, Response, status
 from sqlalchemy.orm import Session
 
+from app import crud
 from app.api.deps import (
     DatabaseDep,
     EnrolGuardDep,
+    HeartbeatsDep,
     HubDep,
     PicksDep,
     RuntimeDep,
     SettingsDep,
     participant_or_404,
 )
+from app.core.db import Database, DatabaseBusy
+from app.models import utcnow
 from app.schemas import (
     AnswerOut,
     AnswerRequest,
@@ -36,6 +40,7 @@ from app.schemas import (
     error_responses,
 )
 from app.study import enrolment, page, steps
+from app.study.heartbeat import Heartbeats
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
@@ -110,7 +115,12 @@ def _state_or_404(
 
 @router.get("/{token}", response_model=ParticipantState)
 async def read_state(
-    token: str, db: DatabaseDep, runtime: RuntimeDep, hub: HubDep, picks: PicksDep
+    token: str,
+    db: DatabaseDep,
+    runtime: RuntimeDep,
+    hub: HubDep,
+    picks: PicksDep,
+    heartbeats: HeartbeatsDep,
 ) -> ParticipantState:
     """The participant's current step, its texts, progress, playback status and 3D clicks."""
 
@@ -118,7 +128,23 @@ async def read_state(
         with db.read() as session:
             return _state_or_404(session, runtime, hub, picks, token)
 
-    return await db.run(read)
+    state = await db.run(read)
+    if heartbeats.due(token):
+        await _persist_heartbeat(db, heartbeats, token)
+    return state
+
+
+async def _persist_heartbeat(db: Database, heartbeats: Heartbeats, token: str) -> None:
+    """Write that the page was seen; a busy database only delays it to the next poll."""
+
+    def write() -> None:
+        with db.write() as session:
+            crud.set_last_seen(session, token=token, at=utcnow())
+
+    try:
+        await db.run(write)
+    except DatabaseBusy:
+        heartbeats.forget(token)
 
 
 @router.post(

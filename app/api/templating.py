@@ -1,0 +1,62 @@
+"""Jinja2 for the server-rendered pages (autoescaped), with the dashboard's shared context."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from fastapi import Request
+from fastapi.responses import HTMLResponse
+from fastapi.templating import Jinja2Templates
+
+from app.core.auth import CSRF_FIELD, AdminSession
+
+TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
+NO_STORE = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
+
+templates = Jinja2Templates(directory=TEMPLATE_DIR)  # autoescapes .html templates
+
+
+def _utc(value: datetime | None, seconds: bool = False) -> str:
+    """A stored time as "2026-12-15 14:03 UTC" ("–" for none)."""
+    if value is None:
+        return "–"
+    return value.strftime("%Y-%m-%d %H:%M:%S UTC" if seconds else "%Y-%m-%d %H:%M UTC")
+
+
+def _duration(seconds: float | None) -> str:
+    """Seconds as "1 h 04 min", "12 min 05 s" or "42 s" ("–" for none)."""
+    if seconds is None:
+        return "–"
+    total = int(round(seconds))
+    hours, rest = divmod(total, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours} h {minutes:02d} min"
+    if minutes:
+        return f"{minutes} min {secs:02d} s"
+    return f"{secs} s"
+
+
+templates.env.filters["utc"] = _utc
+templates.env.filters["duration"] = _duration
+templates.env.globals["csrf_field"] = CSRF_FIELD
+
+
+def render(
+    request: Request,
+    name: str,
+    *,
+    session: AdminSession | None = None,
+    status_code: int = 200,
+    **context: Any,
+) -> HTMLResponse:
+    """A template as an uncacheable page; `session` gives forms their CSRF token."""
+    return templates.TemplateResponse(
+        request,
+        name,
+        {"admin_session": session, "csrf_token": session.csrf_token if session else "", **context},
+        status_code=status_code,
+        headers=NO_STORE,
+    )

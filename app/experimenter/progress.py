@@ -1,0 +1,41 @@
+"""Where a participant is, in words an experimenter reads at a glance."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from app.study.flow import Step
+from app.vocabulary import ParticipantStatus
+
+FIXED_STEP_WORDS = {
+    "consent": "consent",
+    "check": "browser check",
+    "instructions": "instructions",
+    "demographics": "demographics",
+    "done": "completion page",
+}
+
+
+def step_words(step: Step, *, n_practice: int, n_trials: int) -> str:
+    """E.g. "motion 12 of 30 · section 2", "practice · ranking 1", "question 'open'"."""
+    if step.kind in FIXED_STEP_WORDS:
+        return FIXED_STEP_WORDS[step.kind]
+    if step.kind == "question":
+        return f"question '{step.item}'"
+    assert step.trial is not None and step.section is not None
+    action = "section" if step.kind == "play" else "ranking after section"
+    if step.trial < n_practice:
+        return f"practice · {action} {step.section}"
+    return f"motion {step.trial - n_practice + 1} of {n_trials} · {action} {step.section}"
+
+
+def progress_words(
+    steps: Sequence[Step], step_index: int, status: str, *, n_practice: int, n_trials: int
+) -> str:
+    """The participant's current step in words, or how their participation ended."""
+    if status == ParticipantStatus.DECLINED:
+        return "declined consent"
+    if status == ParticipantStatus.COMPLETED:
+        return "completed"
+    step = steps[min(step_index, len(steps) - 1)]
+    return step_words(step, n_practice=n_practice, n_trials=n_trials)
