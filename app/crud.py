@@ -33,6 +33,7 @@ from app.models import (
     Participant,
     Ranking,
     SectionPlay,
+    StudyControl,
     Trial,
     utcnow,
 )
@@ -99,6 +100,7 @@ _INSERT_ANSWER = insert(Answer)
 _INSERT_EVENT = insert(Event)
 _UNFINISHED_PLAYS = _PLAY_BY_ID.where(SectionPlay.ended_at.is_(None))
 # (Bound parameters in SET clauses may not share a column's name.)
+STUDY_CONTROL_ID = 1  # the one row of study_control
 _SET_STEP = (
     update(Participant)
     .where(Participant.id == bindparam("participant_id"))
@@ -258,23 +260,60 @@ def get_trial(session: Session, *, participant_id: int, position: int) -> Row | 
     )
 
 
-def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ...], int]:
-    """How many participants of this kind completed the study (not excluded), per block order."""
+def _block_order_counts(session: Session, *conditions: Any) -> dict[tuple[str, ...], int]:
     order_text = cast(Participant.block_order, String)  # JSON has no equality on PostgreSQL
-    rows = session.execute(
-        select(order_text, func.count())
-        .where(
-            Participant.kind == kind,
-            Participant.status == ParticipantStatus.COMPLETED,
-            Participant.excluded_at.is_(None),  # excluded people do not count for balance
-        )
-        .group_by(order_text)
-    )
+    rows = session.execute(select(order_text, func.count()).where(*conditions).group_by(order_text))
     counts: dict[tuple[str, ...], int] = {}
     for text, count in rows:
         key = tuple(json.loads(text))
         counts[key] = counts.get(key, 0) + int(count)
     return counts
+
+
+def completed_block_orders(session: Session, *, kind: str) -> dict[tuple[str, ...], int]:
+    """How many participants of this kind completed the study (not excluded), per block order."""
+    return _block_order_counts(
+        session,
+        Participant.kind == kind,
+        Participant.status == ParticipantStatus.COMPLETED,
+        Participant.excluded_at.is_(None),  # excluded people do not count for balance
+    )
+
+
+def active_block_orders(
+    session: Session, *, kind: str, seen_after: datetime
+) -> dict[tuple[str, ...], int]:
+    """How many participants of this kind are in progress (seen since then), per block order."""
+    return _block_order_counts(
+        session,
+        Participant.kind == kind,
+        Participant.status == ParticipantStatus.ACTIVE,
+        Participant.excluded_at.is_(None),
+        func.coalesce(Participant.last_seen_at, Participant.step_started_at) >= seen_after,
+    )
+
+
+def count_toward_quota(session: Session, *, kind: str, seen_after: datetime) -> int:
+    """Participants of this kind (not excluded) who completed or are in progress (seen since)."""
+    completed = Participant.status == ParticipantStatus.COMPLETED
+    running = (Participant.status == ParticipantStatus.ACTIVE) & (
+        func.coalesce(Participant.last_seen_at, Participant.step_started_at) >= seen_after
+    )
+    return int(
+        session.scalar(
+            select(func.count()).where(
+                Participant.kind == kind,
+                Participant.excluded_at.is_(None),
+                completed | running,
+            )
+        )
+        or 0
+    )
+
+
+def get_study_control(session: Session) -> StudyControl | None:
+    """The study's control row (open/paused/closed, quota), or None if never set."""
+    return session.get(StudyControl, STUDY_CONTROL_ID)
 
 
 def get_play(session: Session, *, trial_id: int, section: int) -> Row | None:
@@ -430,34 +469,36 @@ def delete_unfinished_plays(session: Session) -> list[Row]:
     return plays
 
 
-def list_answers(session: Session, *, participant_id: int) -> list[Answer]:
-    """The participant's answers in step order."""
-    return list(
-        session.scalars(
-            select(Answer)
-            .where(Answer.participant_id == participant_id)
-            .order_by(Answer.step_index)
-        )
-    )
-
-
-def get_participant(session: Session, *, token: str) -> Participant | None:
-    """The participant with this token as an ORM object (experimenter side), or None."""
-    return session.scalars(select(Participant).where(Participant.token == token)).one_or_none()
-
-
-def list_participants(session: Session) -> list[Participant]:
-    """All participants with trials, rankings and plays, newest first."""
+def list_participants(
+    session: Session, *, offset: int = 0, limit: int | None = None
+) -> list[Participant]:
+    """Participants with trials, rankings and plays, newest first (a page of them)."""
     return list(
         session.scalars(
             select(Participant)
             .order_by(Participant.id.desc())
+            .offset(offset)
+            .limit(limit)
             .options(
                 selectinload(Participant.trials).selectinload(Trial.rankings),
                 selectinload(Participant.trials).selectinload(Trial.plays),
             )
         )
     )
+
+
+def answers_of(session: Session, *, participant_ids: Sequence[int]) -> dict[int, list[Answer]]:
+    """The answers of these participants in step order, by participant id."""
+    out: dict[int, list[Answer]] = {pid: [] for pid in participant_ids}
+    if not participant_ids:
+        return out
+    for answer in session.scalars(
+        select(Answer)
+        .where(Answer.participant_id.in_(participant_ids))
+        .order_by(Answer.participant_id, Answer.step_index)
+    ):
+        out[answer.participant_id].append(answer)
+    return out
 
 
 def count_participants(session: Session) -> tuple[int, int]:

@@ -13,14 +13,17 @@ from urllib.parse import urlencode
 
 import anyio.to_thread
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, RedirectResponse
+from fastapi.responses import JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api.deps import SignInRequired
-from app.api.routes import admin, dashboard_auth, health, pages, participants, viewer
+from app.api.routes import admin, dashboard, dashboard_auth, health, pages, participants, viewer
 from app.api.routes.pages import STATIC_DIR
-from app.core.auth import SessionSigner
+from app.api.templating import render
+from app.core.auth import COOKIE_NAME, SessionSigner
 from app.core.config import Settings, get_settings
 from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
@@ -38,6 +41,7 @@ from app.viewer.picks import PickBoard
 log = logging.getLogger(__name__)
 
 BUSY_RETRY_AFTER_S = 1
+DASHBOARD_PREFIX = "/admin/"
 # The study's refusals, whose messages are written for the participant, and their statuses.
 REFUSALS: dict[type[Exception], int] = {
     StepConflict: 409,
@@ -132,6 +136,7 @@ def create_app(
     app.include_router(participants.router)
     app.include_router(admin.router)
     app.include_router(dashboard_auth.router)
+    app.include_router(dashboard.router)
     app.include_router(viewer.router)
     app.include_router(health.router)
     app.include_router(pages.router)
@@ -167,10 +172,29 @@ def _add_error_handlers(app: FastAPI) -> None:
         return JSONResponse({"detail": _problems(exc)}, status_code=422)
 
     async def _refused(_request: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=REFUSALS[type(exc)])
+        code = next(code for kind, code in REFUSALS.items() if isinstance(exc, kind))
+        return JSONResponse({"detail": str(exc)}, status_code=code)
 
     for refusal in REFUSALS:
         app.add_exception_handler(refusal, _refused)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        # The dashboard's forms and links get a page that says what went wrong; the API JSON.
+        path = request.url.path
+        if path.startswith(DASHBOARD_PREFIX) and request.method in ("GET", "POST"):
+            back = "/admin" if request.method == "GET" else path.rsplit("/", 1)[0] or "/admin"
+            session = request.app.state.signer.check(request.cookies.get(COOKIE_NAME))
+            return render(
+                request,
+                "problem.html",
+                session=session,
+                heading="That did not work",
+                message=str(exc.detail),
+                back=request.headers.get("referer") or back,
+                status_code=exc.status_code,
+            )
+        return await http_exception_handler(request, exc)
 
     @app.exception_handler(SignInRequired)
     async def _sign_in(_request: Request, exc: SignInRequired) -> RedirectResponse:

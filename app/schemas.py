@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
@@ -214,3 +214,140 @@ class ParticipantState(BaseModel):
     viewers: int = Field(description="3D views of this participant currently attached")
     picks: list[list[int]] = Field(description="[sequence, object id] of recent 3D clicks")
     completed: bool
+
+
+# -- The experimenter's API (/api/admin) ------------------------------------------------------
+
+
+class AdminAnswerOut(BaseModel):
+    step: int
+    kind: str
+    item: str | None
+    value: dict[str, Any]
+    submitted_at: datetime
+    response_time_ms: int
+
+
+class AdminPlayOut(BaseModel):
+    section: int
+    requested_at: datetime
+    started_at: datetime | None
+    ended_at: datetime | None
+
+
+class AdminRankingOut(BaseModel):
+    section: int
+    ranking: list[int] = Field(description="Object ids, rank 1 first")
+    submitted_at: datetime
+    response_time_ms: int
+    client_response_time_ms: int | None
+
+
+class AdminTrialOut(BaseModel):
+    position: int
+    is_practice: bool
+    block: str
+    target_id: int
+    planner: str
+    plays: list[AdminPlayOut]
+    rankings: list[AdminRankingOut]
+
+
+class AdminParticipantOut(BaseModel):
+    token: str
+    kind: str = Field(description="live, pilot or simulated")
+    status: str = Field(description="active, declined or completed")
+    external_id: str | None = Field(description='"PARAMETER:value", e.g. "PROLIFIC_PID:..."')
+    block_order: list[str]
+    seed: int
+    study_hash: str
+    url_params: dict[str, Any]
+    step_index: int
+    created_at: datetime
+    completed_at: datetime | None
+    last_seen_at: datetime | None
+    excluded: bool
+    exclusion_reason: str | None
+    answers: list[AdminAnswerOut]
+    trials: list[AdminTrialOut]
+
+
+class AdminParticipantList(BaseModel):
+    enrolled: int = Field(description="All participants")
+    completed: int = Field(description="Participants who completed the study")
+    total: int = Field(description="Participants in the list without paging (= enrolled)")
+    offset: int
+    limit: int
+    participants: list[AdminParticipantOut] = Field(description="Newest first")
+
+
+class FunnelOut(BaseModel):
+    kind: str = Field(description='"all", live, pilot or simulated')
+    enrolled: int
+    consented: int
+    declined: int
+    online: int
+    idle: int
+    stalled: int
+    completed: int
+    excluded: int
+
+
+class OrderBalanceOut(BaseModel):
+    order: list[str]
+    completed: int
+    in_progress: int
+    next_candidate: bool
+
+
+class DurationsOut(BaseModel):
+    n: int
+    median_s: float | None
+    q1_s: float | None
+    q3_s: float | None
+
+
+class DropOutOut(BaseModel):
+    step_index: int
+    words: str
+    stalled: int
+    declined: int
+
+
+class OverviewOut(BaseModel):
+    at: datetime
+    funnels: list[FunnelOut]
+    balance: list[OrderBalanceOut]
+    block_order_policy: str
+    durations: DurationsOut
+    dropouts: list[DropOutOut]
+
+
+class ReasonRequest(BaseModel):
+    model_config = REQUEST
+
+    reason: str = Field(min_length=1, max_length=500, description="Kept with the participant")
+
+
+class ErasureOut(BaseModel):
+    rows: dict[str, int] = Field(description="Rows deleted, per table")
+
+
+class ControlOut(BaseModel):
+    state: str = Field(description="open, paused or closed")
+    quota: int | None = Field(description="Live participants (completed + in progress) allowed")
+    updated_at: datetime | None
+
+
+class ControlRequest(BaseModel):
+    model_config = REQUEST
+
+    state: Literal["open", "paused", "closed"]
+    quota: int | None = Field(default=None, ge=1, le=1_000_000)
+
+
+class CompletersOut(BaseModel):
+    external_ids: list[str] = Field(
+        description="The platform ids (without the parameter name) of completed live "
+        "participants, excluded ones left out, oldest completion first"
+    )

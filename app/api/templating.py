@@ -5,6 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlencode
 
 from fastapi import Request
 from fastapi.responses import HTMLResponse
@@ -39,7 +40,13 @@ def _duration(seconds: float | None) -> str:
     return f"{secs} s"
 
 
+def _combine_query(base: dict[str, Any], **changes: Any) -> str:
+    """The page's query string with some parameters changed (for sort and page links)."""
+    return urlencode({**base, **changes})
+
+
 templates.env.filters["utc"] = _utc
+templates.env.filters["combine_query"] = _combine_query
 templates.env.filters["duration"] = _duration
 templates.env.globals["csrf_field"] = CSRF_FIELD
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import datetime, timedelta
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
@@ -126,6 +127,10 @@ class Settings(BaseSettings):
                 "STUDY_REQUIRE_EXTERNAL_ID must be a link parameter name (letters, digits, _ -)"
             )
         return value
+
+    def stalled_before(self, now: datetime) -> datetime:
+        """Participants in progress not seen since this time count as stalled."""
+        return now - timedelta(minutes=self.stalled_minutes)
 
     @property
     def secure_cookies(self) -> bool:

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import secrets
 from collections.abc import Mapping
+from datetime import UTC, datetime
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app import crud
 from app.study.assignment import assign_schedule
-from app.study.errors import EnrolmentRefused
+from app.study.errors import EnrolmentRefused, NotEnrolling
 from app.study.runtime import StudyRuntime
-from app.vocabulary import ParticipantKind
+from app.vocabulary import ParticipantKind, StudyState
 
 TOKEN_BYTES = 24  # 192 bits: unguessable participant links
 SEED_MAX = 2**31 - 1
@@ -45,6 +46,33 @@ def kind_of(url_params: Mapping[str, str]) -> ParticipantKind:
     return ParticipantKind.PILOT if pilot else ParticipantKind.LIVE
 
 
+def check_enrolling(session: Session, *, quota_seen_after: datetime | None) -> None:
+    """NotEnrolling unless the study is open and below its live quota."""
+    control = crud.get_study_control(session)
+    if control is None:
+        return
+    if control.state == StudyState.PAUSED:
+        raise NotEnrolling(
+            "the study is paused at the moment and takes no new participants; please try "
+            "again later",
+            title="The study is paused",
+        )
+    if control.state == StudyState.CLOSED:
+        raise NotEnrolling(
+            "the study has closed and takes no new participants; thank you for your interest",
+            title="The study has closed",
+        )
+    if control.quota is not None:
+        seen_after = quota_seen_after or datetime.min.replace(tzinfo=UTC)
+        taken = crud.count_toward_quota(session, kind=ParticipantKind.LIVE, seen_after=seen_after)
+        if taken >= control.quota:
+            raise NotEnrolling(
+                "the study has all the participants it needs right now; thank you for your "
+                "interest",
+                title="The study is full",
+            )
+
+
 def enrol(
     session: Session,
     *,
@@ -53,11 +81,15 @@ def enrol(
     user_agent: str | None,
     kind: str | None = None,
     require_param: str | None = None,
+    quota_seen_after: datetime | None = None,
 ) -> tuple[str, bool]:
     """Create a participant with a fresh seed and their complete schedule; (token, created).
 
     A link whose external id (PROLIFIC_PID, participant_label) already enrolled resumes that
-    participant instead. With `require_param`, a link without that parameter is refused.
+    participant instead. With `require_param`, a link without that parameter is refused. New
+    live participants are refused while the study is paused or closed or its quota is reached
+    (participants in progress count when seen after `quota_seen_after`); pilots and simulated
+    participants are not, so a study can be piloted before it opens.
     """
     external_id = external_id_of(url_params, require_param)
     if require_param and external_id is None:
@@ -71,6 +103,8 @@ def enrol(
             crud.add_event(session, participant_id=existing.id, kind="resumed_by_link")
             return existing.token, False
     kind = kind or kind_of(url_params)
+    if kind == ParticipantKind.LIVE:
+        check_enrolling(session, quota_seen_after=quota_seen_after)
     seed = secrets.randbelow(SEED_MAX)
     completed = crud.completed_block_orders(session, kind=kind)
     schedule = assign_schedule(runtime.definition, seed, completed)

@@ -13,3 +13,13 @@ class InvalidAnswer(Exception):
 
 class EnrolmentRefused(Exception):
     """This link may not enrol anyone (HTTP 403), e.g. it lacks the required external id."""
+
+    title = "This study link is incomplete"
+
+
+class NotEnrolling(EnrolmentRefused):
+    """The study takes nobody new now: paused, closed, or its quota is reached (HTTP 403)."""
+
+    def __init__(self, message: str, *, title: str) -> None:
+        super().__init__(message)
+        self.title = title

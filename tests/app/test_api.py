@@ -295,12 +295,10 @@ def test_repeated_play_requests_queue_one_playback(settings) -> None:  # type: i
         assert len(participant["trials"][0]["plays"]) == 1
 
 
-def test_admin_requires_the_password(client: TestClient) -> None:
+def test_admin_api_requires_the_password(client: TestClient) -> None:
     assert client.get("/api/admin/participants").status_code == 401
     assert client.get("/api/admin/participants", auth=("admin", "wrong")).status_code == 401
-    assert client.get("/admin").status_code == 401
-    page = client.get("/admin", auth=ADMIN)
-    assert page.status_code == 200 and "Study overview" in page.text
+    assert client.get("/api/admin/participants", auth=ADMIN).status_code == 200
 
 
 def test_openapi_schema_lists_the_participant_api(client: TestClient) -> None:

@@ -1,15 +1,33 @@
-"""Experimenter API (HTTP Basic, user 'admin'): participants, schedules, plays and rankings."""
+"""Experimenter API (a dashboard session, or HTTP Basic as user 'admin' for scripts).
+
+State-changing calls made with the dashboard's session cookie carry its CSRF token in the
+X-CSRF-Token header; with HTTP Basic there is no cookie to forge, so none is needed.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import asdict
+from typing import Annotated, Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, HTTPException, Query, status
+from pydantic import BaseModel, Field
 
 from app import crud
-from app.api.deps import AdminDep, DatabaseDep
-from app.models import Answer, Participant
-from app.schemas import error_responses
+from app.api.deps import AdminDep, CsrfDep, DatabaseDep, RuntimeDep, SettingsDep
+from app.core.db import Database
+from app.experimenter import actions, overview
+from app.models import Answer, Participant, utcnow
+from app.schemas import (
+    AdminParticipantList,
+    AdminParticipantOut,
+    CompletersOut,
+    ControlOut,
+    ControlRequest,
+    ErasureOut,
+    OverviewOut,
+    ReasonRequest,
+    error_responses,
+)
 
 router = APIRouter(
     prefix="/api/admin",
@@ -18,37 +36,38 @@ router = APIRouter(
     responses=error_responses(401, 503),
 )
 
-
-def _iso(value: Any) -> str | None:
-    return value.isoformat() if value is not None else None
+PAGE_MAX = 1000
 
 
-def participant_record(participant: Participant, answers: list[Answer]) -> dict[str, Any]:
-    """A participant with their schedule, playbacks, rankings and answers as plain data."""
-    return {
-        "token": participant.token,
-        "kind": participant.kind,
-        "status": participant.status,
-        "external_id": participant.external_id,
-        "block_order": participant.block_order,
-        "seed": participant.seed,
-        "study_hash": participant.study_hash,
-        "url_params": participant.url_params,
-        "step_index": participant.step_index,
-        "created_at": _iso(participant.created_at),
-        "completed_at": _iso(participant.completed_at),
-        "answers": [
+def participant_out(participant: Participant, answers: list[Answer]) -> AdminParticipantOut:
+    """A participant with their schedule, playbacks, rankings and answers."""
+    record = dict(
+        token=participant.token,
+        kind=participant.kind,
+        status=participant.status,
+        external_id=participant.external_id,
+        block_order=list(participant.block_order),
+        seed=participant.seed,
+        study_hash=participant.study_hash,
+        url_params=dict(participant.url_params or {}),
+        step_index=participant.step_index,
+        created_at=participant.created_at,
+        completed_at=participant.completed_at,
+        last_seen_at=participant.last_seen_at,
+        excluded=participant.excluded_at is not None,
+        exclusion_reason=participant.exclusion_reason,
+        answers=[
             {
                 "step": a.step_index,
                 "kind": a.kind,
                 "item": a.item,
                 "value": a.value,
-                "submitted_at": _iso(a.submitted_at),
+                "submitted_at": a.submitted_at,
                 "response_time_ms": a.response_time_ms,
             }
             for a in answers
         ],
-        "trials": [
+        trials=[
             {
                 "position": trial.position,
                 "is_practice": trial.is_practice,
@@ -58,9 +77,9 @@ def participant_record(participant: Participant, answers: list[Answer]) -> dict[
                 "plays": [
                     {
                         "section": play.section,
-                        "requested_at": _iso(play.requested_at),
-                        "started_at": _iso(play.started_at),
-                        "ended_at": _iso(play.ended_at),
+                        "requested_at": play.requested_at,
+                        "started_at": play.started_at,
+                        "ended_at": play.ended_at,
                     }
                     for play in trial.plays
                 ],
@@ -68,7 +87,7 @@ def participant_record(participant: Participant, answers: list[Answer]) -> dict[
                     {
                         "section": r.section,
                         "ranking": r.ranking,
-                        "submitted_at": _iso(r.submitted_at),
+                        "submitted_at": r.submitted_at,
                         "response_time_ms": r.response_time_ms,
                         "client_response_time_ms": r.client_response_time_ms,
                     }
@@ -77,19 +96,141 @@ def participant_record(participant: Participant, answers: list[Answer]) -> dict[
             }
             for trial in participant.trials
         ],
-    }
+    )
+    return AdminParticipantOut.model_validate(record)
 
 
-@router.get("/participants")
-def list_participants(db: DatabaseDep) -> dict[str, Any]:
-    """Every participant, newest first, with counts of enrolled and completed."""
-    with db.read() as session:
-        enrolled, completed = crud.count_participants(session)
-        return {
-            "enrolled": enrolled,
-            "completed": completed,
-            "participants": [
-                participant_record(p, crud.list_answers(session, participant_id=p.id))
-                for p in crud.list_participants(session)
-            ],
-        }
+class PageQuery(BaseModel):
+    model_config = {"extra": "forbid"}
+
+    offset: int = Field(default=0, ge=0, le=10_000_000, description="Participants skipped")
+    limit: int = Field(default=PAGE_MAX, ge=1, le=PAGE_MAX, description="Page size")
+
+
+@router.get("/participants", response_model=AdminParticipantList)
+async def list_participants(
+    db: DatabaseDep, page_query: Annotated[PageQuery, Query()]
+) -> AdminParticipantList:
+    """Participants, newest first, a page at a time, with counts of enrolled and completed."""
+    offset, limit = page_query.offset, page_query.limit
+
+    def read() -> AdminParticipantList:
+        with db.read() as session:
+            enrolled, completed = crud.count_participants(session)
+            page = crud.list_participants(session, offset=offset, limit=limit)
+            answers = crud.answers_of(session, participant_ids=[p.id for p in page])
+            return AdminParticipantList(
+                enrolled=enrolled,
+                completed=completed,
+                total=enrolled,
+                offset=offset,
+                limit=limit,
+                participants=[participant_out(p, answers.get(p.id, [])) for p in page],
+            )
+
+    return await db.run(read)
+
+
+@router.get("/overview", response_model=OverviewOut)
+async def study_overview(db: DatabaseDep, runtime: RuntimeDep, settings: SettingsDep) -> Any:
+    """The dashboard's overview: funnel per kind, block-order balance, durations, drop-outs."""
+
+    def read() -> dict[str, Any]:
+        with db.read() as session:
+            summary = overview.study_overview(
+                session,
+                definition=runtime.definition,
+                steps=runtime.steps,
+                n_practice=runtime.pages.n_practice,
+                n_trials=runtime.pages.n_trials,
+                now=utcnow(),
+                online_s=settings.online_minutes * 60,
+                stalled_s=settings.stalled_minutes * 60,
+            )
+            return asdict(summary)
+
+    return await db.run(read)
+
+
+async def _act(db: Database, fn: Any) -> Any:
+    def write() -> Any:
+        with db.write() as session:
+            return fn(session)
+
+    try:
+        return await db.run(write)
+    except actions.ActionRefused as exc:
+        if "no participant" in str(exc):
+            raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
+
+
+ACTION_ERRORS = error_responses(400, 403, 404, 409, 422)
+
+
+@router.post(
+    "/participants/{token}/exclude",
+    status_code=204,
+    dependencies=[CsrfDep],
+    responses=ACTION_ERRORS,
+)
+async def exclude(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
+    """Exclude a participant: kept in the data, flagged, out of analysis and balance counts."""
+    await _act(db, lambda s: actions.exclude(s, token=token, reason=body.reason))
+
+
+@router.post(
+    "/participants/{token}/include",
+    status_code=204,
+    dependencies=[CsrfDep],
+    responses=ACTION_ERRORS,
+)
+async def include(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
+    """Include an excluded participant again."""
+    await _act(db, lambda s: actions.include(s, token=token, reason=body.reason))
+
+
+@router.delete(
+    "/participants/{token}",
+    response_model=ErasureOut,
+    dependencies=[CsrfDep],
+    responses=ACTION_ERRORS,
+)
+async def erase(token: str, db: DatabaseDep) -> ErasureOut:
+    """Erase every row of a participant (GDPR); the audit log keeps row counts only."""
+    erasure = await _act(db, lambda s: actions.erase(s, token=token))
+    return ErasureOut(rows=erasure.rows)
+
+
+@router.get("/study/control", response_model=ControlOut)
+async def get_control(db: DatabaseDep) -> Any:
+    """Whether the study enrols (open, paused, closed) and its live quota."""
+
+    def read() -> dict[str, Any]:
+        with db.read() as session:
+            return asdict(actions.get_control(session))
+
+    return await db.run(read)
+
+
+@router.put(
+    "/study/control",
+    response_model=ControlOut,
+    dependencies=[CsrfDep],
+    responses=error_responses(400, 403, 422),
+)
+async def put_control(body: ControlRequest, db: DatabaseDep) -> Any:
+    """Open, pause or close the study and set (or clear, with null) the live quota."""
+    control = await _act(db, lambda s: actions.set_control(s, state=body.state, quota=body.quota))
+    return asdict(control)
+
+
+@router.get("/completers", response_model=CompletersOut)
+async def completers(db: DatabaseDep) -> CompletersOut:
+    """External ids of completed live participants to approve on the recruitment platform."""
+
+    def read() -> list[str]:
+        with db.read() as s:
+            return actions.completer_external_ids(s)
+
+    return CompletersOut(external_ids=await db.run(read))

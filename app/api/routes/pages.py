@@ -1,4 +1,4 @@
-"""HTML pages: the shared study link, the participant's own page, the experimenter's overview."""
+"""HTML pages: the shared study link and the participant's own page."""
 
 from __future__ import annotations
 
@@ -12,17 +12,17 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app import crud
 from app.api.deps import (
-    AdminDep,
     DatabaseDep,
     RuntimeDep,
     SettingsDep,
     enrol_wait_s,
     too_many_enrolments,
 )
-from app.api.routes.admin import participant_record
+from app.models import utcnow
 from app.schemas import check_url_params
 from app.study import enrolment
-from app.study.errors import EnrolmentRefused
+from app.study.errors import EnrolmentRefused, NotEnrolling
+from app.vocabulary import ParticipantKind
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
 
@@ -59,9 +59,26 @@ INCOMPLETE_LINK = "This study link is incomplete"
 
 
 @router.get("/", response_class=HTMLResponse)
-def welcome(request: Request, settings: SettingsDep) -> HTMLResponse:
+async def welcome(request: Request, settings: SettingsDep, db: DatabaseDep) -> HTMLResponse:
     """The link an experimenter shares. Creates nothing: only the Start button (a POST) does."""
     params = _url_params(request)
+    if enrolment.kind_of(params) == ParticipantKind.LIVE:
+
+        def check() -> None:
+            with db.read() as session:
+                external_id = enrolment.external_id_of(params, settings.require_external_id)
+                if external_id is not None and crud.get_participant_row_by_external_id(
+                    session, external_id=external_id
+                ):
+                    return  # a returning participant resumes whatever the study's state
+                enrolment.check_enrolling(
+                    session, quota_seen_after=settings.stalled_before(utcnow())
+                )
+
+        try:
+            await db.run(check)
+        except NotEnrolling as exc:
+            return _notice(exc.title, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
     required = settings.require_external_id
     if required and not params.get(required, "").strip():
         return _notice(
@@ -102,12 +119,13 @@ async def start(
                 url_params=params,
                 user_agent=user_agent,
                 require_param=settings.require_external_id,
+                quota_seen_after=settings.stalled_before(utcnow()),
             )
 
     try:
         token, _created = await db.run(write)
     except EnrolmentRefused as exc:
-        return _notice(INCOMPLETE_LINK, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
+        return _notice(exc.title, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
     return RedirectResponse(f"/study/{token}", status_code=status.HTTP_303_SEE_OTHER)
 
 
@@ -122,47 +140,3 @@ async def study_page(token: str, db: DatabaseDep) -> HTMLResponse:
     if not await db.run(known):
         raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
     return HTMLResponse(_page("study.html", TOKEN=token), headers=NO_INDEX)
-
-
-@router.get("/admin", response_class=HTMLResponse, dependencies=[AdminDep])
-def admin_page(db: DatabaseDep) -> HTMLResponse:
-    """Experimenter overview: every participant, their schedule, playbacks and rankings."""
-    with db.read() as session:
-        enrolled, completed = crud.count_participants(session)
-        participants = crud.list_participants(session)
-    rows = []
-    for participant in participants:
-        record = participant_record(participant, [])
-        for trial in record["trials"]:
-            ranks = "; ".join(
-                f"s{r['section']}: {r['ranking']} ({r['response_time_ms']} ms)"
-                for r in trial["rankings"]
-            )
-            plays = ", ".join(
-                f"s{p['section']}" + ("" if p["ended_at"] else " (playing)") for p in trial["plays"]
-            )
-            rows.append(
-                "<tr>"
-                + "".join(
-                    f"<td>{html.escape(str(v))}</td>"
-                    for v in (
-                        record["token"][:10] + "…",
-                        record["created_at"][:19].replace("T", " "),
-                        record["status"],
-                        trial["block"],
-                        trial["target_id"],
-                        trial["planner"],
-                        plays or "-",
-                        ranks or "-",
-                        ", ".join(f"{k}={v}" for k, v in record["url_params"].items()) or "-",
-                    )
-                )
-                + "</tr>"
-            )
-    body = "\n".join(rows) or '<tr><td colspan="9">No participants yet.</td></tr>'
-    return HTMLResponse(
-        _page("admin.html", ENROLLED=str(enrolled), COMPLETED=str(completed)).replace(
-            "<!--ROWS-->", body
-        ),
-        headers=NO_INDEX,
-    )

@@ -85,6 +85,7 @@ async def enrol(
                 url_params=body.url_params,
                 user_agent=request.headers.get("user-agent", "")[:USER_AGENT_MAX] or None,
                 require_param=settings.require_external_id,
+                quota_seen_after=settings.stalled_before(utcnow()),
             )
 
     token, created = await db.run(write)

@@ -1,0 +1,232 @@
+"""What an experimenter does: exclude and include, erase a person's data, control enrolment.
+
+Each function runs inside the caller's write transaction and logs what it did: exclusions as
+the participant's events; erasures and study control in the audit log, without personal data
+(an erased participant's events go with them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import delete, func, select
+from sqlalchemy.orm import Session
+
+from app import crud
+from app.models import (
+    Answer,
+    AuditEntry,
+    Event,
+    Participant,
+    Ranking,
+    SectionPlay,
+    StudyControl,
+    Trial,
+    utcnow,
+)
+from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
+
+MAX_REASON_LENGTH = 500
+AUDIT_SHOWN = 200
+
+
+class ActionRefused(ValueError):
+    """An experimenter's action that cannot be done as asked (the message says why)."""
+
+
+@dataclass(frozen=True)
+class Control:
+    """Whether the study enrols, and the live quota (None: no quota)."""
+
+    state: str
+    quota: int | None
+    updated_at: datetime | None
+
+
+@dataclass(frozen=True)
+class Erasure:
+    """What an erasure removed (row counts per table)."""
+
+    rows: dict[str, int]
+
+
+def _participant(session: Session, token: str) -> Participant:
+    participant = session.scalars(
+        select(Participant).where(Participant.token == token).with_for_update()
+    ).one_or_none()
+    if participant is None:
+        raise ActionRefused("no participant has this token")
+    return participant
+
+
+def _reason(reason: str) -> str:
+    reason = reason.strip()
+    if not reason:
+        raise ActionRefused("give a reason (it is kept with the participant's data)")
+    if len(reason) > MAX_REASON_LENGTH:
+        raise ActionRefused(f"the reason must be at most {MAX_REASON_LENGTH} characters")
+    return reason
+
+
+def exclude(session: Session, *, token: str, reason: str, at: datetime | None = None) -> None:
+    """Flag the participant as excluded (kept in the data, out of analysis and balance)."""
+    reason = _reason(reason)
+    participant = _participant(session, token)
+    if participant.excluded_at is not None:
+        raise ActionRefused("this participant is already excluded")
+    at = at or utcnow()
+    participant.excluded_at = at
+    participant.exclusion_reason = reason
+    session.add(
+        Event(participant_id=participant.id, at=at, kind="excluded", detail={"reason": reason})
+    )
+
+
+def include(session: Session, *, token: str, reason: str, at: datetime | None = None) -> None:
+    """Undo an exclusion (the exclusion stays in the participant's events)."""
+    reason = _reason(reason)
+    participant = _participant(session, token)
+    if participant.excluded_at is None:
+        raise ActionRefused("this participant is not excluded")
+    at = at or utcnow()
+    participant.excluded_at = None
+    participant.exclusion_reason = None
+    session.add(
+        Event(participant_id=participant.id, at=at, kind="included", detail={"reason": reason})
+    )
+
+
+def find_token(session: Session, *, token_or_external_id: str) -> str:
+    """The token of the participant with this token or external (recruitment) id."""
+    key = token_or_external_id.strip()
+    if not key:
+        raise ActionRefused("give the participant's token or external id")
+    # External ids are stored as "PARAMETER:value" (e.g. "PROLIFIC_PID:5f3c..."); either works.
+    escaped = key.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+    tokens = list(
+        session.scalars(
+            select(Participant.token).where(
+                (Participant.token == key)
+                | (Participant.external_id == key)
+                | Participant.external_id.like(f"%:{escaped}", escape="\\")
+            )
+        )
+    )
+    if not tokens:
+        raise ActionRefused("no participant has this token or external id")
+    if len(tokens) > 1:
+        raise ActionRefused(
+            "several participants have this id under different link parameters; "
+            "give it with its parameter name (e.g. PROLIFIC_PID:...) or the token"
+        )
+    return str(tokens[0])
+
+
+def erase(session: Session, *, token: str, at: datetime | None = None) -> Erasure:
+    """Delete every row of the participant (GDPR erasure); the audit log keeps only counts."""
+    participant = _participant(session, token)
+    trial_ids = select(Trial.id).where(Trial.participant_id == participant.id)
+    rows: dict[str, int] = {}
+    # Children first, explicitly: SQLite enforces ON DELETE CASCADE only with foreign keys on.
+    for name, statement in (
+        ("rankings", delete(Ranking).where(Ranking.trial_id.in_(trial_ids))),
+        ("section_plays", delete(SectionPlay).where(SectionPlay.trial_id.in_(trial_ids))),
+        ("trials", delete(Trial).where(Trial.participant_id == participant.id)),
+        ("answers", delete(Answer).where(Answer.participant_id == participant.id)),
+        ("events", delete(Event).where(Event.participant_id == participant.id)),
+        ("participants", delete(Participant).where(Participant.id == participant.id)),
+    ):
+        result = session.execute(statement, execution_options={"synchronize_session": False})
+        rows[name] = int(result.rowcount)  # type: ignore[attr-defined]
+    session.add(
+        AuditEntry(
+            at=at or utcnow(),
+            action="erased",
+            detail={"kind": participant.kind, "status": participant.status, "rows": rows},
+        )
+    )
+    return Erasure(rows=rows)
+
+
+def erase_simulated(session: Session, *, at: datetime | None = None) -> int:
+    """Delete every simulated participant's data; returns how many were deleted."""
+    tokens = list(
+        session.scalars(
+            select(Participant.token).where(Participant.kind == ParticipantKind.SIMULATED)
+        )
+    )
+    for token in tokens:
+        erase(session, token=token, at=at)
+    return len(tokens)
+
+
+def count_simulated(session: Session) -> int:
+    """How many simulated participants there are."""
+    return int(
+        session.scalar(select(func.count()).where(Participant.kind == ParticipantKind.SIMULATED))
+        or 0
+    )
+
+
+def completer_external_ids(session: Session, *, include_excluded: bool = False) -> list[str]:
+    """External ids of completed live participants, oldest completion first (for approval)."""
+    conditions = [
+        Participant.kind == ParticipantKind.LIVE,
+        Participant.status == ParticipantStatus.COMPLETED,
+        Participant.external_id.is_not(None),
+    ]
+    if not include_excluded:
+        conditions.append(Participant.excluded_at.is_(None))
+    return [
+        str(value).split(":", 1)[-1]  # the platform's id without the link parameter's name
+        for value in session.scalars(
+            select(Participant.external_id).where(*conditions).order_by(Participant.completed_at)
+        )
+    ]
+
+
+def get_control(session: Session) -> Control:
+    """The study's control row (open and without quota until an experimenter sets one)."""
+    row = crud.get_study_control(session)
+    if row is None:
+        return Control(state=StudyState.OPEN, quota=None, updated_at=None)
+    return Control(state=row.state, quota=row.quota, updated_at=row.updated_at)
+
+
+def set_control(
+    session: Session, *, state: str, quota: int | None, at: datetime | None = None
+) -> Control:
+    """Open, pause or close the study and set the live quota; logged in the audit log."""
+    if state not in tuple(StudyState):
+        raise ActionRefused(f"state must be one of {', '.join(StudyState)}, got {state!r}")
+    if quota is not None and (isinstance(quota, bool) or not 1 <= quota <= 1_000_000):
+        raise ActionRefused("the quota must be a whole number from 1 to 1000000, or empty")
+    at = at or utcnow()
+    row = session.get(StudyControl, crud.STUDY_CONTROL_ID, with_for_update=True)
+    before: dict[str, Any] = {"state": StudyState.OPEN.value, "quota": None}
+    if row is None:
+        row = StudyControl(id=crud.STUDY_CONTROL_ID)
+        session.add(row)
+    else:
+        before = {"state": row.state, "quota": row.quota}
+    row.state, row.quota, row.updated_at = state, quota, at
+    session.add(
+        AuditEntry(
+            at=at,
+            action="study_control",
+            detail={"before": before, "after": {"state": str(state), "quota": quota}},
+        )
+    )
+    return Control(state=state, quota=quota, updated_at=at)
+
+
+def audit_log(session: Session, *, limit: int = AUDIT_SHOWN) -> list[AuditEntry]:
+    """The newest audit entries first."""
+    return list(session.scalars(select(AuditEntry).order_by(AuditEntry.id.desc()).limit(limit)))
+
+
+def count_erasures(session: Session) -> int:
+    """How many participants were erased on request."""
+    return int(session.scalar(select(func.count()).where(AuditEntry.action == "erased")) or 0)
