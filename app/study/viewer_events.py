@@ -7,6 +7,7 @@ from typing import Any
 
 from app import crud
 from app.core.db import Database
+from app.viewer.hub import is_preview_token
 from app.viewer.picks import PickBoard
 
 Vec3 = tuple[float, float, float]
@@ -14,12 +15,19 @@ Vec3 = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class ViewerEventLog:
-    """Logs viewer attach/detach, 3D clicks (also kept for the page) and camera moves."""
+    """Logs viewer attach/detach, 3D clicks (also kept for the page) and camera moves.
+
+    Experimenters' previews are nobody's views: whatever they report is dropped unlogged (the
+    viewer server does not report them either).
+    """
 
     db: Database
     picks: PickBoard
 
     def _log(self, token: str, kind: str, detail: dict[str, Any]) -> None:
+        if is_preview_token(token):
+            return
+
         def write() -> None:
             with self.db.write() as session:
                 participant = crud.get_participant_row(session, token=token)
@@ -34,6 +42,8 @@ class ViewerEventLog:
 
     def pick(self, token: str, object_id: int) -> None:
         """An object was clicked: the page picks it up by polling, and the click is logged."""
+        if is_preview_token(token):
+            return
         seq = self.picks.add(token, object_id)
         self._log(token, "object_clicked", {"object": object_id, "seq": seq})
 

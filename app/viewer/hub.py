@@ -15,16 +15,33 @@ from __future__ import annotations
 
 import logging
 import queue
+import secrets
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from typing import Any, Literal, Protocol
 
 import numpy as np
 
 log = logging.getLogger(__name__)
+
+Vec3 = tuple[float, float, float]
+# Experimenters' previews and replays are views of nobody: their ids start with this prefix,
+# whose "." never occurs in a participant token (URL-safe base64), so the two cannot collide.
+# The hub never asks `view_provider` (the database) about them and never emits their milestones.
+PREVIEW_PREFIX = "preview."
+
+
+def new_preview_id() -> str:
+    """A fresh, unguessable preview id (never a participant token)."""
+    return PREVIEW_PREFIX + secrets.token_urlsafe(18)
+
+
+def is_preview_token(token: str | None) -> bool:
+    """True for ids of experimenters' previews and replays."""
+    return bool(token) and str(token).startswith(PREVIEW_PREFIX)
 
 
 class ClientView(Protocol):
@@ -38,6 +55,12 @@ class ClientView(Protocol):
 
     def show_ranking(self, ranking: list[int]) -> None:
         """Badge the ranked objects with their rank (ranking[0] is rank 1), no others."""
+
+    def show_path(self, points: np.ndarray | None) -> None:
+        """Draw a planned gripper path over the table (world frame, Shape: (N, 3)); None: none."""
+
+    def set_camera(self, position: Vec3, look_at: Vec3) -> None:
+        """Move this view's camera (world frame)."""
 
 
 MilestoneKind = Literal["started", "ended", "aborted"]
@@ -66,16 +89,30 @@ class PlaybackListener(Protocol):
 
 @dataclass(frozen=True)
 class ViewState:
-    """What a participant's view shows when nothing plays: a layout and the arm at rest."""
+    """What a participant's view shows when nothing plays: a layout and the arm at rest.
+
+    Previews may also draw a planned path and set their viewers' camera; participants' views
+    leave both None (no path, the study camera).
+    """
 
     layout: Any
     arm_wxyz: np.ndarray  # Shape: (7, 4)
+    path: np.ndarray | None = None  # Shape: (N, 3), world frame
+    camera: tuple[Vec3, Vec3] | None = None  # (position, look_at), world frame
+
+
+def _same_path(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a is b or (a.shape == b.shape and bool(np.array_equal(a, b)))
 
 
 @dataclass
 class _Playback:
     play_id: int
     arm_wxyz: np.ndarray  # Shape: (S, 7, 4), the section's samples, first = rest pose
+    record: bool = True  # False: no milestones at all (previews)
+    ranking_after: tuple[int, ...] | None = None  # badges to show once the section ended
     t0: float | None = None
     last_index: int = -1
 
@@ -149,10 +186,15 @@ class PlaybackHub:
 
     # -- participants and viewers ----------------------------------------------------------
     def _known(self, token: str) -> bool:
-        """True once the participant has an entry; asks `view_provider` (outside the lock)."""
+        """True once the participant has an entry; asks `view_provider` (outside the lock).
+
+        Previews are known only once shown; `view_provider` is never asked about them.
+        """
         with self._lock:
             if token in self._participants:
                 return True
+        if is_preview_token(token):
+            return False
         view = self._view_provider(token)  # may read the database: never under the lock
         if view is None:
             return False
@@ -182,9 +224,11 @@ class PlaybackHub:
                 raise KeyError(f"unknown participant {token!r}")
             entry.clients.append(client)
             pose = self._current_pose(entry)
+            view = entry.view
             if entry.ranking:
                 self._push_ranking([client], entry.ranking)
         self._push([client], pose)
+        self._push_extras([client], view, path=view.path is not None, camera=True)
         self._wake.set()
 
     def detach(self, client: ClientView) -> None:
@@ -214,6 +258,8 @@ class PlaybackHub:
                 self._participants[token] = _Participant(view=view)
                 return
             changed = entry.view.layout != view.layout
+            path_changed = not _same_path(entry.view.path, view.path)
+            camera_changed = entry.view.camera != view.camera
             entry.view = view
             if changed:
                 entry.ranking = ()  # badges belong to the old objects (show_layout drops them)
@@ -223,6 +269,7 @@ class PlaybackHub:
             if changed:
                 client.show_layout(view.layout)
         self._push(clients, pose)
+        self._push_extras(clients, view, path=path_changed, camera=camera_changed)
 
     def show_ranking(self, token: str, ranking: Sequence[int]) -> None:
         """Show this ranking (object ids, rank 1 first) in the participant's viewers.
@@ -244,8 +291,21 @@ class PlaybackHub:
             entry = self._participants.get(token)
             return entry.ranking if entry else ()
 
-    def play(self, token: str, *, play_id: int, view: ViewState, arm_wxyz: np.ndarray) -> None:
-        """Queue one section. Shape of arm_wxyz: (S, 7, 4); it starts at the rest pose."""
+    def play(
+        self,
+        token: str,
+        *,
+        play_id: int,
+        view: ViewState,
+        arm_wxyz: np.ndarray,
+        record: bool = True,
+        ranking_after: Sequence[int] | None = None,
+    ) -> None:
+        """Queue one section. Shape of arm_wxyz: (S, 7, 4); it starts at the rest pose.
+
+        `record=False` (always so for previews): no milestones, so nothing is stored or
+        counted. `ranking_after`: badges the viewers show once the section ended (replays).
+        """
         if arm_wxyz.ndim != 3 or arm_wxyz.shape[1:] != (7, 4) or len(arm_wxyz) < 2:
             raise ValueError("arm_wxyz must have shape (S, 7, 4) with S >= 2")
         with self._lock:
@@ -253,9 +313,27 @@ class PlaybackHub:
             if entry is not None and entry.playback is not None:
                 raise RuntimeError("a section is already playing for this participant")
         self.show(token, view)
+        after = None if ranking_after is None else tuple(int(i) for i in ranking_after)
         with self._lock:
-            self._participants[token].playback = _Playback(play_id=play_id, arm_wxyz=arm_wxyz)
+            self._participants[token].playback = _Playback(
+                play_id=play_id,
+                arm_wxyz=arm_wxyz,
+                record=record and not is_preview_token(token),
+                ranking_after=after,
+            )
         self._wake.set()
+
+    def cancel(self, token: str, reason: str = "cancelled") -> bool:
+        """Stop the section queued or playing (the arm stays where it is); False if none."""
+        with self._lock:
+            entry = self._participants.get(token)
+            if entry is None or entry.playback is None:
+                return False
+            playback, entry.playback = entry.playback, None
+            entry.view = replace(entry.view, arm_wxyz=self._pose_of(playback, entry.view))
+            if playback.record and playback.t0 is not None:
+                self._notify("aborted", token, playback.play_id, reason)
+        return True
 
     def forget(self, token: str) -> None:
         """Drop a participant's in-memory state (their viewers stay connected but idle)."""
@@ -265,9 +343,29 @@ class PlaybackHub:
     # -- player ------------------------------------------------------------------------------
     def _current_pose(self, entry: _Participant) -> np.ndarray:
         playback = entry.playback
-        if playback is None or playback.last_index < 0:
+        if playback is None:
             return entry.view.arm_wxyz
+        return self._pose_of(playback, entry.view)
+
+    @staticmethod
+    def _pose_of(playback: _Playback, view: ViewState) -> np.ndarray:
+        if playback.last_index < 0:
+            return view.arm_wxyz
         return playback.arm_wxyz[playback.last_index]
+
+    def _push_extras(
+        self, clients: list[ClientView], view: ViewState, *, path: bool, camera: bool
+    ) -> None:
+        """The preview extras: the drawn path and the camera (participants' views have none)."""
+        for client in clients:
+            try:
+                if path:
+                    client.show_path(view.path)
+                if camera and view.camera is not None:
+                    client.set_camera(*view.camera)
+            except Exception:  # a closing connection must not stop the others
+                log.exception("viewer path or camera update failed; detaching it")
+                self.detach(client)
 
     def _push(self, clients: list[ClientView], arm_wxyz: np.ndarray) -> None:
         for client in clients:
@@ -347,14 +445,19 @@ class PlaybackHub:
                     if attached or not self._require_viewer:
                         playback.t0 = now
                         playback.last_index = 0
-                        self._notify("started", token, playback.play_id)
+                        if playback.record:
+                            self._notify("started", token, playback.play_id)
                     continue
                 if self._require_viewer and not attached:
                     # Nobody watches: the participant must see the whole section, so replay later.
                     entry.playback = None
-                    self._notify(
-                        "aborted", token, playback.play_id, "viewer disconnected during playback"
-                    )
+                    if playback.record:
+                        self._notify(
+                            "aborted",
+                            token,
+                            playback.play_id,
+                            "viewer disconnected during playback",
+                        )
                     continue
                 last = len(playback.arm_wxyz) - 1
                 index = min(int((now - playback.t0) * self._rate_hz * self._speed), last)
@@ -362,11 +465,13 @@ class PlaybackHub:
                     playback.last_index = index
                     updates.append((list(entry.clients), playback.arm_wxyz[index]))
                 if index == last:
-                    entry.view = ViewState(
-                        layout=entry.view.layout, arm_wxyz=playback.arm_wxyz[last]
-                    )
+                    entry.view = replace(entry.view, arm_wxyz=playback.arm_wxyz[last])
                     entry.playback = None
-                    self._notify("ended", token, playback.play_id)
+                    if playback.ranking_after is not None:
+                        entry.ranking = playback.ranking_after
+                        self._push_ranking(list(entry.clients), entry.ranking)
+                    if playback.record:
+                        self._notify("ended", token, playback.play_id)
         for clients, pose in updates:
             self._push(clients, pose)
 

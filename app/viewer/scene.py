@@ -60,6 +60,10 @@ RANK_FONT_SCALE = 2.0
 RANK_COLOR = (255, 190, 0)
 RANK_DISC_RADIUS = 0.038
 RANK_DISC_THICKNESS = 0.003
+# A planned gripper path drawn for the experimenter (previews only).
+PATH_NODE = "/planned_path"
+PATH_COLOR = (31, 94, 234)
+PATH_THICKNESS_PX = 3.0
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,7 @@ class ViserClientView:
         self._objects: dict[int, viser.SceneNodeHandle] = {}
         self._label_tops: dict[int, float] = {}  # object id -> label top above its centre
         self._badges: list[viser.SceneNodeHandle] = []
+        self._path: viser.SceneNodeHandle | None = None
 
     @property
     def client_id(self) -> int:
@@ -360,6 +365,33 @@ class ViserClientView:
             position=(0.0, 0.0, -OBJECT_SIZE / 2 + RANK_DISC_THICKNESS / 2 + 0.0005),
         )
         return [label, disc]
+
+    def show_path(self, points: np.ndarray | None) -> None:
+        """Draw a path (world frame, Shape: (N, 3)) as a smooth line; None removes it."""
+        with self._lock, self.client.atomic():
+            if self._path is not None:
+                self._path.remove()
+                self._path = None
+            if points is None or len(points) < 2:
+                return
+            self._path = self.client.scene.add_spline_catmull_rom(
+                PATH_NODE,
+                points=np.asarray(points, dtype=float),
+                curve_type="centripetal",
+                thickness=PATH_THICKNESS_PX,
+                thickness_units="screen",
+                color=PATH_COLOR,
+            )
+
+    def set_camera(
+        self, position: tuple[float, float, float], look_at: tuple[float, float, float]
+    ) -> None:
+        """Move this client's camera (world frame; quick: only queues messages)."""
+        camera = self.client.camera
+        # As in reset_camera: the position first, since setting it shifts look_at along.
+        camera.position = position
+        camera.look_at = look_at
+        camera.up_direction = CAMERA_UP
 
     def set_arm(self, arm_wxyz: np.ndarray) -> None:
         """Pose the 7 arm joint frames in one atomic update. Shape: (7, 4)."""

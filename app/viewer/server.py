@@ -4,6 +4,10 @@ Browsers never reach it directly: FastAPI relays `/viewer/{token}` to `/p/{token
 checking the token, and this module reads the token back from the websocket request path.
 It also reports what participants do in their view: clicks on objects (`on_pick`) and camera
 moves (`on_camera`, throttled), and keeps a locked camera at the study viewpoint.
+
+Experimenters' previews and replays (ids from `hub.new_preview_id`) are nobody's views: their
+clients get no click targets, report no camera moves or attach events (nothing reaches the
+database), and their camera is always free.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from app.viewer.hub import PlaybackHub
+from app.viewer.hub import PlaybackHub, is_preview_token
 from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
 
 log = logging.getLogger(__name__)
@@ -221,17 +225,25 @@ class ViewerServer:
         if token is None or snapshot is None:
             log.warning("viewer client %s has no known participant", client.client_id)
             return
-        view = ViserClientView(
-            client, self._assets, camera=self._camera, on_pick=self._pick_reporter(token)
-        )
+        preview = is_preview_token(token)
+        if preview:
+            camera = CameraSpec(self._camera.position, self._camera.look_at, allow_control=True)
+            view = ViserClientView(client, self._assets, camera=camera, on_pick=None)
+        else:
+            view = ViserClientView(
+                client, self._assets, camera=self._camera, on_pick=self._pick_reporter(token)
+            )
         view_state, pose = snapshot
         view.build(view_state.layout, pose)
-        throttle = CameraThrottle(self._camera_reporter(token, client.client_id))
-        client.camera.on_update(self._camera_handler(view, throttle))
+        throttle = CameraThrottle(
+            _ignore_camera if preview else self._camera_reporter(token, client.client_id)
+        )
+        if not preview:
+            client.camera.on_update(self._camera_handler(view, throttle))
         with self._lock:
             self._views[client.client_id] = (token, view, throttle)
         self._hub.attach(token, view)
-        if self._on_viewer_event:
+        if self._on_viewer_event and not preview:
             self._on_viewer_event(token, "viewer_attached", client.client_id)
 
     def _pick_reporter(self, token: str) -> Callable[[int], None] | None:
@@ -282,12 +294,16 @@ class ViewerServer:
         token, view, throttle = entry
         throttle.close()
         self._hub.detach(view)
-        if self._on_viewer_event:
+        if self._on_viewer_event and not is_preview_token(token):
             self._on_viewer_event(token, "viewer_detached", client.client_id)
 
     def stop(self) -> None:
         self.server.stop()
         self._events.shutdown(wait=True)
+
+
+def _ignore_camera(_position: Vec3, _look_at: Vec3) -> None:
+    """Previews' camera moves are nobody's: not reported."""
 
 
 def _vec3(values: Any) -> Vec3:

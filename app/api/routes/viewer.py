@@ -5,12 +5,15 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, status
 
 from app import crud
+from app.viewer.hub import is_preview_token
 from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
 
 router = APIRouter(prefix="/viewer", tags=["viewer"], include_in_schema=False)
 
 
 def _known(app_state, token: str) -> bool:  # type: ignore[no-untyped-def]
+    if is_preview_token(token):  # experimenters' previews: /viewer/admin/{id}, never here
+        return False
     with app_state.db.read() as session:
         return crud.get_participant_row(session, token=token) is not None
 
