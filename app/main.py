@@ -18,7 +18,15 @@ from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.api.deps import SignInRequired
-from app.api.routes import admin, dashboard_auth, health, pages, participants, viewer
+from app.api.routes import (
+    admin,
+    dashboard_auth,
+    dashboard_viewer,
+    health,
+    pages,
+    participants,
+    viewer,
+)
 from app.api.routes.pages import STATIC_DIR
 from app.core.auth import SessionSigner
 from app.core.config import Settings, get_settings
@@ -34,6 +42,7 @@ from app.study.runtime import build_runtime
 from app.study.viewer_events import ViewerEventLog
 from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
+from app.viewer.previews import PreviewRegistry
 
 log = logging.getLogger(__name__)
 
@@ -106,6 +115,7 @@ def create_app(
         app.state.hub = hub
         app.state.viewer = viewer_server
         app.state.picks = picks
+        app.state.previews = PreviewRegistry(hub)
         app.state.enrol_limiter = (
             RateLimiter(settings.enrol_rate_per_minute) if settings.enrol_rate_per_minute else None
         )
@@ -132,6 +142,8 @@ def create_app(
     app.include_router(participants.router)
     app.include_router(admin.router)
     app.include_router(dashboard_auth.router)
+    app.include_router(dashboard_viewer.router)
+    app.include_router(dashboard_viewer.viewer_router)
     app.include_router(viewer.router)
     app.include_router(health.router)
     app.include_router(pages.router)
