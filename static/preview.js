@@ -15,11 +15,11 @@
           headers: {Accept: "application/json"},
           credentials: "same-origin",
         });
-        if (response.ok) {
+        if (response.status === 202) {
           say(`Playing section ${section}.`);
         } else {
           const body = await response.json().catch(() => ({}));
-          say(body.detail || `The section could not be played (${response.status}).`);
+          say(body.detail || "The section could not be played; reload the page (sign in again?).");
         }
       } catch (error) {
         say("The server could not be reached.");

@@ -57,6 +57,7 @@ class PreviewRegistry:
         self._max_entries = max_entries
         self._clock = clock
         self._lock = threading.Lock()
+        self._play_lock = threading.Lock()  # cancel-then-play as one step (two quick clicks)
         self._entries: dict[str, PreviewEntry] = {}
 
     def __len__(self) -> int:
@@ -105,16 +106,17 @@ class PreviewRegistry:
         if entry is None or section not in entry.sections:
             return False
         spec = entry.sections[section]
-        self._hub.cancel(preview_id)
-        self._hub.show_ranking(preview_id, [])  # a new section starts a new ranking
-        self._hub.play(
-            preview_id,
-            play_id=0,
-            view=spec.view,
-            arm_wxyz=spec.arm_wxyz,
-            record=False,
-            ranking_after=spec.ranking_after,
-        )
+        with self._play_lock:
+            self._hub.cancel(preview_id)
+            self._hub.show_ranking(preview_id, [])  # a new section starts a new ranking
+            self._hub.play(
+                preview_id,
+                play_id=0,
+                view=spec.view,
+                arm_wxyz=spec.arm_wxyz,
+                record=False,
+                ranking_after=spec.ranking_after,
+            )
         return True
 
     def sweep(self) -> None:

@@ -15,6 +15,7 @@ import pytest
 import websockets
 from fastapi.testclient import TestClient
 from sqlalchemy import inspect, text
+from websockets.typing import Origin
 
 from app.core.config import Settings
 from app.experimenter.preview import (
@@ -221,6 +222,7 @@ def test_a_preview_plays_without_storing_anything(client: TestClient) -> None:
     assert "<script>" not in page.text and "style=" not in page.text  # the CSP forbids them
     preview_id = preview_id_of(page.text)
     assert is_preview_token(preview_id)
+    assert page.text.count(f'name="csrf_token" value="{csrf}"') == 1 + 3  # sign-out + 3 plays
     assert client.get(PREVIEW_URL).text.count(preview_id) >= 1  # a reload reuses it
     assert preview_id_of(client.get(PREVIEW_URL).text) == preview_id
     hub = client.app.state.hub  # type: ignore[attr-defined]
@@ -327,6 +329,7 @@ def test_a_replay_shows_the_participants_sections_and_rankings(client: TestClien
     labels = labels_of(replay.preview.layout, [2, 1, 3])
     assert f"#1 {labels[0]}, #2 {labels[1]}, #3 {labels[2]}" in page.text
     assert "no ranking" in page.text and "not played" in page.text
+    assert 'name="csrf_token" value=""' not in page.text
     preview_id = preview_id_of(page.text)
     played = client.post(
         f"/admin/preview/{preview_id}/play",
@@ -402,6 +405,13 @@ def test_a_preview_section_streams_arm_poses_to_a_real_viewer(live: str) -> None
         async def watch() -> list[dict]:
             with pytest.raises(websockets.InvalidStatus):  # no cookie: refused
                 await viewer_client.connect(url)
+            with pytest.raises(websockets.InvalidStatus):  # another site's page: refused
+                await websockets.connect(
+                    url,
+                    subprotocols=[viewer_client.SUBPROTOCOL],
+                    origin=Origin("http://elsewhere.example"),
+                    additional_headers={"Cookie": cookie},
+                )
             ws = await websockets.connect(
                 url,
                 subprotocols=[viewer_client.SUBPROTOCOL],
@@ -425,5 +435,9 @@ def test_a_preview_section_streams_arm_poses_to_a_real_viewer(live: str) -> None
                 await viewer.close()
 
         messages = asyncio.run(watch())
-        updates = [m for m in messages if "wxyz" in str(m.get("updates", m))]
-        assert len(updates) > 5, {m.get("type") for m in messages}
+        shoulder = [
+            tuple(m["wxyz"])
+            for m in messages
+            if m["type"] == "SetOrientationMessage" and m["name"].endswith("/right_s0")
+        ]
+        assert len(set(shoulder)) >= 3, {m["type"] for m in messages}  # the arm moved

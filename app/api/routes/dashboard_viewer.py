@@ -7,6 +7,7 @@ under preview ids that never reach the database: nothing is stored and nobody is
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated
 from urllib.parse import urlparse
 
@@ -157,12 +158,16 @@ def _signed_in(app_state, cookies: dict[str, str]) -> bool:  # type: ignore[no-u
     return app_state.signer.check(cookies.get(COOKIE_NAME)) is not None
 
 
-def _same_origin(headers: dict[str, str] | object) -> bool:
-    """A browser's websocket says where its page came from: it must be this server."""
-    origin = headers.get("origin")  # type: ignore[attr-defined]
+def _same_origin(headers: Mapping[str, str], public_url: str | None) -> bool:
+    """A browser's websocket says where its page came from: it must be this server (as the
+    Host header or the public URL names it). The SameSite=Strict cookie is the main check."""
+    origin = headers.get("origin")
     if origin is None:
         return True  # not a browser (scripts, tests): the session cookie is the check
-    return urlparse(origin).netloc == headers.get("host")  # type: ignore[attr-defined]
+    netloc = urlparse(origin).netloc
+    return netloc == headers.get("host") or (
+        public_url is not None and netloc == urlparse(public_url).netloc
+    )
 
 
 @viewer_router.get("/{preview_id}")
@@ -185,7 +190,9 @@ def preview_viewer_page(request: Request, preview_id: str) -> Response:
 async def preview_viewer_socket(websocket: WebSocket, preview_id: str) -> None:
     """Relay to the internal viser server; refused without a sign-in or an open preview."""
     state = websocket.app.state
-    if not _signed_in(state, websocket.cookies) or not _same_origin(websocket.headers):
+    if not _signed_in(state, websocket.cookies) or not _same_origin(
+        websocket.headers, state.settings.public_url
+    ):
         await websocket.close(code=CLOSE_NOT_SIGNED_IN)
         return
     if (
