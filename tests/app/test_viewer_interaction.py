@@ -304,3 +304,61 @@ def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
     assert locked.index(LOCK_CAMERA_PATCH) < locked.index("<script data-p")  # runs before viser
     assert viewer_html(lock_camera=True) is viewer_html(lock_camera=True)  # cached per variant
     assert viewer_html() is viewer_html(lock_camera=False)
+
+
+# -- previews ----------------------------------------------------------------------------------
+def test_a_preview_viewer_reports_nothing_and_keeps_a_free_camera(bare_assets: RobotAssets) -> None:
+    """Locked study camera, every callback wired: a preview's viewer triggers none of them."""
+    from app.viewer.hub import new_preview_id
+
+    layout = load_layout(LAYOUT)
+    rest = bare_assets.rest_wxyz[list(bare_assets.arm_joint_indices)]
+    asked: list[str] = []
+    events: list[tuple] = []
+    hub = PlaybackHub(
+        rate_hz=30.0,
+        speed=1.0,
+        require_viewer=False,
+        listener=Silent(),
+        view_provider=lambda token: asked.append(token),  # type: ignore[func-returns-value]
+    )
+    picks: queue.Queue[tuple[str, int]] = queue.Queue()
+    cameras: queue.Queue[tuple] = queue.Queue()
+    server = ViewerServer(
+        host="127.0.0.1",
+        port=0,
+        hub=hub,
+        assets=bare_assets,
+        camera=LOCKED,
+        on_viewer_event=lambda *event: events.append(event),
+        on_pick=lambda token, object_id: picks.put((token, object_id)),
+        on_camera=lambda *report: cameras.put(report),
+    )
+    hub.start()
+    preview = new_preview_id()
+    path = np.linspace((0.2, -0.6, 1.0), (0.5, -0.3, 0.8), 10)
+    camera = ((1.9, -0.2, 1.4), (0.5, -0.4, 0.9))
+    hub.show(preview, ViewState(layout, rest, path=path, camera=camera))
+    rig = Rig(server, hub, picks, cameras)
+    moved = ((1.0, 1.0, 2.0), (0.0, 0.0, 0.5))
+
+    async def scenario() -> list[viewer_client.ServerMessage]:
+        ws = await viewer_client.open_viewer(rig.url(preview))
+        first = await ws.receive_until(viewer_client.is_message("CatmullRomSplineMessage"))
+        assert first["name"] == "/planned_path"
+        await ws.send(viewer_client.camera_message(*moved))  # far off the locked viewpoint
+        received = await ws.receive_all(QUIET_S)
+        await ws.close()
+        await asyncio.sleep(0.3)
+        return received
+
+    try:
+        received = asyncio.run(scenario())
+    finally:
+        server.stop()
+        hub.stop()
+    positions = [tuple(m["position"]) for m in received if m["type"] == "SetCameraPositionMessage"]
+    assert camera[0] in positions  # the preview's camera reached the viewer
+    assert LOCKED.position not in positions  # and a move is not put back: a free camera
+    assert not any(m["type"] == "SetSceneNodeClickBindingsMessage" for m in received)
+    assert asked == [] and events == [] and picks.empty() and cameras.empty()
