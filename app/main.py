@@ -20,7 +20,16 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api.deps import SignInRequired
-from app.api.routes import admin, dashboard, dashboard_auth, health, pages, participants, viewer
+from app.api.routes import (
+    admin,
+    dashboard,
+    dashboard_auth,
+    dashboard_viewer,
+    health,
+    pages,
+    participants,
+    viewer,
+)
 from app.api.routes.pages import STATIC_DIR
 from app.api.templating import render
 from app.core.auth import COOKIE_NAME, SessionSigner
@@ -37,6 +46,7 @@ from app.study.runtime import build_runtime
 from app.study.viewer_events import ViewerEventLog
 from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
+from app.viewer.previews import PreviewRegistry
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +120,7 @@ def create_app(
         app.state.hub = hub
         app.state.viewer = viewer_server
         app.state.picks = picks
+        app.state.previews = PreviewRegistry(hub)
         app.state.enrol_limiter = (
             RateLimiter(settings.enrol_rate_per_minute) if settings.enrol_rate_per_minute else None
         )
@@ -137,6 +148,8 @@ def create_app(
     app.include_router(admin.router)
     app.include_router(dashboard_auth.router)
     app.include_router(dashboard.router)
+    app.include_router(dashboard_viewer.router)
+    app.include_router(dashboard_viewer.viewer_router)
     app.include_router(viewer.router)
     app.include_router(health.router)
     app.include_router(pages.router)

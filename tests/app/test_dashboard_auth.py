@@ -41,7 +41,7 @@ def _routes(routes: list[Any]) -> Iterator[Any]:
 
 
 def _admin_routes(client: TestClient) -> list[tuple[str, str]]:
-    """(method, path) of every HTTP route whose path is under /admin or /api/admin."""
+    """(method, path) of every route with /admin in its path (pages, API, 3D frames)."""
     found = []
     for route in _routes(client.app.routes):  # type: ignore[attr-defined]
         if isinstance(route, Mount):
@@ -82,13 +82,14 @@ def test_every_admin_route_refuses_without_sign_in(client: TestClient) -> None:
                         ws.receive()
                 continue
             response = client.request(method, url, headers=headers, follow_redirects=False)
-            if path.startswith("/api/"):
+            if not path.startswith("/admin"):  # the API, and the dashboard's 3D frames
                 assert response.status_code == 401, (method, path, who, response.status_code)
             else:
                 assert response.status_code == 303, (method, path, who, response.status_code)
                 assert response.headers["location"].startswith("/admin/login")
-        basic = client.request(method, url, auth=("admin", token), follow_redirects=False)
-        assert basic.status_code in (401, 303), (method, path, basic.status_code)
+        if method != "WEBSOCKET":  # the token as a Basic password is no key either
+            basic = client.request(method, url, auth=("admin", token), follow_redirects=False)
+            assert basic.status_code in (401, 303), (method, path, basic.status_code)
 
 
 def test_sign_in_sets_a_strict_http_only_cookie_with_an_expiry(client: TestClient) -> None:
