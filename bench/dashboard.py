@@ -16,6 +16,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# Run as a script, this file's folder comes first on the path, where bench/http.py would hide
+# the standard library's `http`.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 sys.path.insert(0, str(ROOT))
 
 import argparse  # noqa: E402
@@ -112,7 +115,7 @@ def main() -> int:
             }
             with (
                 ServerProcess(env) as server,
-                httpx.Client(base_url=server.base_url, timeout=60) as http,
+                httpx.Client(base_url=server.base_url, timeout=60, follow_redirects=True) as http,
             ):
                 sign_in(http)
                 first = re.search(

@@ -10,11 +10,19 @@ without normals (meshes.SMOOTH_NORMALS = False): smaller, shaded flat (faceted) 
 
 from __future__ import annotations
 
-import argparse
-import tempfile
-import time
+import sys
+from pathlib import Path
 
-from planners import meshes
+# Run as a script, this file's folder comes first on the path, where bench/planners.py and
+# bench/http.py would hide the planners package and the standard library's http.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import argparse  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+from planners import meshes  # noqa: E402
 
 DEFAULT_RATIOS = (1.0, 0.25, 0.1)
 

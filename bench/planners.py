@@ -19,6 +19,9 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+sys.path[:] = [
+    p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent
+]  # bench/http.py would hide the standard library's http
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planners import PLANNERS, Q_HOME_RIGHT, MotionRequest, load_baxter, load_layout  # noqa: E402

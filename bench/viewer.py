@@ -24,11 +24,14 @@ import tempfile
 import time
 from pathlib import Path
 
-import httpx
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
+# Run as a script, this file's folder comes first on the path, where bench/http.py would hide
+# the standard library's http (which httpx imports).
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 sys.path.insert(0, str(ROOT))
+
+import httpx  # noqa: E402
+import numpy as np  # noqa: E402
 
 from app.simulate import viewer_client  # noqa: E402
 from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402

@@ -1,0 +1,36 @@
+"""Every benchmark script starts (its imports resolve when run as `python bench/NAME.py`).
+
+Run as a script, a file's own folder comes first on the import path, where bench/http.py and
+bench/planners.py would hide the standard library's http and the planners package.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+WITH_OPTIONS = ("dashboard.py", "http.py", "meshes.py", "viewer.py")
+
+
+@pytest.mark.parametrize("script", WITH_OPTIONS)
+def test_the_benchmark_script_starts(script: str) -> None:
+    result = subprocess.run(
+        [sys.executable, str(BENCH / script), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=BENCH.parent,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "usage:" in result.stdout
+
+
+def test_every_script_with_options_is_covered() -> None:
+    with_argparse = {
+        path.name for path in BENCH.glob("*.py") if "argparse" in path.read_text(encoding="utf-8")
+    }
+    assert with_argparse == set(WITH_OPTIONS)
