@@ -16,11 +16,12 @@ PAGE_CSP = (
     "base-uri 'none'; object-src 'none'"
 )
 # viser's client is one self-unpacking file: an inline script decompresses the app with a
-# WebAssembly zstd decoder and inserts it as an inline module, and three.js loads meshes from
+# WebAssembly zstd decoder and inserts it as an inline module, the app compiles some code from
+# strings at start-up (without 'unsafe-eval' it throws there), and three.js loads meshes from
 # blob: and data: URLs. Only this frame gets these allowances, and only the study pages of this
 # server may embed it.
 VIEWER_CSP = (
-    "default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; "
+    "default-src 'self'; script-src 'self' 'unsafe-inline' 'unsafe-eval' 'wasm-unsafe-eval'; "
     "style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; font-src 'self' data:; "
     "connect-src 'self' ws: wss: data: blob:; worker-src 'self' blob:; "
     "frame-ancestors 'self'; base-uri 'none'; object-src 'none'"

@@ -85,6 +85,8 @@ def test_a_participant_takes_the_study_in_chromium(
 
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
+    errors: list[str] = []  # uncaught script errors, in the page or the 3D frame
+    page.on("pageerror", lambda error: errors.append(str(error)))
     page.goto(f"{server}/?PROLIFIC_PID=browser-test")
     shot(page, "01-welcome")
     page.click("button[type=submit]")
@@ -165,6 +167,7 @@ def test_a_participant_takes_the_study_in_chromium(
     assert page.inner_text("#completion-code") == "TEST-CODE"
     shot(page, "09-done")
     context.close()
+    assert not errors, errors
 
     record = httpx.get(f"{server}/api/admin/participants", auth=("admin", ADMIN_PASSWORD)).json()
     (participant,) = record["participants"]

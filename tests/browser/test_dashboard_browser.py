@@ -1,0 +1,131 @@
+"""An experimenter in real headless Chromium: signs in, opens every dashboard page, excludes a
+participant, plays a preview and a replay in 3D, and signs out.
+
+Screenshots go to test-artifacts/dashboard/.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from app.core.config import Settings
+from app.simulate.chromium import CHROMIUM
+from tests.app.bot import walk
+from tests.browser.test_participant_browser import red_pixels
+from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
+
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "dashboard"
+VIEWPORT = {"width": 1400, "height": 900}
+TIMEOUT_MS = 60_000
+ROBOT_RED_PIXELS = 500  # Baxter's red shell, in a 1400 x 900 view of the robot
+
+pytest.importorskip("playwright.sync_api")
+pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
+
+
+@pytest.fixture
+def dashboard_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
+    """The small study with the 3D server on; participants' sections play without a viewer."""
+    served = with_viewer(settings, mesh_cache, playback_speed=4.0).model_copy(
+        update={"require_viewer": False}
+    )
+    with serve_in_thread(served) as address:
+        yield f"http://{address}"
+
+
+def shot(page, name: str) -> None:  # type: ignore[no-untyped-def]
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+
+
+def frame_shows_the_robot(page) -> int:  # type: ignore[no-untyped-def]
+    """Red pixels of the 3D frame once the robot is in it (waits for them)."""
+    frame = page.locator("iframe.viewer-frame")
+    frame.wait_for(timeout=TIMEOUT_MS)
+    red = 0
+    for _ in range(120):
+        red = red_pixels(frame.screenshot())
+        if red > ROBOT_RED_PIXELS:
+            break
+        page.wait_for_timeout(500)
+    return red
+
+
+def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, browser) -> None:  # type: ignore[no-untyped-def]
+    with httpx.Client(base_url=dashboard_server, timeout=30) as http:
+        completer = walk(http, url_params={"PROLIFIC_PID": "5f1a2b3c"})
+        walk(http, decline=True)
+    context = browser.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    problems: list[str] = []
+    page.on("pageerror", lambda error: problems.append(str(error)))
+    try:
+        # Signing in: the dashboard sends a stranger to the sign-in form first.
+        page.goto(f"{dashboard_server}/admin/participants")
+        page.wait_for_selector("input[name=password]")
+        page.fill("input[name=password]", "not the password")
+        page.click("button[type=submit]")
+        page.wait_for_selector("text=Wrong password.")
+        page.fill("input[name=password]", ADMIN_PASSWORD)
+        page.click("button[type=submit]")
+        page.wait_for_selector("h1:has-text('Participants')")
+        assert page.url.endswith("/admin/participants")
+        shot(page, "participants")
+
+        page.click("nav >> text=Overview")
+        page.wait_for_selector("h2:has-text('Funnel')")
+        live = page.locator("table.funnel tr", has_text="live")
+        assert "2" in live.inner_text()  # the completer, the decliner (and the bot's extras)
+        shot(page, "overview")
+
+        # A participant's page: their rankings by label, their answers; then exclude them.
+        page.goto(f"{dashboard_server}/admin/participants?search=5f1a2b3c")
+        page.click(f"a[href='/admin/participants/{completer.token}']")
+        page.wait_for_selector("h2:has-text('Schedule, plays and rankings')")
+        assert "completed" in page.inner_text("dl.facts")
+        shot(page, "participant")
+        page.fill("#exclude-reason", "pilot colleague, not a real participant")
+        page.check("input[name=confirm]")
+        page.click("button:has-text('Exclude')")
+        page.wait_for_selector("text=Participant excluded.")
+        assert "pilot colleague" in page.inner_text("body")
+
+        page.goto(f"{dashboard_server}/admin/participants?excluded=yes")
+        page.wait_for_selector("tr.excluded")
+        assert page.locator("tr.excluded").count() == 1
+
+        page.click("nav >> text=Study")
+        page.wait_for_selector("h2:has-text('Layouts')")
+        assert "xi (paper)" in page.inner_text("body")
+        shot(page, "study")
+
+        # A preview in 3D: choose a motion, see the robot, play its first section.
+        page.click("nav >> text=Preview")
+        page.click("form.filters button[type=submit]")
+        assert frame_shows_the_robot(page) > ROBOT_RED_PIXELS
+        page.click("button:has-text('Play section 1')")
+        page.wait_for_selector(".play-status:has-text('Playing section 1')", timeout=TIMEOUT_MS)
+        page.wait_for_timeout(800)
+        shot(page, "preview")
+
+        # A replay of what the completer saw on their first trial.
+        page.goto(f"{dashboard_server}/admin/participants/{completer.token}")
+        page.click("a:has-text('replay') >> nth=0")
+        page.wait_for_selector("button:has-text('Play section 1')")
+        assert frame_shows_the_robot(page) > ROBOT_RED_PIXELS
+        page.click("button:has-text('Play section 1')")
+        page.wait_for_selector(".play-status:has-text('Playing section 1')", timeout=TIMEOUT_MS)
+        page.wait_for_timeout(800)
+        shot(page, "replay")
+
+        page.click("button:has-text('Sign out')")
+        page.wait_for_selector("input[name=password]")
+        page.goto(f"{dashboard_server}/admin")
+        page.wait_for_selector("input[name=password]")  # signed out for good
+    finally:
+        context.close()
+    assert not problems, problems
