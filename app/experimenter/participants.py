@@ -10,6 +10,7 @@ from typing import Any
 from sqlalchemy import ColumnElement, func, or_, select
 from sqlalchemy.orm import Session
 
+from app.experimenter.overview import activity_bucket
 from app.experimenter.progress import progress_words
 from app.models import Participant
 from app.study.flow import Step
@@ -19,6 +20,7 @@ PER_PAGE_DEFAULT = 50
 PER_PAGE_MAX = 500
 MAX_SEARCH_LENGTH = 128
 SORT_KEYS = ("started", "last_seen", "status", "kind", "step", "duration", "external_id")
+ACTIVITIES = ("online", "idle", "stalled")  # of participants in progress, by their last poll
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,7 @@ class ParticipantQuery:
     status: str | None = None
     kind: str | None = None
     excluded: bool | None = None
+    activity: str | None = None  # one of ACTIVITIES (active participants only)
     search: str | None = None  # part of the external id or the start of the token
     started_from: datetime | None = None
     started_to: datetime | None = None
@@ -43,6 +46,10 @@ class ParticipantQuery:
             )
         if self.kind is not None and self.kind not in tuple(ParticipantKind):
             raise ValueError(f"kind must be one of {', '.join(ParticipantKind)}, got {self.kind!r}")
+        if self.activity is not None and self.activity not in ACTIVITIES:
+            raise ValueError(
+                f"activity must be one of {', '.join(ACTIVITIES)}, got {self.activity!r}"
+            )
         if self.sort not in SORT_KEYS:
             raise ValueError(f"sort must be one of {', '.join(SORT_KEYS)}, got {self.sort!r}")
         if self.page < 1:
@@ -106,8 +113,14 @@ def _duration_seconds(session: Session, end: Any, start: Any) -> ColumnElement[A
     return func.extract("epoch", end - start)
 
 
-def _conditions(query: ParticipantQuery) -> list[ColumnElement[bool]]:
+def _conditions(
+    query: ParticipantQuery, *, now: datetime, online_s: float, stalled_s: float
+) -> list[ColumnElement[bool]]:
     conditions: list[ColumnElement[bool]] = []
+    if query.activity is not None:
+        bucket = activity_bucket(now, online_s=online_s, stalled_s=stalled_s)
+        conditions.append(Participant.status == ParticipantStatus.ACTIVE)
+        conditions.append(bucket == query.activity)
     if query.status is not None:
         conditions.append(Participant.status == query.status)
     if query.kind is not None:
@@ -143,7 +156,7 @@ def participants_page(
     stalled_s: float,
 ) -> ParticipantPage:
     """One page of participants matching the query, and how many match in all."""
-    conditions = _conditions(query)
+    conditions = _conditions(query, now=now, online_s=online_s, stalled_s=stalled_s)
     total = session.scalar(select(func.count()).select_from(Participant).where(*conditions)) or 0
     last_seen = func.coalesce(Participant.last_seen_at, Participant.step_started_at)
     end = func.coalesce(Participant.completed_at, last_seen)

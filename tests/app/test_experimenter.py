@@ -188,6 +188,11 @@ def test_participants_are_paged_sorted_and_filtered(client: TestClient) -> None:
     assert _page(db, runtime, search="p11").total == 10  # p110..p119
     assert _page(db, runtime, search="%").total == 0  # wildcards are literal
     assert _page(db, runtime, status="completed").rows[0].progress == "completed"
+    _add(db, step=4, seen_ago_s=7200, started_ago_s=9000)  # stalled
+    _add(db, step=4, seen_ago_s=600)  # idle
+    assert _page(db, runtime, activity="stalled").total == 1
+    assert _page(db, runtime, activity="idle").total == 1
+    assert _page(db, runtime, activity="online").total == 120  # completed people are not
     by_duration = _page(db, runtime, sort="duration", descending=False, per_page=1).rows[0]
     assert by_duration.duration_s == pytest.approx(50)
 
@@ -198,6 +203,7 @@ def test_participants_are_paged_sorted_and_filtered(client: TestClient) -> None:
         ({"status": "busy"}, "status must be one of"),
         ({"kind": "robot"}, "kind must be one of"),
         ({"sort": "token"}, "sort must be one of"),
+        ({"activity": "asleep"}, "activity must be one of"),
         ({"page": 0}, "page must be at least 1"),
         ({"per_page": 501}, "per_page must be between"),
         ({"search": "x" * 200}, "search must be at most"),

@@ -93,6 +93,7 @@ def _participant_query(
     status_filter: str | None,
     kind: str | None,
     excluded: str | None,
+    activity: str | None,
     search: str | None,
     started_from: str | None,
     started_to: str | None,
@@ -110,6 +111,7 @@ def _participant_query(
             status=status_filter or None,
             kind=kind or None,
             excluded=None if not excluded else excluded == "yes",
+            activity=activity or None,
             search=search or None,
             started_from=_day(started_from, end=False),
             started_to=_day(started_to, end=True),
@@ -132,6 +134,7 @@ async def participants_list(
     status_filter: Annotated[str | None, Query(alias="status", max_length=16)] = None,
     kind: Annotated[str | None, Query(max_length=16)] = None,
     excluded: Annotated[str | None, Query(max_length=3)] = None,
+    activity: Annotated[str | None, Query(max_length=8)] = None,
     search: Annotated[str | None, Query(max_length=participants.MAX_SEARCH_LENGTH)] = None,
     started_from: Annotated[str | None, Query(alias="from", max_length=10)] = None,
     started_to: Annotated[str | None, Query(alias="to", max_length=10)] = None,
@@ -145,8 +148,8 @@ async def participants_list(
 ) -> HTMLResponse:
     """Participants, paginated, sortable and filterable."""
     query = _participant_query(
-        status_filter, kind, excluded, search, started_from, started_to, sort, order, page,
-        per_page,
+        status_filter, kind, excluded, activity, search, started_from, started_to, sort, order,
+        page, per_page,
     )  # fmt: skip
 
     def read() -> participants.ParticipantPage:
@@ -167,6 +170,7 @@ async def participants_list(
         "status": status_filter or "",
         "kind": kind or "",
         "excluded": excluded or "",
+        "activity": activity or "",
         "search": search or "",
         "from": started_from or "",
         "to": started_to or "",
@@ -185,6 +189,7 @@ async def participants_list(
         statuses=list(ParticipantStatus),
         kinds=list(ParticipantKind),
         sort_keys=participants.SORT_KEYS,
+        activities=participants.ACTIVITIES,
         flash=flash,
         **_common(runtime),
     )
