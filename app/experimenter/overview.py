@@ -15,7 +15,7 @@ from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
 from app import crud
-from app.experimenter.progress import step_words
+from app.experimenter.progress import stage_words
 from app.models import Participant
 from app.study.assignment import block_orders
 from app.study.definition import StudyDefinition
@@ -62,9 +62,10 @@ class OrderBalance:
 
 @dataclass(frozen=True)
 class DropOut:
-    """Participants who stopped (stalled, or declined at consent) at one step."""
+    """Participants who stopped (stalled, or declined at consent) at one stage of the study:
+    a page, or a trial with its sections and rankings."""
 
-    step_index: int
+    step_index: int  # the earliest step of the stage where someone stopped
     words: str
     stalled: int
     declined: int
@@ -194,7 +195,7 @@ def dropouts(
     now: datetime,
     stalled_s: float,
 ) -> tuple[DropOut, ...]:
-    """Per step, the participants (not excluded) who stalled there or declined there."""
+    """Per stage, the participants (not excluded) who stalled there or declined there."""
     last = func.coalesce(Participant.last_seen_at, Participant.step_started_at)
     stalled = (Participant.status == ParticipantStatus.ACTIVE) & (
         last < now - timedelta(seconds=stalled_s)
@@ -205,20 +206,15 @@ def dropouts(
         .where(Participant.excluded_at.is_(None), stalled | declined)
         .group_by(Participant.step_index, stalled)
     ).all()
-    by_step: dict[int, list[int]] = {}
-    for step_index, is_stalled, n in rows:
-        entry = by_step.setdefault(int(step_index), [0, 0])
-        entry[0 if is_stalled else 1] += n
+    by_stage: dict[str, list[int]] = {}  # stage -> [first step, stalled, declined]
+    for step_index, is_stalled, n in sorted(rows, key=lambda row: int(row[0])):
+        index = min(int(step_index), len(steps) - 1)
+        stage = stage_words(steps[index], n_practice=n_practice, n_trials=n_trials)
+        entry = by_stage.setdefault(stage, [index, 0, 0])
+        entry[1 if is_stalled else 2] += n
     return tuple(
-        DropOut(
-            step_index=index,
-            words=step_words(
-                steps[min(index, len(steps) - 1)], n_practice=n_practice, n_trials=n_trials
-            ),
-            stalled=counts[0],
-            declined=counts[1],
-        )
-        for index, counts in sorted(by_step.items())
+        DropOut(step_index=first, words=words, stalled=stalled, declined=declined)
+        for words, (first, stalled, declined) in sorted(by_stage.items(), key=lambda kv: kv[1][0])
     )
 
 

@@ -29,6 +29,15 @@ def step_words(step: Step, *, n_practice: int, n_trials: int) -> str:
     return f"motion {step.trial - n_practice + 1} of {n_trials} · {action} {step.section}"
 
 
+def stage_words(step: Step, *, n_practice: int, n_trials: int) -> str:
+    """The stage a step belongs to: like `step_words`, but a trial's steps are one stage."""
+    if step.trial is None:
+        return step_words(step, n_practice=n_practice, n_trials=n_trials)
+    if step.trial < n_practice:
+        return "practice"
+    return f"motion {step.trial - n_practice + 1} of {n_trials}"
+
+
 def progress_words(
     steps: Sequence[Step], step_index: int, status: str, *, n_practice: int, n_trials: int
 ) -> str:

@@ -202,7 +202,7 @@ def _history(runtime: StudyRuntime, pid: int, person: dict[str, Any]) -> dict[st
     declined = person["participant"]["status"] == ParticipantStatus.DECLINED
     for index, step in enumerate(runtime.steps[: max(person["step_index"], 1 if declined else 0)]):
         done = at + timedelta(seconds=step_s)
-        ms = int(step_s * 1000)
+        ms = int(step_s * 1000 * rng.uniform(0.4, 1.0))  # the rest of the step is watching
         if step.kind == "play":
             assert step.trial is not None
             out["hung"].append(

@@ -406,3 +406,18 @@ def test_api_lists_participants_a_page_at_a_time(client: TestClient) -> None:
     assert client.get("/api/admin/participants?colour=red", auth=ADMIN).status_code == 422
     summary = client.get("/api/admin/overview", auth=ADMIN).json()
     assert summary["funnels"][0]["kind"] == "all" and summary["funnels"][0]["enrolled"] == 5
+
+
+def test_steps_read_in_words_and_a_trials_steps_are_one_stage() -> None:
+    from app.experimenter.progress import progress_words, stage_words, step_words
+    from app.study.flow import Step
+
+    words = {"n_practice": 1, "n_trials": 30}
+    assert step_words(Step("play", 12, 2), **words) == "motion 12 of 30 · section 2"
+    assert step_words(Step("rank", 0, 1), **words) == "practice · ranking after section 1"
+    assert step_words(Step("question", item="open"), **words) == "question 'open'"
+    assert stage_words(Step("play", 12, 1), **words) == stage_words(Step("rank", 12, 2), **words)
+    assert stage_words(Step("check"), **words) == "browser check"
+    steps = (Step("consent"), Step("done"))
+    assert progress_words(steps, 0, "declined", **words) == "declined consent"
+    assert progress_words(steps, 99, "active", **words) == "completion page"
