@@ -26,8 +26,8 @@ test: $(STAMP) $(CHROMIUM)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check app planners tests bench
-	$(BIN)/ruff format --check app planners tests bench
+	$(BIN)/ruff check app planners tests bench docs
+	$(BIN)/ruff format --check app planners tests bench docs
 	$(BIN)/mypy app planners
 
 bench: $(STAMP)
@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/planners.py
 	$(BIN)/python bench/viewer.py
 	$(BIN)/python bench/http.py
+	$(BIN)/python bench/dashboard.py
 
 clean:
 	rm -rf $(VENV) data/cache

@@ -65,7 +65,7 @@ def serve(args: argparse.Namespace) -> int:
     print(
         "\n"
         f"  Participant link:  {base}/\n"
-        f"  Admin dashboard:   {base}/admin   user: admin   password: {password_note}\n"
+        f"  Dashboard:         {base}/admin   password: {password_note}\n"
         f"  API docs:          {base}/docs\n",
         flush=True,
     )
