@@ -81,6 +81,15 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         live = page.locator("table.funnel tr", has_text="live")
         assert "2" in live.inner_text()  # the completer, the decliner (and the bot's extras)
         shot(page, "overview")
+        # It refreshes itself: a new participant shows up without a reload.
+        enrolled = page.locator("table.funnel tr.total td.num").first
+        before = int(enrolled.inner_text())
+        httpx.post(f"{dashboard_server}/api/participants", json={}).raise_for_status()
+        page.wait_for_function(
+            f"document.querySelector('table.funnel tr.total td.num').textContent.trim() == "
+            f"'{before + 1}'",
+            timeout=15_000,
+        )
 
         # A participant's page: their rankings by label, their answers; then exclude them.
         page.goto(f"{dashboard_server}/admin/participants?search=5f1a2b3c")
