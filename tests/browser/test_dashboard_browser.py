@@ -85,11 +85,11 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         enrolled = page.locator("table.funnel tr.total td.num").first
         before = int(enrolled.inner_text())
         httpx.post(f"{dashboard_server}/api/participants", json={}).raise_for_status()
-        page.wait_for_function(
-            f"document.querySelector('table.funnel tr.total td.num').textContent.trim() == "
-            f"'{before + 1}'",
-            timeout=15_000,
-        )
+        for _ in range(30):  # polled from here: the page's CSP refuses evaluated scripts
+            if int(enrolled.inner_text()) == before + 1:
+                break
+            page.wait_for_timeout(500)
+        assert int(enrolled.inner_text()) == before + 1
 
         # A participant's page: their rankings by label, their answers; then exclude them.
         page.goto(f"{dashboard_server}/admin/participants?search=5f1a2b3c")
