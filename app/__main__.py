@@ -1,4 +1,4 @@
-"""Command line: `python -m app serve|backup`."""
+"""Command line: `python -m app serve|backup|export`."""
 
 from __future__ import annotations
 
@@ -106,6 +106,44 @@ def backup(args: argparse.Namespace) -> int:
     return 0
 
 
+def export(args: argparse.Namespace) -> int:
+    """Write every export file of the study's database into a new folder."""
+    from app.core.db import Database
+    from app.core.migrate import is_at_head
+    from app.experimenter.export import ExportRefused, write_export
+    from app.study.definition_loader import load_definition
+    from app.study.runtime import build_runtime
+
+    settings = Settings()
+    if not is_at_head(settings.database_url):
+        print(
+            "error: the database is not migrated to this version; start the server once "
+            "(python -m app serve applies the migrations) or check STUDY_DATABASE_URL",
+            file=sys.stderr,
+        )
+        return 2
+    definition = load_definition(settings.definition)
+    runtime = build_runtime(definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
+    db = Database(settings.database_url, pool_size=2)
+    try:
+        report = write_export(
+            db,
+            runtime,
+            args.out,
+            with_external_ids=args.with_external_ids,
+            required_external_param=settings.require_external_id,
+            progress=lambda n: print(f"  {n} participants", end="\r", file=sys.stderr),
+        )
+    except ExportRefused as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        db.dispose()
+    rows = ", ".join(f"{name} {n}" for name, n in report.rows.items())
+    print(f"Exported {report.participants} participants to {report.folder} (rows: {rows})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m app", description="Legible motion study server"
@@ -120,6 +158,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     p_backup.add_argument("--out", required=True, type=Path, help="the new backup file")
     p_backup.set_defaults(func=backup)
+    p_export = sub.add_parser("export", help="write the study's data (CSV, JSON, codebook)")
+    p_export.add_argument("--out", required=True, type=Path, help="a new (or empty) folder")
+    p_export.add_argument(
+        "--with-external-ids",
+        action="store_true",
+        help="keep recruitment ids (PROLIFIC_PID ...) instead of their keyed hash",
+    )
+    p_export.set_defaults(func=export)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -24,6 +24,7 @@ from app.api.routes import (
     admin,
     dashboard,
     dashboard_auth,
+    dashboard_downloads,
     dashboard_viewer,
     health,
     pages,
@@ -148,6 +149,7 @@ def create_app(
     app.include_router(admin.router)
     app.include_router(dashboard_auth.router)
     app.include_router(dashboard.router)
+    app.include_router(dashboard_downloads.router)
     app.include_router(dashboard_viewer.router)
     app.include_router(dashboard_viewer.viewer_router)
     app.include_router(viewer.router)

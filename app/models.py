@@ -183,6 +183,8 @@ class StudyControl(Base):
     state: Mapped[str] = mapped_column(String(16), default=StudyState.OPEN)
     quota: Mapped[int | None] = mapped_column(Integer, default=None)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+    # Key of the keyed hash that replaces external ids in exports (hex; made at the first one).
+    export_key: Mapped[str | None] = mapped_column(String(128), default=None)
 
 
 class AuditEntry(Base):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,7 +53,7 @@ def mean_distance_to_others(xy: np.ndarray, target_index: int) -> float:
 
 
 def score_ranking(
-    ranking: Sequence[int], target_id: int, positions: Mapping[int, Sequence[float]]
+    ranking: Sequence[int], target_id: int, positions: Mapping[int, Any]
 ) -> RankingScore:
     """Score object ids ranked first to last against the target; positions by object id.
 

@@ -1,0 +1,306 @@
+"""Write the study's data to a folder: responses.csv, participants.csv, events.csv, data.json,
+codebook.csv, study.json (and the analysis, see `write_analysis`).
+
+Every participant is written, each row flagged (pilot, simulated, excluded, practice): the
+analysis, not the export, leaves people out. Times are ISO 8601 in UTC with Z; CSV is UTF-8
+with a header; text cells that a spreadsheet would run as a formula are escaped. Memory stays
+bounded: participants are read and written a batch at a time.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import secrets
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import IO, Any
+
+from sqlalchemy.orm import Session
+
+from app.core.db import Database
+from app.experimenter import columns
+from app.experimenter.columns import Column
+from app.experimenter.dataset import (
+    StudyFacts,
+    answers_by_participant,
+    event_rows,
+    iso,
+    participant_batches,
+    participant_row,
+    response_rows,
+    url_param_names,
+)
+from app.experimenter.preview import STUDY_XI_VARIANT
+from app.models import StudyControl
+from app.study.runtime import StudyRuntime
+
+APP_VERSION = "0.1.0"
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+EXPORT_KEY_BYTES = 32
+FILES = ("responses.csv", "participants.csv", "events.csv", "data.json", "codebook.csv",
+         "study.json")  # fmt: skip
+
+
+class ExportRefused(ValueError):
+    """The export cannot be written as asked (the message says why)."""
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    folder: Path
+    participants: int
+    rows: dict[str, int] = field(default_factory=dict)  # data rows per file
+
+
+def cell(value: Any) -> str:
+    """One CSV cell: empty for None, true/false, ISO times, JSON for structures; text that
+    starts like a spreadsheet formula gets a leading apostrophe."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, datetime):
+        return iso(value)
+    if isinstance(value, int | float):
+        return repr(value) if isinstance(value, float) else str(value)
+    if isinstance(value, dict | list):
+        value = json.dumps(value, ensure_ascii=False, sort_keys=True)
+    text = str(value)
+    return "'" + text if text.startswith(FORMULA_STARTS) else text
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, datetime):
+        return iso(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+class _CsvFile:
+    def __init__(self, path: Path, header: Sequence[str]) -> None:
+        self._file: IO[str] = path.open("w", encoding="utf-8", newline="")
+        self._writer = csv.writer(self._file)
+        self._header = list(header)
+        self._writer.writerow(self._header)
+        self.rows = 0
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._writer.writerow([cell(row.get(name)) for name in self._header])
+        self.rows += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def export_key(session: Session) -> bytes:
+    """The study's key for hashing external ids (made once, kept with the study control)."""
+    control = session.get(StudyControl, 1, with_for_update=True)
+    if control is None:
+        control = StudyControl(id=1)
+        session.add(control)
+    if not control.export_key:
+        control.export_key = secrets.token_hex(EXPORT_KEY_BYTES)
+    return bytes.fromhex(control.export_key)
+
+
+def participant_columns(facts: StudyFacts, url_names: Iterable[str]) -> tuple[Column, ...]:
+    """participants.csv's columns: the fixed ones, one per question, one per link parameter."""
+    questions = {q.id: q for q in facts.definition.questions + facts.definition.demographics}
+    answer_columns = tuple(
+        Column(
+            name,
+            "number" if questions[item].kind == "number" else "string",
+            f"Answer to {item!r}: {questions[item].prompt}",
+            allowed="|".join(questions[item].options),
+        )
+        for item, name in facts.answer_columns.items()
+    )
+    hashed = " (keyed hash unless exported with external ids)"
+    url_columns = tuple(
+        Column(
+            f"url_{name}",
+            "string",
+            f"The study link's parameter {name}" + (hashed if name in facts.private_params else ""),
+        )
+        for name in url_names
+    )
+    return columns.PARTICIPANT_COLUMNS + answer_columns + url_columns
+
+
+def study_document(runtime: StudyRuntime, facts: StudyFacts) -> dict[str, Any]:
+    """study.json: the definition, its hash, every layout with object positions, the version."""
+    return {
+        "app_version": APP_VERSION,
+        "study_hash": runtime.definition.hash,
+        "definition": asdict(runtime.definition),
+        "xi_variant": STUDY_XI_VARIANT,
+        "layouts": {
+            block: {
+                "name": layout.name,
+                "description": layout.description,
+                "xi": facts.xi[block],
+                "frame": "robot base frame, metres (z up)",
+                "objects": [
+                    {
+                        "id": obj.id,
+                        "label": obj.label,
+                        "name": obj.name,
+                        "shape": obj.shape,
+                        "color": obj.color,
+                        "position": [float(v) for v in obj.position],
+                    }
+                    for obj in layout.objects
+                ],
+            }
+            for block, layout in runtime.layouts.items()
+        },
+    }
+
+
+def _participant_document(
+    participant: Any, answers: Sequence[Any], row: dict[str, Any]
+) -> dict[str, Any]:
+    return {
+        **row,
+        "answers": [
+            {"step": a.step_index, "kind": a.kind, "item": a.item, "value": a.value,
+             "submitted_at": a.submitted_at, "response_ms": a.response_time_ms}
+            for a in answers
+        ],
+        "trials": [
+            {
+                "trial_index": t.position, "is_practice": t.is_practice, "block": t.block,
+                "target_id": t.target_id, "planner": t.planner,
+                "plays": [
+                    {"section": p.section, "requested_at": p.requested_at,
+                     "started_at": p.started_at, "ended_at": p.ended_at}
+                    for p in t.plays
+                ],
+                "rankings": [
+                    {"section": r.section, "ranking": list(r.ranking),
+                     "submitted_at": r.submitted_at, "response_ms": r.response_time_ms,
+                     "client_response_ms": r.client_response_time_ms}
+                    for r in t.rankings
+                ],
+            }
+            for t in participant.trials
+        ],
+    }  # fmt: skip
+
+
+def write_export(
+    db: Database,
+    runtime: StudyRuntime,
+    folder: Path,
+    *,
+    with_external_ids: bool = False,
+    required_external_param: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> ExportReport:
+    """Write every export file into `folder` (which must be empty or not exist)."""
+    folder = Path(folder)
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+        raise ExportRefused(f"{folder} exists and is not an empty folder; choose a new one")
+    folder.mkdir(parents=True, exist_ok=True)
+    facts = StudyFacts(runtime, required_external_param=required_external_param)
+
+    def ensure_key() -> bytes:
+        with db.write() as session:
+            return export_key(session)
+
+    key = None if with_external_ids else db.call(ensure_key)  # SQLite: on the requests' thread
+    with db.read() as session:
+        url_names = url_param_names(session)
+        people = participant_columns(facts, url_names)
+        headers = {
+            "responses.csv": columns.response_columns(facts.ranking_size),
+            "participants.csv": people,
+            "events.csv": columns.EVENT_COLUMNS,
+        }
+        files = {
+            name: _CsvFile(folder / name, [c.name for c in cols]) for name, cols in headers.items()
+        }
+        n = 0
+        with (folder / "data.json").open("w", encoding="utf-8") as data:
+            data.write('{"study_hash": ' + json.dumps(runtime.definition.hash))
+            data.write(', "participants": [\n')
+            first = True
+            for batch in participant_batches(session):
+                answers = answers_by_participant(session, [p.id for p in batch])
+                for participant in batch:
+                    for row in response_rows(facts, participant):
+                        files["responses.csv"].write(row)
+                    person = participant_row(
+                        facts, participant, answers[participant.id], external_key=key
+                    )
+                    files["participants.csv"].write(person)
+                    document = _participant_document(participant, answers[participant.id], person)
+                    data.write(
+                        ("" if first else ",\n")
+                        + json.dumps(document, default=_json_value, ensure_ascii=False)
+                    )
+                    first = False
+                for event in event_rows(session, [p.id for p in batch]):
+                    files["events.csv"].write(event)
+                n += len(batch)
+                if progress is not None:
+                    progress(n)
+            data.write("\n]}\n")
+    for file in files.values():
+        file.close()
+    codebook = _CsvFile(folder / "codebook.csv", [c.name for c in columns.CODEBOOK_COLUMNS])
+    for name, cols in (
+        ("responses.csv", columns.response_columns(facts.ranking_size)),
+        ("participants.csv", people),
+        ("events.csv", columns.EVENT_COLUMNS),
+        ("analysis.csv", columns.ANALYSIS_COLUMNS),
+    ):
+        for c in cols:
+            codebook.write({"file": name, **asdict(c)})
+    codebook.close()
+    study = study_document(runtime, facts)
+    (folder / "study.json").write_text(
+        json.dumps(study, indent=2, ensure_ascii=False, default=_json_value), encoding="utf-8"
+    )
+    rows = {name: f.rows for name, f in files.items()} | {"codebook.csv": codebook.rows}
+    return ExportReport(folder=folder, participants=n, rows=rows)
+
+
+def zip_folder(folder: Path, target: Path) -> Path:
+    """The folder's files as one zip (deflated), written to `target` file by file."""
+    with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(folder).as_posix())
+    return target
+
+
+def export_zip(
+    db: Database,
+    runtime: StudyRuntime,
+    *,
+    with_external_ids: bool = False,
+    required_external_param: str | None = None,
+) -> Path:
+    """The whole export as study-export.zip in a new temporary folder (the caller removes the
+    folder, e.g. once the file is sent)."""
+    scratch = Path(tempfile.mkdtemp(prefix="study-export-"))
+    try:
+        write_export(
+            db,
+            runtime,
+            scratch / "export",
+            with_external_ids=with_external_ids,
+            required_external_param=required_external_param,
+        )
+        archive = zip_folder(scratch / "export", scratch / "study-export.zip")
+        shutil.rmtree(scratch / "export")
+        return archive
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
