@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/viewer.py
 	$(BIN)/python bench/http.py
 	$(BIN)/python bench/dashboard.py
+	$(BIN)/python bench/export.py
 
 clean:
 	rm -rf $(VENV) data/cache
