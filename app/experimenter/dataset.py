@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session, selectinload
 
 from app.experimenter.columns import PARTICIPANT_COLUMNS, response_columns
 from app.experimenter.preview import STUDY_XI_VARIANT
-from app.experimenter.scores import score_ranking
+from app.experimenter.scores import balanced_distance_table, score_with_table
 from app.models import Answer, Event, Participant, Trial
 from app.study.enrolment import EXTERNAL_ID_PARAMS
 from app.study.runtime import StudyRuntime
@@ -68,10 +68,18 @@ class StudyFacts:
             block: {obj.id: obj.position for obj in layout.objects}
             for block, layout in runtime.layouts.items()
         }
+        self._tables: dict[tuple[str, int], dict[int, float]] = {}
         self.labels = {
             block: {obj.id: obj.label for obj in layout.objects}
             for block, layout in runtime.layouts.items()
         }
+
+    def distance_table(self, block: str, target_id: int) -> dict[int, float]:
+        """Balanced distances to this target in this block's layout (computed once each)."""
+        key = (block, target_id)
+        if key not in self._tables:
+            self._tables[key] = balanced_distance_table(target_id, self.positions[block])
+        return self._tables[key]
 
     @cached_property
     def xi(self) -> dict[str, float]:
@@ -146,7 +154,8 @@ def response_rows(facts: StudyFacts, participant: Participant) -> Iterator[dict[
         motion = facts.motions.get((trial.block, trial.target_id, trial.planner))
         for ranking in trial.rankings:
             ids = list(ranking.ranking)
-            scored = score_ranking(ids, trial.target_id, positions) if positions else None
+            table = facts.distance_table(trial.block, trial.target_id) if positions else None
+            scored = score_with_table(ids, trial.target_id, table) if table else None
             play = plays.get(ranking.section)
             row: dict[str, Any] = {
                 "participant_id": participant_id(participant.id),

@@ -52,28 +52,31 @@ def mean_distance_to_others(xy: np.ndarray, target_index: int) -> float:
     return mean
 
 
-def score_ranking(
-    ranking: Sequence[int], target_id: int, positions: Mapping[int, Any]
-) -> RankingScore:
-    """Score object ids ranked first to last against the target; positions by object id.
+def balanced_distance_table(target_id: int, positions: Mapping[int, Any]) -> dict[int, float]:
+    """Every object's balanced distance to the target, by object id (0 for the target itself).
 
     Shape: each position (2,) or (3,), only x and y are used.
     """
     if target_id not in positions:
         raise ValueError(f"the target {target_id} is not an object of the layout")
-    unknown = [object_id for object_id in ranking if object_id not in positions]
-    if unknown:
-        raise ValueError(f"ranked objects {unknown} are not objects of the layout")
-    if len(set(ranking)) != len(ranking):
-        raise ValueError("a ranking names each object at most once")
     ids = list(positions)
     xy = np.array([np.asarray(positions[i], dtype=float)[:2] for i in ids])
     target_index = ids.index(target_id)
     scale = mean_distance_to_others(xy, target_index)
-    by_id = dict(zip(ids, xy, strict=True))
-    balanced = tuple(
-        float(np.linalg.norm(by_id[object_id] - xy[target_index]) / scale) for object_id in ranking
-    )
+    distances = np.linalg.norm(xy - xy[target_index], axis=1) / scale
+    return {object_id: float(d) for object_id, d in zip(ids, distances, strict=True)}
+
+
+def score_with_table(
+    ranking: Sequence[int], target_id: int, table: Mapping[int, float]
+) -> RankingScore:
+    """`score_ranking` with the layout's `balanced_distance_table` for this target."""
+    unknown = [object_id for object_id in ranking if object_id not in table]
+    if unknown:
+        raise ValueError(f"ranked objects {unknown} are not objects of the layout")
+    if len(set(ranking)) != len(ranking):
+        raise ValueError("a ranking names each object at most once")
+    balanced = tuple(table[object_id] for object_id in ranking)
     if target_id in ranking:
         rank = list(ranking).index(target_id) + 1
         return RankingScore(
@@ -85,3 +88,13 @@ def score_ranking(
     return RankingScore(
         score=float(sum(balanced)), complete=False, target_rank=None, balanced_distances=balanced
     )
+
+
+def score_ranking(
+    ranking: Sequence[int], target_id: int, positions: Mapping[int, Any]
+) -> RankingScore:
+    """Score object ids ranked first to last against the target; positions by object id.
+
+    Shape: each position (2,) or (3,), only x and y are used.
+    """
+    return score_with_table(ranking, target_id, balanced_distance_table(target_id, positions))
