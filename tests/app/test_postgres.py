@@ -47,3 +47,49 @@ def test_bot_walks_the_trial_on_postgresql(tmp_path) -> None:  # type: ignore[no
     engine.dispose()
     assert [row[0] for row in stored] == [r["ranking"] for r in run.rankings]
     assert tz.tzinfo is not None
+
+
+def test_the_dashboard_and_the_exports_on_postgresql(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The experimenter's queries use backend-specific SQL (durations, JSON as text)."""
+    from tests.app.admin_session import sign_in
+
+    assert POSTGRES_URL is not None
+    command.downgrade(alembic_config(POSTGRES_URL), "base")
+    upgrade_to_head(POSTGRES_URL)
+    settings = Settings(
+        definition=SMALL_STUDY,
+        database_url=POSTGRES_URL,
+        admin_password=ADMIN_PASSWORD,
+        viewer_enabled=False,
+        require_viewer=False,
+        playback_speed=50.0,
+        cache_dir=tmp_path / "cache",
+    )
+    from app.experimenter.export import write_export
+
+    auth = ("admin", ADMIN_PASSWORD)
+    with TestClient(create_app(settings)) as client:
+        done = walk(client, url_params={"PROLIFIC_PID": "pg1"})
+        walk(client, decline=True)
+        excluded = client.post(
+            f"/api/admin/participants/{done.token}/exclude", json={"reason": "test"}, auth=auth
+        )
+        assert excluded.status_code == 204
+        summary = client.get("/api/admin/overview", auth=auth).json()
+        live = next(f for f in summary["funnels"] if f["kind"] == "live")
+        assert (live["excluded"], live["declined"]) == (1, 1)
+        sign_in(client)
+        for path in (
+            "/admin",
+            "/admin/participants?sort=duration&order=desc",
+            "/admin/participants?activity=online&search=pg1",
+            f"/admin/participants/{done.token}",
+            "/admin/study",
+        ):
+            assert client.get(path).status_code == 200, path
+        state = client.app.state  # type: ignore[attr-defined]
+        report = write_export(state.db, state.runtime, tmp_path / "out")
+        assert report.participants == 4 and report.rows["responses.csv"] == 4
+        client.cookies.clear()  # a script: HTTP Basic, no session (which would need CSRF)
+        erased = client.delete(f"/api/admin/participants/{done.token}", auth=auth)
+        assert erased.status_code == 200 and erased.json()["rows"]["participants"] == 1
