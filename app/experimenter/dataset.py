@@ -10,19 +10,19 @@ from __future__ import annotations
 import hashlib
 import hmac
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 from sqlalchemy import select
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session
 
 from app.experimenter.columns import PARTICIPANT_COLUMNS, response_columns
 from app.experimenter.preview import STUDY_XI_VARIANT
 from app.experimenter.scores import balanced_distance_table, score_with_table
-from app.models import Answer, Event, Participant, Trial
+from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial
 from app.study.enrolment import EXTERNAL_ID_PARAMS
 from app.study.runtime import StudyRuntime
 from app.vocabulary import ParticipantKind
@@ -117,37 +117,95 @@ class StudyFacts:
         }
 
 
-def _participants(session: Session, after_id: int, *, with_trials: bool) -> list[Participant]:
-    statement = (
-        select(Participant).where(Participant.id > after_id).order_by(Participant.id).limit(BATCH)
-    )
-    if with_trials:
-        statement = statement.options(
-            selectinload(Participant.trials).selectinload(Trial.rankings),
-            selectinload(Participant.trials).selectinload(Trial.plays),
+@dataclass
+class TrialData:
+    """A trial with its plays and rankings as plain rows (attribute access, as the ORM's)."""
+
+    position: int
+    is_practice: bool
+    block: str
+    target_id: int
+    planner: str
+    plays: list[Any] = field(default_factory=list)  # rows: section, requested/started/ended_at
+    rankings: list[Any] = field(default_factory=list)  # rows: section, ranking, times
+
+
+@dataclass
+class ParticipantData:
+    """A participant (without relationships loaded) and their trials in schedule order."""
+
+    participant: Participant
+    trials: list[TrialData]
+
+
+_TRIALS = select(
+    Trial.id, Trial.participant_id, Trial.position, Trial.is_practice, Trial.block,
+    Trial.target_id, Trial.planner,
+)  # fmt: skip
+_PLAYS = select(
+    SectionPlay.trial_id, SectionPlay.section, SectionPlay.requested_at, SectionPlay.started_at,
+    SectionPlay.ended_at,
+)  # fmt: skip
+_RANKINGS = select(
+    Ranking.trial_id, Ranking.section, Ranking.ranking, Ranking.submitted_at,
+    Ranking.response_time_ms, Ranking.client_response_time_ms,
+)  # fmt: skip
+
+
+def _batch(session: Session, after_id: int) -> list[ParticipantData]:
+    """The next BATCH participants after this id, with trials, plays and rankings (Core rows:
+    several times cheaper than ORM objects for the export's hundreds of thousands of rows)."""
+    people = list(
+        session.scalars(
+            select(Participant)
+            .where(Participant.id > after_id)
+            .order_by(Participant.id)
+            .limit(BATCH)
         )
-    return list(session.scalars(statement))
+    )
+    if not people:
+        return []
+    low, high = people[0].id, people[-1].id
+    in_batch = Trial.participant_id.between(low, high)
+    trials: dict[int, TrialData] = {}
+    by_participant: dict[int, list[TrialData]] = {p.id: [] for p in people}
+    for row in session.execute(
+        _TRIALS.where(in_batch).order_by(Trial.participant_id, Trial.position)
+    ):
+        trial = TrialData(row.position, row.is_practice, row.block, row.target_id, row.planner)
+        trials[row.id] = trial
+        by_participant[row.participant_id].append(trial)
+    trial_ids = select(Trial.id).where(in_batch)
+    for play in session.execute(
+        _PLAYS.where(SectionPlay.trial_id.in_(trial_ids)).order_by(SectionPlay.section)
+    ):
+        trials[play.trial_id].plays.append(play)
+    for ranking in session.execute(
+        _RANKINGS.where(Ranking.trial_id.in_(trial_ids)).order_by(Ranking.section)
+    ):
+        trials[ranking.trial_id].rankings.append(ranking)
+    return [ParticipantData(p, by_participant[p.id]) for p in people]
 
 
-def participant_batches(
-    session: Session, *, with_trials: bool = True
-) -> Iterator[list[Participant]]:
-    """Every participant, a batch at a time in id order (the session forgets each batch)."""
+def participant_batches(session: Session) -> Iterator[list[ParticipantData]]:
+    """Every participant with their trials, a batch at a time in id order (each batch is
+    forgotten before the next is read)."""
     after = 0
     while True:
-        batch = _participants(session, after, with_trials=with_trials)
+        batch = _batch(session, after)
         if not batch:
             return
         yield batch
-        after = batch[-1].id
-        session.expunge_all()  # bounded memory: the next batch replaces this one
+        after = batch[-1].participant.id
+        session.expunge_all()
 
 
-def response_rows(facts: StudyFacts, participant: Participant) -> Iterator[dict[str, Any]]:
-    """responses.csv rows of one participant (loaded with trials, rankings and plays)."""
+def response_rows(facts: StudyFacts, data: ParticipantData) -> Iterator[dict[str, Any]]:
+    """responses.csv rows of one participant."""
+    participant = data.participant
     kind = participant.kind
     size = facts.ranking_size
-    for trial in participant.trials:
+    for trial in data.trials:
         plays = {play.section: play for play in trial.plays}
         positions = facts.positions.get(trial.block)
         labels = facts.labels.get(trial.block, {})
@@ -305,8 +363,9 @@ def load_frames(session: Session, runtime: StudyRuntime) -> tuple[Any, Any]:
     responses: list[dict[str, Any]] = []
     participants: list[dict[str, Any]] = []
     for batch in participant_batches(session):
-        for participant in batch:
-            responses.extend(response_rows(facts, participant))
+        for data in batch:
+            participant = data.participant
+            responses.extend(response_rows(facts, data))
             participants.append(
                 {
                     "participant_id": participant_id(participant.id),

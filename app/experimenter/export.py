@@ -27,6 +27,7 @@ from app.core.db import Database
 from app.experimenter import columns
 from app.experimenter.columns import Column
 from app.experimenter.dataset import (
+    ParticipantData,
     StudyFacts,
     answers_by_participant,
     event_rows,
@@ -163,7 +164,7 @@ def study_document(runtime: StudyRuntime, facts: StudyFacts) -> dict[str, Any]:
 
 
 def _participant_document(
-    participant: Any, answers: Sequence[Any], row: dict[str, Any]
+    data: ParticipantData, answers: Sequence[Any], row: dict[str, Any]
 ) -> dict[str, Any]:
     return {
         **row,
@@ -188,7 +189,7 @@ def _participant_document(
                     for r in t.rankings
                 ],
             }
-            for t in participant.trials
+            for t in data.trials
         ],
     }  # fmt: skip
 
@@ -231,21 +232,23 @@ def write_export(
             data.write(', "participants": [\n')
             first = True
             for batch in participant_batches(session):
-                answers = answers_by_participant(session, [p.id for p in batch])
-                for participant in batch:
-                    for row in response_rows(facts, participant):
+                ids = [d.participant.id for d in batch]
+                answers = answers_by_participant(session, ids)
+                for loaded in batch:
+                    participant = loaded.participant
+                    for row in response_rows(facts, loaded):
                         files["responses.csv"].write(row)
                     person = participant_row(
                         facts, participant, answers[participant.id], external_key=key
                     )
                     files["participants.csv"].write(person)
-                    document = _participant_document(participant, answers[participant.id], person)
+                    document = _participant_document(loaded, answers[participant.id], person)
                     data.write(
                         ("" if first else ",\n")
                         + json.dumps(document, default=_json_value, ensure_ascii=False)
                     )
                     first = False
-                for event in event_rows(session, [p.id for p in batch]):
+                for event in event_rows(session, ids):
                     files["events.csv"].write(event)
                 n += len(batch)
                 if progress is not None:
