@@ -1,0 +1,719 @@
+"""The paper's analysis of the rankings, and two models it did not fit.
+
+Input: the export's ``responses`` frame (one row per ranking, the columns of ``responses.csv``)
+and its ``participants`` frame (participant_id, kind, status, excluded). Pure: no database, no
+web framework; every statistic is the scipy/statsmodels function called on the selected rows.
+
+- Selection (``Selection``): by default completed live participants who are not excluded, and no
+  practice rows; switches add pilots, simulated, excluded and not-completed participants.
+- Descriptives per block x planner x section: rankings, participants, top-1 accuracy with a 95 %
+  Wilson interval, mean and median rank-distance score, mean balanced distance per rank position.
+- The paper's tests: Shapiro-Wilk on the scores; H1 (clutter) Mann-Whitney U, uncluttered vs
+  cluttered scores per planner and section; H2 (planner) Wilcoxon signed-rank paired per
+  participant per block and section, on participant means of the score and (the paper's "first
+  rank" version) on participant top-1 accuracy. Holm's correction runs over each family (all H1
+  tests; all H2 tests).
+- Added, not in the paper: a linear mixed model of the score and a logistic mixed model of top-1
+  correctness (variational Bayes), participant and target as crossed random intercepts.
+
+Effect sizes are rank-biserial correlations, oriented so that a positive value means the *first*
+named condition (``a`` in "a vs b") has the higher, i.e. worse, scores:
+
+- Mann-Whitney (independent samples a, b): r = 2 U_a / (n_a n_b) - 1 = P(a > b) - P(a < b),
+  ties counting one half; U_a is scipy's statistic for ``mannwhitneyu(a, b)``.
+- Wilcoxon signed-rank (pairs, d = a - b, zero differences dropped): r = (T+ - T-) / (T+ + T-),
+  T+ and T- the sums of the ranks of |d| over positive and negative d (Kerby's matched-pairs
+  rank-biserial correlation); scipy's two-sided statistic is min(T+, T-).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+from statsmodels.stats.multitest import multipletests
+from statsmodels.stats.proportion import proportion_confint
+
+MIN_N = 3  # fewer observations (or pairs) than this: the test is not run, the row says why
+DEFAULT_BLOCKS = ("uncluttered", "cluttered")
+ADDED = "added, not in the paper"
+RANK_COLUMN = re.compile(r"^balanced_distance_(\d+)$")
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Which participants' rankings are analysed (practice rows never are)."""
+
+    include_pilots: bool = False
+    include_simulated: bool = False
+    include_excluded: bool = False
+    include_incomplete: bool = False  # active and declined participants, too
+
+    @property
+    def words(self) -> str:
+        kinds = ["live"] + ["pilot"] * self.include_pilots + ["simulated"] * self.include_simulated
+        status = "all statuses" if self.include_incomplete else "completed"
+        excluded = "excluded included" if self.include_excluded else "not excluded"
+        return f"{', '.join(kinds)} participants; {status}; {excluded}; no practice trials"
+
+
+@dataclass(frozen=True)
+class CellSummary:
+    """The rankings of one block x planner x section."""
+
+    block: str
+    planner: str
+    section: int
+    n: int  # rankings
+    n_participants: int
+    n_correct: int
+    accuracy: float  # top-1 accuracy (NaN without rankings)
+    accuracy_low: float  # 95 % Wilson interval
+    accuracy_high: float
+    mean_score: float
+    median_score: float
+    n_incomplete: int  # rankings without the target (their score sums every rank)
+    mean_balanced_distance: tuple[float, ...]  # per rank position 1..N
+
+
+@dataclass(frozen=True)
+class TestResult:
+    """One significance test; NaN statistic and p with a note when it could not be run."""
+
+    hypothesis: str  # "normality", "H1", "H2"
+    block: str  # a block, "a vs b" (H1) or "all"
+    planner: str  # a planner, "a vs b" (H2) or "all"
+    section: str  # "1", "2" or "all"
+    test: str
+    statistic: float
+    p_value: float
+    n: int  # observations (Shapiro, Mann-Whitney: both groups) or pairs (Wilcoxon)
+    effect_size: float = math.nan  # rank-biserial correlation, see the module docstring
+    p_holm: float = math.nan  # Holm-adjusted over the hypothesis' family (NaN for normality)
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ModelTerm:
+    name: str
+    estimate: float
+    ci_low: float
+    ci_high: float
+    p_value: float = math.nan  # Wald p (linear model); NaN for the variational Bayes fit
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """A mixed-effects model (added, not in the paper); ``terms`` empty and a note if it failed."""
+
+    kind: str  # "mixed linear", "mixed logistic"
+    outcome: str
+    formula: str
+    method: str
+    n: int
+    n_participants: int
+    n_targets: int
+    terms: tuple[ModelTerm, ...]
+    random_effects: tuple[tuple[str, float], ...]  # (name, standard deviation or variance)
+    converged: bool
+    note: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.terms)
+
+
+@dataclass(frozen=True, eq=False)
+class AnalysisResult:
+    selection: Selection
+    blocks: tuple[str, ...]  # compared by H1 (first vs second), or the blocks present
+    planners: tuple[str, ...]  # compared by H2 (first vs second), or the planners present
+    sections: tuple[int, ...]
+    n_rankings: int
+    n_participants: int
+    rows: pd.DataFrame = field(repr=False)  # the selected, typed rankings
+    descriptives: tuple[CellSummary, ...]
+    normality: tuple[TestResult, ...]
+    h1: tuple[TestResult, ...]
+    h2: tuple[TestResult, ...]
+    models: tuple[ModelFit, ...]
+    notes: tuple[str, ...] = ()
+
+    @property
+    def tests(self) -> tuple[TestResult, ...]:
+        return self.normality + self.h1 + self.h2
+
+    @property
+    def empty(self) -> bool:
+        return self.n_rankings == 0
+
+
+# --- selection -----------------------------------------------------------------------------
+
+
+def _as_bool(values: pd.Series) -> pd.Series:
+    """Booleans from bools, 0/1 or the strings a CSV gives ("True", "false", "1", "")."""
+    if values.dtype == bool:
+        return values
+    words = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+
+    def one(value: Any) -> bool:
+        if isinstance(value, str):
+            return words.get(value.strip().lower(), False)
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return False
+        return bool(value)
+
+    return values.map(one).astype(bool)
+
+
+def rank_positions(responses: pd.DataFrame) -> list[int]:
+    """The rank positions with a balanced_distance_<k> column, ascending."""
+    found = (RANK_COLUMN.match(str(c)) for c in responses.columns)
+    return sorted(int(m.group(1)) for m in found if m)
+
+
+def select_rows(
+    responses: pd.DataFrame, participants: pd.DataFrame, selection: Selection = Selection()
+) -> pd.DataFrame:
+    """The analysed rankings, typed: participants chosen by the switches, practice rows dropped.
+
+    A participant counts by the participants frame (kind, status, excluded); rankings of
+    participants it does not list are left out.
+    """
+    if responses.empty or participants.empty:
+        return _typed(responses.iloc[0:0])
+    people = participants.copy()
+    kinds = {"live"}
+    kinds |= {"pilot"} if selection.include_pilots else set()
+    kinds |= {"simulated"} if selection.include_simulated else set()
+    keep = people["kind"].astype(str).isin(kinds)
+    if not selection.include_incomplete:
+        keep &= people["status"].astype(str) == "completed"
+    if not selection.include_excluded:
+        keep &= ~_as_bool(people["excluded"])
+    chosen = set(people.loc[keep, "participant_id"].astype(str))
+    rows = responses[responses["participant_id"].astype(str).isin(chosen)]
+    rows = rows[~_as_bool(rows["is_practice"])]
+    return _typed(rows)
+
+
+def _typed(rows: pd.DataFrame) -> pd.DataFrame:
+    out = rows.copy()
+    out["participant_id"] = out["participant_id"].astype(str)
+    out["block"] = out["block"].astype(str)
+    out["planner"] = out["planner"].astype(str)
+    out["section"] = pd.to_numeric(out["section"]).astype(int)
+    out["rank_distance_score"] = pd.to_numeric(out["rank_distance_score"]).astype(float)
+    out["correct"] = _as_bool(out["correct"])
+    for k in rank_positions(out):
+        out[f"balanced_distance_{k}"] = pd.to_numeric(out[f"balanced_distance_{k}"])
+    if "target_id" in out:
+        layout = out["layout"].astype(str) if "layout" in out else out["block"]
+        out["target_key"] = layout + ":" + out["target_id"].astype(str)
+    else:
+        out["target_key"] = out["block"] + ":" + out["target"].astype(str)
+    return out.reset_index(drop=True)
+
+
+# --- descriptives --------------------------------------------------------------------------
+
+
+def wilson(successes: int, n: int) -> tuple[float, float]:
+    """95 % Wilson interval of a proportion (NaN, NaN without observations)."""
+    if n == 0:
+        return math.nan, math.nan
+    low, high = proportion_confint(successes, n, alpha=0.05, method="wilson")
+    return float(low), float(high)
+
+
+def describe(rows: pd.DataFrame) -> tuple[CellSummary, ...]:
+    """One summary per block x planner x section present in the rows."""
+    positions = rank_positions(rows)
+    cells = []
+    for (block, planner, section), cell in rows.groupby(["block", "planner", "section"]):
+        n = len(cell)
+        n_correct = int(cell["correct"].sum())
+        low, high = wilson(n_correct, n)
+        scores = cell["rank_distance_score"].dropna()
+        incomplete = 0
+        if "rank_distance_complete" in cell:
+            incomplete = int((~_as_bool(cell["rank_distance_complete"])).sum())
+        cells.append(
+            CellSummary(
+                block=str(block),
+                planner=str(planner),
+                section=int(section),
+                n=n,
+                n_participants=int(cell["participant_id"].nunique()),
+                n_correct=n_correct,
+                accuracy=n_correct / n if n else math.nan,
+                accuracy_low=low,
+                accuracy_high=high,
+                mean_score=float(scores.mean()) if len(scores) else math.nan,
+                median_score=float(scores.median()) if len(scores) else math.nan,
+                n_incomplete=incomplete,
+                mean_balanced_distance=tuple(
+                    float(cell[f"balanced_distance_{k}"].mean()) for k in positions
+                ),
+            )
+        )
+    return tuple(cells)
+
+
+# --- tests ---------------------------------------------------------------------------------
+
+
+def _scores(rows: pd.DataFrame) -> np.ndarray:
+    return rows["rank_distance_score"].dropna().to_numpy(dtype=float)
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Which comparison a test row belongs to."""
+
+    hypothesis: str
+    block: str = "all"
+    planner: str = "all"
+    section: str = "all"
+
+    def result(self, test: str, n: int, **values: Any) -> TestResult:
+        return TestResult(
+            hypothesis=self.hypothesis,
+            block=self.block,
+            planner=self.planner,
+            section=self.section,
+            test=test,
+            n=n,
+            statistic=float(values.get("statistic", math.nan)),
+            p_value=float(values.get("p_value", math.nan)),
+            effect_size=float(values.get("effect_size", math.nan)),
+            note=str(values.get("note", "")),
+        )
+
+
+def shapiro(values: np.ndarray, where: _Where | None = None) -> TestResult:
+    """Shapiro-Wilk on the scores (scipy.stats.shapiro)."""
+    where = where or _Where("normality")
+    test, n = "Shapiro-Wilk", len(values)
+    if n < MIN_N:
+        return where.result(test, n, note=f"too few scores ({n} < {MIN_N})")
+    if np.ptp(values) == 0:
+        return where.result(test, n, note="all scores are equal")
+    result = stats.shapiro(values)
+    return where.result(test, n, statistic=result.statistic, p_value=result.pvalue)
+
+
+def rank_biserial_independent(
+    a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray
+) -> float:
+    """P(a > b) - P(a < b) over all pairs (ties count one half) = 2 U_a / (n_a n_b) - 1."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(x) == 0 or len(y) == 0:
+        return math.nan
+    diff = x[:, None] - y[None, :]
+    return float((np.sum(diff > 0) - np.sum(diff < 0)) / diff.size)
+
+
+def rank_biserial_paired(differences: Sequence[float] | np.ndarray) -> float:
+    """(T+ - T-) / (T+ + T-) over the nonzero differences (ranks of |d|, ties averaged)."""
+    d = np.asarray(differences, dtype=float)
+    d = d[d != 0]
+    if len(d) == 0:
+        return math.nan
+    ranks = stats.rankdata(np.abs(d))
+    plus, minus = ranks[d > 0].sum(), ranks[d < 0].sum()
+    return float((plus - minus) / (plus + minus))
+
+
+def mann_whitney(a: np.ndarray, b: np.ndarray, where: _Where) -> TestResult:
+    """Two-sided Mann-Whitney U of a vs b (scipy.stats.mannwhitneyu, its default method)."""
+    test, n = "Mann-Whitney U", len(a) + len(b)
+    if min(len(a), len(b)) < MIN_N:
+        note = f"too few scores ({len(a)} vs {len(b)}; each group needs {MIN_N})"
+        return where.result(test, n, note=note)
+    if np.ptp(np.concatenate([a, b])) == 0:
+        return where.result(test, n, note="all scores are equal")
+    result = stats.mannwhitneyu(a, b, alternative="two-sided")
+    return where.result(
+        test,
+        n,
+        statistic=result.statistic,
+        p_value=result.pvalue,
+        effect_size=rank_biserial_independent(a, b),
+    )
+
+
+def wilcoxon(a: np.ndarray, b: np.ndarray, where: _Where, test: str) -> TestResult:
+    """Two-sided Wilcoxon signed-rank of the pairs d = a - b (scipy.stats.wilcoxon defaults:
+    zero differences dropped, exact or normal approximation as scipy chooses)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    n = len(d)
+    if n < MIN_N:
+        return where.result(test, n, note=f"too few participants with both ({n} < {MIN_N})")
+    if np.all(d == 0):
+        return where.result(test, n, note="every difference is zero")
+    with warnings.catch_warnings():  # few pairs with ties: scipy warns, uses the normal approx
+        warnings.simplefilter("ignore")
+        result = stats.wilcoxon(a, b)
+    return where.result(
+        test,
+        n,
+        statistic=result.statistic,
+        p_value=result.pvalue,
+        effect_size=rank_biserial_paired(d),
+    )
+
+
+def holm(tests: Sequence[TestResult]) -> tuple[TestResult, ...]:
+    """The tests with p_holm set: Holm over those with a p-value (NaN stays NaN)."""
+    ps = [t.p_value for t in tests]
+    index = [i for i, p in enumerate(ps) if not math.isnan(p)]
+    adjusted = [math.nan] * len(tests)
+    if index:
+        _, corrected, _, _ = multipletests([ps[i] for i in index], alpha=0.05, method="holm")
+        for i, value in zip(index, corrected, strict=True):
+            adjusted[i] = float(value)
+    return tuple(replace(t, p_holm=adjusted[i]) for i, t in enumerate(tests))
+
+
+def _two(names: Sequence[str]) -> tuple[str, str] | None:
+    return (str(names[0]), str(names[1])) if len(names) == 2 else None
+
+
+def compared_blocks(rows: pd.DataFrame, blocks: Sequence[str] | None = None) -> tuple[str, ...]:
+    """H1's two blocks: given, else the data's two (least cluttered first: higher xi), else the
+    defaults "uncluttered", "cluttered"."""
+    if blocks is not None:
+        return tuple(blocks)
+    present = list(dict.fromkeys(rows["block"]))
+    if len(present) != 2:
+        return DEFAULT_BLOCKS
+    if set(present) == set(DEFAULT_BLOCKS):
+        return DEFAULT_BLOCKS
+    if "xi" in rows:
+        xi = pd.to_numeric(rows["xi"], errors="coerce").groupby(rows["block"]).mean()
+        return tuple(sorted(present, key=lambda b: (-float(xi.get(b, 0.0)), b)))
+    return tuple(sorted(present))
+
+
+def compared_planners(rows: pd.DataFrame, planners: Sequence[str] | None = None) -> tuple[str, ...]:
+    """H2's two planners: given, else the planners of the (non-practice) rows, sorted."""
+    if planners is not None:
+        return tuple(planners)
+    return tuple(sorted(set(rows["planner"])))
+
+
+def normality_tests(rows: pd.DataFrame) -> tuple[TestResult, ...]:
+    per_cell = [
+        shapiro(_scores(cell), _Where("normality", str(b), str(p), str(s)))
+        for (b, p, s), cell in rows.groupby(["block", "planner", "section"])
+    ]
+    return (*per_cell, shapiro(_scores(rows)))
+
+
+def clutter_tests(
+    rows: pd.DataFrame, blocks: Sequence[str], sections: Sequence[int]
+) -> tuple[TestResult, ...]:
+    """H1: per planner and section, scores of the first block vs the second (Mann-Whitney)."""
+    pair = _two(blocks)
+    if pair is None:
+        return ()
+    first, second = pair
+    out = []
+    for planner in sorted(set(rows["planner"])):
+        for section in sections:
+            cell = rows[(rows["planner"] == planner) & (rows["section"] == section)]
+            where = _Where("H1", f"{first} vs {second}", planner, str(section))
+            a = _scores(cell[cell["block"] == first])
+            out.append(mann_whitney(a, _scores(cell[cell["block"] == second]), where))
+    return holm(out)
+
+
+def paired_means(
+    rows: pd.DataFrame, planners: tuple[str, str], column: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per participant with rankings of both planners: the mean of `column` under each."""
+    means = rows.groupby(["participant_id", "planner"])[column].mean().unstack("planner")
+    for planner in planners:
+        if planner not in means:
+            means[planner] = np.nan
+    both = means[list(planners)].dropna()
+    return both[planners[0]].to_numpy(float), both[planners[1]].to_numpy(float)
+
+
+def planner_tests(
+    rows: pd.DataFrame,
+    planners: Sequence[str],
+    sections: Sequence[int],
+    blocks: Sequence[str] = (),
+) -> tuple[TestResult, ...]:
+    """H2: per block and section, paired per participant, first planner vs second (Wilcoxon),
+    on participant mean scores and on participant top-1 accuracy."""
+    pair = _two(planners)
+    if pair is None:
+        return ()
+    rows = rows.assign(correct_share=rows["correct"].astype(float))
+    out = []
+    for block in _in_order(set(rows["block"]), blocks):
+        for section in sections:
+            cell = rows[(rows["block"] == block) & (rows["section"] == section)]
+            for column, test in (
+                ("rank_distance_score", "Wilcoxon signed-rank (mean score)"),
+                ("correct_share", "Wilcoxon signed-rank (top-1 accuracy)"),
+            ):
+                a, b = paired_means(cell, pair, column)
+                where = _Where("H2", str(block), f"{pair[0]} vs {pair[1]}", str(section))
+                out.append(wilcoxon(a, b, where, test))
+    return holm(out)
+
+
+def _in_order(present: Iterable[str], first: Sequence[str]) -> list[str]:
+    """The present names, those of `first` first in its order, the rest sorted."""
+    present = set(present)
+    return [v for v in first if v in present] + sorted(present - set(first))
+
+
+# --- models (added, not in the paper) ------------------------------------------------------
+
+
+def _fixed_part(rows: pd.DataFrame) -> tuple[str, list[str]]:
+    """planner x block x section over the factors with two or more levels; notes on the rest."""
+    factors, notes = [], []
+    for column in ("planner", "block", "section"):
+        if rows[column].nunique() >= 2:
+            factors.append(f"C({column})")
+        else:
+            notes.append(f"{column} has one level, left out")
+    return (" * ".join(factors) or "1"), notes
+
+
+def _failed(kind: str, outcome: str, formula: str, method: str, rows: pd.DataFrame,
+            note: str) -> ModelFit:  # fmt: skip
+    return ModelFit(kind=kind, outcome=outcome, formula=formula, method=method, n=len(rows),
+                    n_participants=int(rows["participant_id"].nunique()) if len(rows) else 0,
+                    n_targets=int(rows["target_key"].nunique()) if len(rows) else 0,
+                    terms=(), random_effects=(), converged=False, note=note)  # fmt: skip
+
+
+LINEAR_OPTIMISERS = ("powell", "lbfgs")  # tried in turn; gradient methods alone often stall
+VC = {"participant": "0 + C(participant_id)", "target": "0 + C(target_key)"}
+
+
+def _reference_levels(
+    rows: pd.DataFrame, blocks: Sequence[str] = (), planners: Sequence[str] = ()
+) -> pd.DataFrame:
+    """block and planner as categoricals whose first level (the model's reference) is the
+    first of H1's blocks and of H2's planners."""
+    out = rows.copy()
+    for column, first in (("block", blocks), ("planner", planners)):
+        levels = _in_order(set(out[column]), first)
+        out[column] = pd.Categorical(out[column], categories=levels)
+    return out
+
+
+def linear_model(
+    rows: pd.DataFrame, *, blocks: Sequence[str] = (), planners: Sequence[str] = ()
+) -> ModelFit:
+    """score ~ planner * block * section, random intercepts for participant and target.
+
+    statsmodels MixedLM (REML) fits crossed random effects as variance components within one
+    group spanning all rows.
+    """
+    import statsmodels.formula.api as smf
+
+    fixed, notes = _fixed_part(rows) if len(rows) else ("1", [])
+    formula = f"rank_distance_score ~ {fixed}"
+    kind, method = "mixed linear", "MixedLM, REML; crossed random intercepts (participant, target)"
+    data = _reference_levels(rows.dropna(subset=["rank_distance_score"]), blocks, planners)
+    if len(data) < 10 or data["participant_id"].nunique() < MIN_N:
+        return _failed(kind, "rank-distance score", formula, method, data,
+                       "too little data (needs 10 rankings of 3 participants)")  # fmt: skip
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model = smf.mixedlm(formula, data.assign(_all=1), groups="_all", vc_formula=VC,
+                                re_formula="0")  # fmt: skip
+            fit = model.fit(reml=True, method=list(LINEAR_OPTIMISERS))
+        ci = fit.conf_int(alpha=0.05)
+        names = list(model.exog_names)
+        terms = tuple(
+            ModelTerm(n, float(fit.fe_params[n]), float(ci.loc[n, 0]), float(ci.loc[n, 1]),
+                      float(fit.pvalues[n]))
+            for n in names
+        )  # fmt: skip
+        random = tuple(
+            (f"{name} SD", float(math.sqrt(max(v, 0.0))))
+            for name, v in zip(model.exog_vc.names, fit.vcomp, strict=True)
+        ) + (("residual SD", float(math.sqrt(fit.scale))),)
+        warned = sorted({str(w.message).split("\n")[0] for w in caught})
+    except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, IndexError, KeyError) as exc:
+        return _failed(kind, "rank-distance score", formula, method, data,
+                       "; ".join([*notes, f"the fit failed: {exc}"]))  # fmt: skip
+    if any(not math.isfinite(t.estimate) for t in terms):
+        note = "the fit gave non-finite estimates (singular design?)"
+        return _failed(kind, "rank-distance score", formula, method, data,
+                       "; ".join([*notes, note]))  # fmt: skip
+    return ModelFit(kind=kind, outcome="rank-distance score", formula=formula, method=method,
+                    n=len(data), n_participants=int(data["participant_id"].nunique()),
+                    n_targets=int(data["target_key"].nunique()), terms=terms,
+                    random_effects=random, converged=bool(fit.converged),
+                    note="; ".join([*notes, *warned]))  # fmt: skip
+
+
+def logistic_model(
+    rows: pd.DataFrame, *, blocks: Sequence[str] = (), planners: Sequence[str] = ()
+) -> ModelFit:
+    """correct ~ planner * block * section (logit), random intercepts for participant and target.
+
+    statsmodels BinomialBayesMixedGLM fitted by variational Bayes (fit_vb): the estimates are
+    posterior means, the intervals mean +- 1.96 posterior SD, there are no p-values.
+    """
+    from statsmodels.genmod.bayes_mixed_glm import BinomialBayesMixedGLM
+
+    fixed, notes = _fixed_part(rows) if len(rows) else ("1", [])
+    formula = f"correct ~ {fixed}"
+    kind = "mixed logistic"
+    method = "BinomialBayesMixedGLM, variational Bayes fit (posterior mean +- 1.96 SD)"
+    if len(rows) < 10 or rows["participant_id"].nunique() < MIN_N:
+        return _failed(kind, "top-1 correct", formula, method, rows,
+                       "too little data (needs 10 rankings of 3 participants)")  # fmt: skip
+    if rows["correct"].nunique() < 2:
+        return _failed(kind, "top-1 correct", formula, method, rows,
+                       "every ranking is correct, or none is: nothing to model")  # fmt: skip
+    data = _reference_levels(rows.assign(correct=rows["correct"].astype(float)), blocks, planners)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model = BinomialBayesMixedGLM.from_formula(formula, VC, data)
+            fit = model.fit_vb()
+        names = list(model.exog_names)
+        mean, sd = np.asarray(fit.fe_mean), np.asarray(fit.fe_sd)
+        terms = tuple(
+            ModelTerm(n, float(m), float(m - 1.96 * s), float(m + 1.96 * s))
+            for n, m, s in zip(names, mean, sd, strict=True)
+        )
+        random = tuple(
+            (f"{n} SD", float(math.exp(v)))
+            for n, v in zip(model.vcp_names, np.asarray(fit.vcp_mean), strict=True)
+        )
+        warned = sorted({str(w.message).split("\n")[0] for w in caught})
+    except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, IndexError, KeyError) as exc:
+        return _failed(kind, "top-1 correct", formula, method, rows,
+                       "; ".join([*notes, f"the fit failed: {exc}"]))  # fmt: skip
+    if any(not math.isfinite(t.estimate) for t in terms):
+        return _failed(kind, "top-1 correct", formula, method, rows,
+                       "; ".join([*notes, "the fit gave non-finite estimates"]))  # fmt: skip
+    return ModelFit(kind=kind, outcome="top-1 correct", formula=formula, method=method,
+                    n=len(rows), n_participants=int(rows["participant_id"].nunique()),
+                    n_targets=int(rows["target_key"].nunique()), terms=terms,
+                    random_effects=random, converged=True,
+                    note="; ".join([*notes, *warned]))  # fmt: skip
+
+
+# --- everything ----------------------------------------------------------------------------
+
+
+def analyse(
+    responses: pd.DataFrame,
+    participants: pd.DataFrame,
+    *,
+    selection: Selection = Selection(),
+    blocks: Sequence[str] | None = None,
+    planners: Sequence[str] | None = None,
+    models: bool = True,
+) -> AnalysisResult:
+    """Select, describe, test and (``models``) fit the mixed models."""
+    rows = select_rows(responses, participants, selection)
+    notes: list[str] = []
+    if rows.empty:
+        notes.append("no rankings match the selection")
+    h1_blocks = compared_blocks(rows, blocks)
+    h2_planners = compared_planners(rows, planners)
+    sections = tuple(sorted(int(s) for s in set(rows["section"])))
+    if len(h1_blocks) != 2:
+        notes.append(f"H1 needs two blocks, got {list(h1_blocks)}: not tested")
+    if not rows.empty and len(h2_planners) != 2:
+        notes.append(f"H2 needs two planners, got {list(h2_planners)}: not tested "
+                     "(name them with planners=)")  # fmt: skip
+    fits: tuple[ModelFit, ...] = ()
+    if models:
+        levels = {"blocks": h1_blocks, "planners": h2_planners}
+        fits = (linear_model(rows, **levels), logistic_model(rows, **levels))
+    block_rank = {b: i for i, b in enumerate(_in_order(set(rows["block"]), h1_blocks))}
+    planner_rank = {p: i for i, p in enumerate(_in_order(set(rows["planner"]), h2_planners))}
+
+    def order(item: CellSummary | TestResult) -> tuple[int, int, str]:
+        last = len(block_rank) + len(planner_rank)  # "all" rows last
+        return (block_rank.get(item.block, last), planner_rank.get(item.planner, last),
+                str(item.section))  # fmt: skip
+
+    return AnalysisResult(
+        selection=selection,
+        blocks=h1_blocks,
+        planners=h2_planners,
+        sections=sections,
+        n_rankings=len(rows),
+        n_participants=int(rows["participant_id"].nunique()),
+        rows=rows,
+        descriptives=tuple(sorted(describe(rows), key=order)),
+        normality=tuple(sorted(normality_tests(rows), key=order)) if not rows.empty else (),
+        h1=clutter_tests(rows, h1_blocks, sections),
+        h2=planner_tests(rows, h2_planners, sections, h1_blocks),
+        models=fits,
+        notes=tuple(notes),
+    )
+
+
+CSV_COLUMNS = (
+    "hypothesis", "block", "planner", "section", "test", "term", "statistic", "p_value",
+    "p_holm", "effect_size", "ci_low", "ci_high", "n", "note",
+)  # fmt: skip
+
+
+def analysis_rows(result: AnalysisResult) -> list[dict[str, Any]]:
+    """The rows of analysis.csv: every test, then every model term (statistic = coefficient)."""
+    out: list[dict[str, Any]] = []
+    for t in result.tests:
+        out.append({
+            "hypothesis": t.hypothesis, "block": t.block, "planner": t.planner,
+            "section": t.section, "test": t.test, "term": "", "statistic": t.statistic,
+            "p_value": t.p_value, "p_holm": t.p_holm, "effect_size": t.effect_size,
+            "ci_low": math.nan, "ci_high": math.nan, "n": t.n, "note": t.note,
+        })  # fmt: skip
+    for m in result.models:
+        head = {"hypothesis": ADDED, "block": "all", "planner": "all", "section": "all",
+                "test": m.kind, "p_holm": math.nan, "effect_size": math.nan, "n": m.n}  # fmt: skip
+        if not m.ok:
+            out.append({**head, "term": "", "statistic": math.nan, "p_value": math.nan,
+                        "ci_low": math.nan, "ci_high": math.nan,
+                        "note": f"{m.method}; {m.note}"})  # fmt: skip
+        for term in m.terms:
+            out.append({**head, "term": term.name, "statistic": term.estimate,
+                        "p_value": term.p_value, "ci_low": term.ci_low, "ci_high": term.ci_high,
+                        "note": m.method})  # fmt: skip
+    return [{c: row.get(c, "") for c in CSV_COLUMNS} for row in out]
+
+
+def descriptive_rows(cells: Iterable[CellSummary]) -> list[dict[str, Any]]:
+    """The descriptives as flat rows (one column per rank position's mean balanced distance)."""
+    out = []
+    for c in cells:
+        row: dict[str, Any] = {
+            "block": c.block, "planner": c.planner, "section": c.section, "n": c.n,
+            "n_participants": c.n_participants, "n_correct": c.n_correct,
+            "accuracy": c.accuracy, "accuracy_low": c.accuracy_low,
+            "accuracy_high": c.accuracy_high, "mean_score": c.mean_score,
+            "median_score": c.median_score, "n_incomplete": c.n_incomplete,
+        }  # fmt: skip
+        for k, value in enumerate(c.mean_balanced_distance, start=1):
+            row[f"mean_balanced_distance_{k}"] = value
+        out.append(row)
+    return out
