@@ -1,0 +1,129 @@
+"""The analysis as one self-contained HTML file (``python -m app report --out DIR``).
+
+The page embeds its figures as PNG data: URIs and its styles in the page: it opens anywhere,
+offline. Next to it: ``analysis.csv`` (the tests and model terms) and ``figures/`` (PNG, SVG).
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import math
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import pandas as pd
+
+from app.experimenter import figures
+from app.experimenter.analysis import (
+    CSV_COLUMNS,
+    AnalysisResult,
+    Selection,
+    analyse,
+    analysis_rows,
+)
+from app.study.definition import StudyDefinition
+
+TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
+REPORT_TEMPLATE = "analysis_report.html"
+REPORT_FILE = "analysis-report.html"
+
+
+def fmt_number(value: Any, digits: int = 3) -> str:
+    """A number with `digits` decimals, "–" for NaN or None."""
+    if value is None:
+        return "–"
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if math.isnan(number):
+        return "–"
+    return f"{number:.{digits}f}"
+
+
+def fmt_p(value: Any) -> str:
+    """A p-value: 4 decimals, or "< 0.0001" style scientific for small ones; "–" for NaN."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    p = float(value)
+    return f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}"
+
+
+FILTERS = {"num": fmt_number, "pvalue": fmt_p}
+
+
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+        autoescape=jinja2.select_autoescape(["html"]),
+        undefined=jinja2.StrictUndefined,
+    )
+    env.filters.update(FILTERS)
+    return env
+
+
+def study_order(
+    definition: StudyDefinition | None,
+) -> tuple[tuple[str, ...] | None, tuple[str, ...] | None]:
+    """H1's blocks and H2's planners in the definition's order, when it has two of each."""
+    if definition is None:
+        return None, None
+    blocks = tuple(b.name for b in definition.blocks)
+    planners = tuple(definition.planners)
+    return (blocks if len(blocks) == 2 else None), (planners if len(planners) == 2 else None)
+
+
+def analyse_study(
+    responses: pd.DataFrame,
+    participants: pd.DataFrame,
+    definition: StudyDefinition | None,
+    selection: Selection = Selection(),
+    *,
+    models: bool = True,
+) -> AnalysisResult:
+    """The analysis with the definition's block and planner order (the data's otherwise)."""
+    blocks, planners = study_order(definition)
+    return analyse(responses, participants, selection=selection, blocks=blocks,
+                   planners=planners, models=models)  # fmt: skip
+
+
+def data_uri(png: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+
+
+def render_report(
+    result: AnalysisResult, *, title: str, at: datetime | None = None
+) -> str:
+    """The report page's HTML."""
+    images = [
+        {"name": name, "title": figures.TITLES[name],
+         "src": data_uri(figures.figure_png(result, name))}
+        for name in figures.FIGURES
+    ]  # fmt: skip
+    return environment().get_template(REPORT_TEMPLATE).render(
+        result=result, title=title, images=images, at=(at or datetime.now(UTC))
+    )
+
+
+def write_report(
+    out_dir: Path,
+    responses: pd.DataFrame,
+    participants: pd.DataFrame,
+    definition: StudyDefinition | None,
+    selection: Selection = Selection(),
+) -> Path:
+    """Analyse and write the report page, analysis.csv and the figures into `out_dir`."""
+    result = analyse_study(responses, participants, definition, selection)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    title = definition.title if definition is not None else "Legibility study"
+    page = out_dir / REPORT_FILE
+    page.write_text(render_report(result, title=title), encoding="utf-8")
+    with (out_dir / "analysis.csv").open("w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=list(CSV_COLUMNS))
+        writer.writeheader()
+        writer.writerows(analysis_rows(result))
+    figures.write_figures(result, out_dir / "figures")
+    return page
