@@ -1,4 +1,4 @@
-"""Command line: `python -m app serve|backup|export`."""
+"""Command line: `python -m app serve|backup|export|report`."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import secrets  # noqa: E402
 import sqlite3  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 from pydantic import SecretStr, ValidationError  # noqa: E402
 
@@ -144,6 +145,48 @@ def export(args: argparse.Namespace) -> int:
     return 0
 
 
+def report(args: argparse.Namespace) -> int:
+    """Analyse the study's database and write the report page (with analysis.csv, figures)."""
+    from app.core.db import Database
+    from app.experimenter.analysis import Selection
+    from app.experimenter.dataset import load_frames
+    from app.experimenter.report import write_report
+    from app.study.definition_loader import load_definition
+    from app.study.runtime import build_runtime
+
+    settings = Settings()
+    definition = load_definition(settings.definition)
+    runtime = build_runtime(definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
+    db = Database(settings.database_url, pool_size=2)
+    try:
+        with db.read() as session:
+            responses, participants = load_frames(session, runtime)
+    finally:
+        db.dispose()
+    selection = Selection(
+        include_pilots=args.include_pilots,
+        include_simulated=args.include_simulated,
+        include_excluded=args.include_excluded,
+        include_incomplete=args.include_incomplete,
+    )
+    page = write_report(args.out, responses, participants, definition, selection)
+    print(f"Report written: {page} ({selection.words})")
+    return 0
+
+
+def _add_report(sub: Any) -> None:
+    p_report = sub.add_parser("report", help="write the analysis as one self-contained HTML page")
+    p_report.add_argument("--out", required=True, type=Path, help="the folder to write into")
+    for who, words in (
+        ("pilots", "pilot participants"),
+        ("simulated", "simulated participants"),
+        ("excluded", "excluded participants"),
+        ("incomplete", "participants who have not completed (active, declined)"),
+    ):
+        p_report.add_argument(f"--include-{who}", action="store_true", help=f"analyse {words} too")
+    p_report.set_defaults(func=report)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m app", description="Legible motion study server"
@@ -166,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         help="keep recruitment ids (PROLIFIC_PID ...) instead of their keyed hash",
     )
     p_export.set_defaults(func=export)
+    _add_report(sub)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -23,6 +23,7 @@ from app.api.deps import SignInRequired
 from app.api.routes import (
     admin,
     dashboard,
+    dashboard_analysis,
     dashboard_auth,
     dashboard_downloads,
     dashboard_viewer,
@@ -150,6 +151,7 @@ def create_app(
     app.include_router(dashboard_auth.router)
     app.include_router(dashboard.router)
     app.include_router(dashboard_downloads.router)
+    app.include_router(dashboard_analysis.router)
     app.include_router(dashboard_viewer.router)
     app.include_router(dashboard_viewer.viewer_router)
     app.include_router(viewer.router)

@@ -12,6 +12,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
 from app.core.auth import CSRF_FIELD, AdminSession
+from app.experimenter.numbers import FILTERS as ANALYSIS_FILTERS
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 NO_STORE = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
@@ -49,6 +50,7 @@ templates.env.filters["utc"] = _utc
 templates.env.filters["combine_query"] = _combine_query
 templates.env.filters["duration"] = _duration
 templates.env.globals["csrf_field"] = CSRF_FIELD
+templates.env.filters.update(ANALYSIS_FILTERS)  # num, pvalue: the analysis tables
 
 
 def render(

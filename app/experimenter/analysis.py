@@ -205,6 +205,11 @@ def select_rows(
     return _typed(rows)
 
 
+def unscored(rows: pd.DataFrame) -> pd.Series:
+    """Rankings without a score (the export leaves score and correct empty then)."""
+    return pd.to_numeric(rows["rank_distance_score"], errors="coerce").isna()
+
+
 def _typed(rows: pd.DataFrame) -> pd.DataFrame:
     out = rows.copy()
     out["participant_id"] = out["participant_id"].astype(str)
@@ -633,6 +638,10 @@ def analyse(
     """Select, describe, test and (``models``) fit the mixed models."""
     rows = select_rows(responses, participants, selection)
     notes: list[str] = []
+    missing = unscored(rows)
+    if missing.any():
+        notes.append(f"{int(missing.sum())} ranking(s) without a score left out")
+        rows = rows[~missing].reset_index(drop=True)
     if rows.empty:
         notes.append("no rankings match the selection")
     h1_blocks = compared_blocks(rows, blocks)

@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import base64
 import csv
-import math
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 import jinja2
 import pandas as pd
@@ -24,35 +22,12 @@ from app.experimenter.analysis import (
     analyse,
     analysis_rows,
 )
+from app.experimenter.numbers import FILTERS
 from app.study.definition import StudyDefinition
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 REPORT_TEMPLATE = "analysis_report.html"
 REPORT_FILE = "analysis-report.html"
-
-
-def fmt_number(value: Any, digits: int = 3) -> str:
-    """A number with `digits` decimals, "–" for NaN or None."""
-    if value is None:
-        return "–"
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return str(value)
-    if math.isnan(number):
-        return "–"
-    return f"{number:.{digits}f}"
-
-
-def fmt_p(value: Any) -> str:
-    """A p-value: 4 decimals, or "< 0.0001" style scientific for small ones; "–" for NaN."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "–"
-    p = float(value)
-    return f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}"
-
-
-FILTERS = {"num": fmt_number, "pvalue": fmt_p}
 
 
 def environment() -> jinja2.Environment:
@@ -80,12 +55,13 @@ def analyse_study(
     responses: pd.DataFrame,
     participants: pd.DataFrame,
     definition: StudyDefinition | None,
-    selection: Selection = Selection(),
+    selection: Selection | None = None,
     *,
     models: bool = True,
 ) -> AnalysisResult:
     """The analysis with the definition's block and planner order (the data's otherwise)."""
     blocks, planners = study_order(definition)
+    selection = selection or Selection()
     return analyse(responses, participants, selection=selection, blocks=blocks,
                    planners=planners, models=models)  # fmt: skip
 
@@ -94,17 +70,17 @@ def data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def render_report(
-    result: AnalysisResult, *, title: str, at: datetime | None = None
-) -> str:
+def render_report(result: AnalysisResult, *, title: str, at: datetime | None = None) -> str:
     """The report page's HTML."""
     images = [
         {"name": name, "title": figures.TITLES[name],
          "src": data_uri(figures.figure_png(result, name))}
         for name in figures.FIGURES
     ]  # fmt: skip
-    return environment().get_template(REPORT_TEMPLATE).render(
-        result=result, title=title, images=images, at=(at or datetime.now(UTC))
+    return (
+        environment()
+        .get_template(REPORT_TEMPLATE)
+        .render(result=result, title=title, images=images, at=(at or datetime.now(UTC)))
     )
 
 
@@ -113,7 +89,7 @@ def write_report(
     responses: pd.DataFrame,
     participants: pd.DataFrame,
     definition: StudyDefinition | None,
-    selection: Selection = Selection(),
+    selection: Selection | None = None,
 ) -> Path:
     """Analyse and write the report page, analysis.csv and the figures into `out_dir`."""
     result = analyse_study(responses, participants, definition, selection)

@@ -1,0 +1,112 @@
+"""The dashboard's Analysis page: descriptives, the paper's tests, the mixed models, figures.
+
+The switches (a GET form) choose whose rankings count; the figures are PNGs from their own
+routes with the same switches (the CSP allows images from 'self' only, no inline scripts).
+Reading is one short transaction; the statistics run on a worker thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Annotated, Any
+from urllib.parse import urlencode
+
+import pandas as pd
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import HTMLResponse, Response
+
+from app.api.deps import AdminPageDep, DatabaseDep, RuntimeDep
+from app.api.templating import NO_STORE, render
+from app.experimenter import figures
+from app.experimenter.analysis import Selection
+from app.experimenter.dataset import load_frames
+from app.experimenter.report import analyse_study
+from app.study.runtime import StudyRuntime
+
+router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
+
+Switch = Annotated[bool, Query()]
+
+
+def _selection(pilots: bool, simulated: bool, excluded: bool, incomplete: bool) -> Selection:
+    return Selection(
+        include_pilots=pilots,
+        include_simulated=simulated,
+        include_excluded=excluded,
+        include_incomplete=incomplete,
+    )
+
+
+def _query(selection: Selection) -> str:
+    switches = {
+        "pilots": selection.include_pilots,
+        "simulated": selection.include_simulated,
+        "excluded": selection.include_excluded,
+        "incomplete": selection.include_incomplete,
+    }
+    return urlencode({k: "1" for k, on in switches.items() if on})
+
+
+async def _frames(db: Any, runtime: StudyRuntime) -> tuple[pd.DataFrame, pd.DataFrame]:
+    def read() -> tuple[pd.DataFrame, pd.DataFrame]:
+        with db.read() as s:
+            return load_frames(s, runtime)  # type: ignore[no-any-return]
+
+    return await db.run(read)  # type: ignore[no-any-return]
+
+
+@router.get("/analysis", response_class=HTMLResponse)
+async def analysis_page(
+    request: Request,
+    session: AdminPageDep,
+    db: DatabaseDep,
+    runtime: RuntimeDep,
+    pilots: Switch = False,
+    simulated: Switch = False,
+    excluded: Switch = False,
+    incomplete: Switch = False,
+) -> HTMLResponse:
+    """The analysis of the chosen participants' rankings."""
+    selection = _selection(pilots, simulated, excluded, incomplete)
+    responses, participants = await _frames(db, runtime)
+    result = await asyncio.to_thread(
+        analyse_study, responses, participants, runtime.definition, selection
+    )
+    return render(
+        request,
+        "analysis.html",
+        session=session,
+        nav="analysis",
+        result=result,
+        selection=selection,
+        n_people=len(participants),
+        query=_query(selection),
+        figure_names=figures.FIGURES,
+        figure_titles=figures.TITLES,
+        study_title=runtime.definition.title,
+    )
+
+
+@router.get("/analysis/figures/{name}.png")
+async def analysis_figure(
+    name: str,
+    session: AdminPageDep,
+    db: DatabaseDep,
+    runtime: RuntimeDep,
+    pilots: Switch = False,
+    simulated: Switch = False,
+    excluded: Switch = False,
+    incomplete: Switch = False,
+) -> Response:
+    """One figure of the analysis page as a PNG (the models are not fitted for it)."""
+    if name not in figures.FIGURES:
+        raise HTTPException(404, f"there is no figure {name[:40]!r}")
+    selection = _selection(pilots, simulated, excluded, incomplete)
+    responses, participants = await _frames(db, runtime)
+
+    def draw() -> bytes:
+        result = analyse_study(responses, participants, runtime.definition, selection, models=False)
+        return figures.figure_png(result, name)
+
+    png = await asyncio.to_thread(draw)
+    return Response(png, media_type="image/png", headers=NO_STORE)

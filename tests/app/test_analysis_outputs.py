@@ -1,0 +1,163 @@
+"""The analysis' figures (valid PNG and SVG), the self-contained report and its command, and
+the dashboard's Analysis page (sign-in, switches, with data, with none)."""
+
+from __future__ import annotations
+
+import csv
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from fastapi.testclient import TestClient
+
+from app.api.routes import dashboard_analysis
+from app.experimenter import figures
+from app.experimenter.analysis import CSV_COLUMNS, Selection, analyse
+from app.experimenter.report import REPORT_FILE, write_report
+from tests.app.admin_session import sign_in
+from tests.app.analysis_data import participant_row, random_study, ranking_row
+from tests.app.bot import walk
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.IGNORECASE)
+
+
+@pytest.fixture(scope="module")
+def study() -> tuple[pd.DataFrame, pd.DataFrame]:
+    return random_study(seed=3, n_participants=8)
+
+
+def _valid_svg(data: bytes) -> bool:
+    root = ET.fromstring(data)
+    return root.tag.endswith("svg")
+
+
+def test_write_figures_writes_valid_png_and_svg(
+    study: tuple[pd.DataFrame, pd.DataFrame], tmp_path: Path
+) -> None:
+    result = analyse(*study, models=False)
+    names = figures.write_figures(result, tmp_path / "figs")
+    assert names == [f"{n}.{fmt}" for n in figures.FIGURES for fmt in ("png", "svg")]
+    for name in names:
+        data = (tmp_path / "figs" / name).read_bytes()
+        if name.endswith(".png"):
+            assert data.startswith(PNG_MAGIC) and len(data) > 5000
+        else:
+            assert _valid_svg(data)
+
+
+def test_figures_without_data_and_with_one_planner(tmp_path: Path) -> None:
+    empty = analyse(pd.DataFrame([ranking_row("p")]).iloc[0:0], pd.DataFrame(), models=False)
+    for name in figures.FIGURES:
+        assert figures.figure_png(empty, name).startswith(PNG_MAGIC)
+    rows = [ranking_row("p1", planner="straight_line", section=s) for s in (1, 2)]
+    one = analyse(pd.DataFrame(rows), pd.DataFrame([participant_row("p1")]), models=False)
+    assert all(figures.figure_png(one, n).startswith(PNG_MAGIC) for n in figures.FIGURES)
+
+
+def test_unknown_figure_or_format() -> None:
+    result = analyse(pd.DataFrame([ranking_row("p")]), pd.DataFrame(), models=False)
+    with pytest.raises(KeyError):
+        figures.figure_png(result, "nope")
+    with pytest.raises(ValueError):
+        figures.figure_bytes(result, "scores", "gif")
+
+
+def test_the_report_is_self_contained(
+    study: tuple[pd.DataFrame, pd.DataFrame], tmp_path: Path
+) -> None:
+    page = write_report(tmp_path / "report", *study, None)
+    assert page.name == REPORT_FILE
+    html = page.read_text(encoding="utf-8")
+    assert not EXTERNAL.search(html), EXTERNAL.search(html)
+    assert "<link" not in html and "<script" not in html
+    assert html.count('src="data:image/png;base64,') == len(figures.FIGURES)
+    for words in ("Descriptives", "Mann", "Wilcoxon", "Shapiro", "added, not in the paper",
+                  "variational Bayes", "uncluttered vs cluttered"):  # fmt: skip
+        assert words in html
+    with (tmp_path / "report" / "analysis.csv").open(encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == list(CSV_COLUMNS)
+    assert {r["test"] for r in rows} >= {"Mann-Whitney U", "mixed linear", "mixed logistic"}
+    assert len(list((tmp_path / "report" / "figures").iterdir())) == 6
+
+
+def test_the_report_without_rankings(tmp_path: Path) -> None:
+    page = write_report(tmp_path, pd.DataFrame([ranking_row("p")]).iloc[0:0], pd.DataFrame(), None)
+    html = page.read_text(encoding="utf-8")
+    assert "nothing to analyse" in html and not EXTERNAL.search(html)
+
+
+def test_the_report_command(client: TestClient, tmp_path: Path, settings) -> None:  # type: ignore[no-untyped-def]
+    from app.__main__ import main
+
+    walk(client)
+    env = {
+        "STUDY_DEFINITION": str(settings.definition),
+        "STUDY_DATABASE_URL": settings.database_url,
+        "STUDY_CACHE_DIR": str(settings.cache_dir),
+    }
+    with pytest.MonkeyPatch.context() as mp:
+        for key, value in env.items():
+            mp.setenv(key, value)
+        assert main(["report", "--out", str(tmp_path / "out"), "--include-pilots"]) == 0
+    html = (tmp_path / "out" / REPORT_FILE).read_text(encoding="utf-8")
+    assert "1 participants" in html and "pilot" in html and not EXTERNAL.search(html)
+
+
+# --- the dashboard page ------------------------------------------------------------------
+
+
+def test_the_page_and_figures_need_a_sign_in(client: TestClient) -> None:
+    for path in ("/admin/analysis", "/admin/analysis/figures/scores.png"):
+        response = client.get(path, follow_redirects=False)
+        assert response.status_code == 303 and "/admin/login" in response.headers["location"]
+
+
+def test_the_page_without_participants(client: TestClient) -> None:
+    sign_in(client)
+    page = client.get("/admin/analysis")
+    assert page.status_code == 200
+    assert "no participants yet" in page.text
+    assert 'aria-current="page">Analysis' in page.text
+
+
+def test_the_page_with_a_walked_participant(client: TestClient) -> None:
+    walk(client)  # one block, one planner: descriptives, no H1/H2 (noted)
+    sign_in(client)
+    page = client.get("/admin/analysis")
+    assert page.status_code == 200, page.text[:500]
+    assert "Descriptives" in page.text and "straight_line" in page.text
+    assert "H2 needs two planners" in page.text
+    assert "<script" not in page.text and "style=" not in page.text
+    for name in figures.FIGURES:
+        assert f'src="/admin/analysis/figures/{name}.png"' in page.text
+        image = client.get(f"/admin/analysis/figures/{name}.png")
+        assert image.status_code == 200 and image.content.startswith(PNG_MAGIC)
+        assert image.headers["content-type"] == "image/png"
+    assert client.get("/admin/analysis/figures/nope.png").status_code == 404
+
+
+def test_the_page_with_a_whole_study_and_the_switches(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, study: tuple[pd.DataFrame, pd.DataFrame]
+) -> None:
+    responses, people = study
+    people = people.copy()
+    people.loc[0, "kind"] = "pilot"
+    responses = responses.copy()
+    monkeypatch.setattr(dashboard_analysis, "load_frames", lambda _s, _r: (responses, people))
+    sign_in(client)
+    page = client.get("/admin/analysis")
+    assert page.status_code == 200
+    assert "rankings of 7 participants" in page.text
+    assert "Mann-Whitney U" in page.text and "Wilcoxon signed-rank (mean score)" in page.text
+    assert "mixed logistic" in page.text and "variational Bayes" in page.text
+    with_pilots = client.get("/admin/analysis", params={"pilots": "1"})
+    assert "rankings of 8 participants" in with_pilots.text
+    assert 'name="pilots" value="1" checked' in with_pilots.text
+    assert 'src="/admin/analysis/figures/accuracy.png?pilots=1"' in with_pilots.text
+    image = client.get("/admin/analysis/figures/accuracy.png", params={"pilots": "1"})
+    assert image.status_code == 200 and image.content.startswith(PNG_MAGIC)
+    assert Selection(include_pilots=True).words.startswith("live, pilot participants")
