@@ -280,6 +280,7 @@ def test_models_fit_and_are_labelled(result: analysis.AnalysisResult) -> None:
     assert clutter.estimate > 0 and clutter.p_value < 0.05
 
 
+@pytest.mark.filterwarnings("ignore:The MLE may be on the boundary")
 def test_linear_model_matches_statsmodels(study: tuple[pd.DataFrame, pd.DataFrame]) -> None:
     import statsmodels.formula.api as smf
 
@@ -294,7 +295,7 @@ def test_linear_model_matches_statsmodels(study: tuple[pd.DataFrame, pd.DataFram
         groups="_all",
         re_formula="0",
         vc_formula=analysis.VC,
-    ).fit(reml=True, method=list(analysis.LINEAR_OPTIMISERS))  # may warn: a variance near 0
+    ).fit(reml=True, method=list(analysis.LINEAR_OPTIMISERS))
     assert [t.estimate for t in fit.terms] == pytest.approx(list(direct.fe_params), rel=1e-6)
     assert fit.converged and direct.converged
 
