@@ -39,6 +39,7 @@ from app.core.config import Settings, get_settings
 from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
 from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
+from app.experimenter.analysis_cache import AnalysisCache
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
 from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
@@ -127,6 +128,7 @@ def create_app(
             RateLimiter(settings.enrol_rate_per_minute) if settings.enrol_rate_per_minute else None
         )
         app.state.heartbeats = Heartbeats()
+        app.state.analysis_cache = AnalysisCache()
         app.state.signer = session_signer(settings)
         app.state.login_limiter = RateLimiter(settings.login_attempts_per_minute)
         try:

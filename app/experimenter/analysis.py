@@ -41,6 +41,7 @@ from scipy import stats
 from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.proportion import proportion_confint
 
+MAX_CROSSED_ROWS = 20_000  # the crossed linear fit holds rows x (participants + targets) floats
 MIN_N = 3  # fewer observations (or pairs) than this: the test is not run, the row says why
 DEFAULT_BLOCKS = ("uncluttered", "cluttered")
 ADDED = "added, not in the paper"
@@ -541,11 +542,22 @@ def linear_model(
     if len(data) < 10 or data["participant_id"].nunique() < MIN_N:
         return _failed(kind, "rank-distance score", formula, method, data,
                        "too little data (needs 10 rankings of 3 participants)")  # fmt: skip
+    crossed = len(data) <= MAX_CROSSED_ROWS
+    if not crossed:
+        method = (
+            "MixedLM, REML; random intercept per participant, target as a variance component "
+            f"within participants (over {MAX_CROSSED_ROWS} rankings a crossed fit would not fit "
+            "in memory)"
+        )
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            model = smf.mixedlm(formula, data.assign(_all=1), groups="_all", vc_formula=VC,
-                                re_formula="0")  # fmt: skip
+            if crossed:
+                model = smf.mixedlm(formula, data.assign(_all=1), groups="_all", vc_formula=VC,
+                                    re_formula="0")  # fmt: skip
+            else:
+                model = smf.mixedlm(formula, data, groups="participant_id",
+                                    vc_formula={"target": "0 + C(target_key)"})  # fmt: skip
             fit = model.fit(reml=True, method=list(LINEAR_OPTIMISERS))
         ci = fit.conf_int(alpha=0.05)
         names = list(model.exog_names)

@@ -19,6 +19,7 @@ from app.experimenter.report import REPORT_FILE, write_report
 from tests.app.admin_session import sign_in
 from tests.app.analysis_data import participant_row, random_study, ranking_row
 from tests.app.bot import walk
+from tests.conftest import ADMIN_PASSWORD
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.IGNORECASE)
@@ -153,7 +154,9 @@ def test_the_page_with_a_whole_study_and_the_switches(
     assert page.status_code == 200
     assert "rankings of 7 participants" in page.text
     assert "Mann-Whitney U" in page.text and "Wilcoxon signed-rank (mean score)" in page.text
-    assert "mixed logistic" in page.text and "variational Bayes" in page.text
+    assert "mixed logistic" not in page.text and "Not fitted" in page.text  # asked for below
+    fitted = client.get("/admin/analysis", params={"models": "1"})
+    assert "mixed logistic" in fitted.text and "variational Bayes" in fitted.text
     with_pilots = client.get("/admin/analysis", params={"pilots": "1"})
     assert "rankings of 8 participants" in with_pilots.text
     assert 'name="pilots" value="1" checked' in with_pilots.text
@@ -161,3 +164,42 @@ def test_the_page_with_a_whole_study_and_the_switches(
     image = client.get("/admin/analysis/figures/accuracy.png", params={"pilots": "1"})
     assert image.status_code == 200 and image.content.startswith(PNG_MAGIC)
     assert Selection(include_pilots=True).words.startswith("live, pilot participants")
+
+
+def test_the_analysis_is_kept_until_the_data_change() -> None:
+    from app.experimenter.analysis_cache import AnalysisCache
+
+    cache = AnalysisCache(kept=2)
+    calls: list[str] = []
+
+    def compute(value: str) -> str:
+        calls.append(value)
+        return value
+
+    assert cache.get(("v1", "all"), lambda: compute("a")) == "a"
+    assert cache.get(("v1", "all"), lambda: compute("b")) == "a"  # kept
+    assert cache.get(("v2", "all"), lambda: compute("c")) == "c"  # the data changed
+    cache.get(("v3", "all"), lambda: compute("d"))
+    assert cache.get(("v1", "all"), lambda: compute("e")) == "e"  # the oldest was dropped
+    assert calls == ["a", "c", "d", "e"]
+    with pytest.raises(ValueError, match="kept must be at least 1"):
+        AnalysisCache(kept=0)
+
+
+def test_the_data_version_changes_with_rankings_and_exclusions(client: TestClient) -> None:
+    from app.experimenter.analysis_cache import data_version
+
+    db = client.app.state.db  # type: ignore[attr-defined]
+    with db.read() as s:
+        empty = data_version(s)
+    token = client.post("/api/participants", json={}).json()["token"]
+    with db.read() as s:
+        enrolled = data_version(s)
+    client.post(
+        f"/api/admin/participants/{token}/exclude",
+        json={"reason": "x"},
+        auth=("admin", ADMIN_PASSWORD),
+    )
+    with db.read() as s:
+        excluded = data_version(s)
+    assert len({empty, enrolled, excluded}) == 3

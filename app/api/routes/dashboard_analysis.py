@@ -11,14 +11,14 @@ import asyncio
 from typing import Annotated, Any
 from urllib.parse import urlencode
 
-import pandas as pd
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
 
 from app.api.deps import AdminPageDep, DatabaseDep, RuntimeDep
 from app.api.templating import NO_STORE, render
 from app.experimenter import figures
-from app.experimenter.analysis import Selection
+from app.experimenter.analysis import AnalysisResult, Selection
+from app.experimenter.analysis_cache import AnalysisCache, data_version
 from app.experimenter.dataset import load_frames
 from app.experimenter.report import analyse_study
 from app.study.runtime import StudyRuntime
@@ -47,12 +47,29 @@ def _query(selection: Selection) -> str:
     return urlencode({k: "1" for k, on in switches.items() if on})
 
 
-async def _frames(db: Any, runtime: StudyRuntime) -> tuple[pd.DataFrame, pd.DataFrame]:
-    def read() -> tuple[pd.DataFrame, pd.DataFrame]:
-        with db.read() as s:
-            return load_frames(s, runtime)  # type: ignore[no-any-return]
+async def _analysis(
+    request: Request, db: Any, runtime: StudyRuntime, selection: Selection, *, models: bool
+) -> tuple[AnalysisResult, int]:
+    """The analysis (and the number of participants) for this state of the data, computed
+    on a worker thread the first time and kept: reading thousands of participants and fitting
+    models takes seconds, and must not hold up the participants' requests."""
+    cache: AnalysisCache = request.app.state.analysis_cache
 
-    return await db.run(read)  # type: ignore[no-any-return]
+    def version() -> tuple[Any, ...]:
+        with db.read() as s:
+            return data_version(s)
+
+    key = (await db.run(version), selection, models)
+
+    def compute() -> tuple[AnalysisResult, int]:
+        with db.read() as s:
+            responses, participants = load_frames(s, runtime)
+        result = analyse_study(
+            responses, participants, runtime.definition, selection, models=models
+        )
+        return result, len(participants)
+
+    return await asyncio.to_thread(cache.get, key, compute)  # type: ignore[no-any-return]
 
 
 @router.get("/analysis", response_class=HTMLResponse)
@@ -65,13 +82,11 @@ async def analysis_page(
     simulated: Switch = False,
     excluded: Switch = False,
     incomplete: Switch = False,
+    models: Switch = False,
 ) -> HTMLResponse:
-    """The analysis of the chosen participants' rankings."""
+    """The analysis of the chosen participants' rankings (the mixed models when asked)."""
     selection = _selection(pilots, simulated, excluded, incomplete)
-    responses, participants = await _frames(db, runtime)
-    result = await asyncio.to_thread(
-        analyse_study, responses, participants, runtime.definition, selection
-    )
+    result, n_people = await _analysis(request, db, runtime, selection, models=models)
     return render(
         request,
         "analysis.html",
@@ -79,7 +94,8 @@ async def analysis_page(
         nav="analysis",
         result=result,
         selection=selection,
-        n_people=len(participants),
+        n_people=n_people,
+        models=models,
         query=_query(selection),
         figure_names=figures.FIGURES,
         figure_titles=figures.TITLES,
@@ -89,6 +105,7 @@ async def analysis_page(
 
 @router.get("/analysis/figures/{name}.png")
 async def analysis_figure(
+    request: Request,
     name: str,
     session: AdminPageDep,
     db: DatabaseDep,
@@ -102,11 +119,6 @@ async def analysis_figure(
     if name not in figures.FIGURES:
         raise HTTPException(404, f"there is no figure {name[:40]!r}")
     selection = _selection(pilots, simulated, excluded, incomplete)
-    responses, participants = await _frames(db, runtime)
-
-    def draw() -> bytes:
-        result = analyse_study(responses, participants, runtime.definition, selection, models=False)
-        return figures.figure_png(result, name)
-
-    png = await asyncio.to_thread(draw)
+    result, _n = await _analysis(request, db, runtime, selection, models=False)
+    png = await asyncio.to_thread(figures.figure_png, result, name)
     return Response(png, media_type="image/png", headers=NO_STORE)
