@@ -114,17 +114,24 @@ EVENT_COLUMNS: tuple[Column, ...] = (
 )
 
 ANALYSIS_COLUMNS: tuple[Column, ...] = (
-    Column("hypothesis", "string", "H1 (clutter effect), H2 (planner effect), or the model"),
-    Column("block", "string", "The block tested (empty when the test spans blocks)"),
-    Column("planner", "string", "The planner tested (empty when the test spans planners)"),
-    Column("section", "integer", "The section after which the rankings were made"),
-    Column("test", "string", "The test or model term"),
-    Column("statistic", "number", "The test statistic, or a model coefficient"),
-    Column("p_value", "number", "Two-sided p value"),
-    Column("p_holm", "number", "p value Holm-corrected over the hypothesis' family of tests"),
-    Column("effect_size", "number", "Rank-biserial correlation (tests)"),
-    Column("n", "integer", "Observations (rankings, or pairs of participant means)"),
-)
+    Column("hypothesis", "string", "normality, H1 (clutter effect), H2 (planner effect), or the "
+           "mixed models (added, not in the paper)"),
+    Column("block", "string", "The block tested (all: the test spans blocks)"),
+    Column("planner", "string", "The planner tested (all: the test spans planners)"),
+    Column("section", "string", "The section after which the rankings were made (all: every)"),
+    Column("test", "string", "The test (Shapiro-Wilk, Mann-Whitney U, Wilcoxon signed-rank ...) "
+           "or the model (mixed linear, mixed logistic)"),
+    Column("term", "string", "The model term (empty for tests)"),
+    Column("statistic", "number", "The test statistic, or the model term's coefficient"),
+    Column("p_value", "number", "Two-sided p value (Wald for the linear model's terms)"),
+    Column("p_holm", "number", "p value Holm-corrected over its family (all H1; all H2 tests)"),
+    Column("effect_size", "number", "Rank-biserial correlation; positive: the first-named "
+           "condition has the higher (worse) scores"),
+    Column("ci_low", "number", "Lower end of the coefficient's 95 % interval (models)"),
+    Column("ci_high", "number", "Upper end of the coefficient's 95 % interval (models)"),
+    Column("n", "integer", "Observations: rankings, or pairs of participant means"),
+    Column("note", "string", "Why a test was not run, or what a fit reported"),
+)  # fmt: skip
 
 CODEBOOK_COLUMNS: tuple[Column, ...] = (
     Column("file", "string", "The export file"),

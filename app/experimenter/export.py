@@ -9,7 +9,6 @@ bounded: participants are read and written a batch at a time.
 
 from __future__ import annotations
 
-import csv
 import json
 import secrets
 import shutil
@@ -19,13 +18,14 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from sqlalchemy.orm import Session
 
 from app.core.db import Database
 from app.experimenter import columns
 from app.experimenter.columns import Column
+from app.experimenter.csvfile import CsvFile
 from app.experimenter.dataset import (
     ParticipantData,
     StudyFacts,
@@ -42,10 +42,25 @@ from app.models import StudyControl
 from app.study.runtime import StudyRuntime
 
 APP_VERSION = "0.1.0"
-FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 EXPORT_KEY_BYTES = 32
 FILES = ("responses.csv", "participants.csv", "events.csv", "data.json", "codebook.csv",
-         "study.json")  # fmt: skip
+         "study.json", "analysis.csv", "figures/")  # fmt: skip
+# What the analysis reads back from the export's CSV files (bounded memory: not every column).
+ANALYSIS_READS = {
+    "responses.csv": (
+        "participant_id",
+        "is_practice",
+        "block",
+        "layout",
+        "planner",
+        "section",
+        "target_id",
+        "target",
+        "rank_distance_score",
+        "correct",
+    ),
+    "participants.csv": ("participant_id", "kind", "status", "excluded"),
+}
 
 
 class ExportRefused(ValueError):
@@ -59,43 +74,10 @@ class ExportReport:
     rows: dict[str, int] = field(default_factory=dict)  # data rows per file
 
 
-def cell(value: Any) -> str:
-    """One CSV cell: empty for None, true/false, ISO times, JSON for structures; text that
-    starts like a spreadsheet formula gets a leading apostrophe."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, datetime):
-        return iso(value)
-    if isinstance(value, int | float):
-        return repr(value) if isinstance(value, float) else str(value)
-    if isinstance(value, dict | list):
-        value = json.dumps(value, ensure_ascii=False, sort_keys=True)
-    text = str(value)
-    return "'" + text if text.startswith(FORMULA_STARTS) else text
-
-
 def _json_value(value: Any) -> Any:
     if isinstance(value, datetime):
         return iso(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
-class _CsvFile:
-    def __init__(self, path: Path, header: Sequence[str]) -> None:
-        self._file: IO[str] = path.open("w", encoding="utf-8", newline="")
-        self._writer = csv.writer(self._file)
-        self._header = list(header)
-        self._writer.writerow(self._header)
-        self.rows = 0
-
-    def write(self, row: dict[str, Any]) -> None:
-        self._writer.writerow([cell(row.get(name)) for name in self._header])
-        self.rows += 1
-
-    def close(self) -> None:
-        self._file.close()
 
 
 def export_key(session: Session) -> bytes:
@@ -224,7 +206,7 @@ def write_export(
             "events.csv": columns.EVENT_COLUMNS,
         }
         files = {
-            name: _CsvFile(folder / name, [c.name for c in cols]) for name, cols in headers.items()
+            name: CsvFile(folder / name, [c.name for c in cols]) for name, cols in headers.items()
         }
         n = 0
         with (folder / "data.json").open("w", encoding="utf-8") as data:
@@ -256,7 +238,7 @@ def write_export(
             data.write("\n]}\n")
     for file in files.values():
         file.close()
-    codebook = _CsvFile(folder / "codebook.csv", [c.name for c in columns.CODEBOOK_COLUMNS])
+    codebook = CsvFile(folder / "codebook.csv", [c.name for c in columns.CODEBOOK_COLUMNS])
     for name, cols in (
         ("responses.csv", columns.response_columns(facts.ranking_size)),
         ("participants.csv", people),
@@ -271,7 +253,40 @@ def write_export(
         json.dumps(study, indent=2, ensure_ascii=False, default=_json_value), encoding="utf-8"
     )
     rows = {name: f.rows for name, f in files.items()} | {"codebook.csv": codebook.rows}
+    rows["analysis.csv"] = write_analysis(folder, runtime, facts.ranking_size)
     return ExportReport(folder=folder, participants=n, rows=rows)
+
+
+def write_analysis(folder: Path, runtime: StudyRuntime, ranking_size: int) -> int:
+    """analysis.csv and figures/ from the exported responses (live, completed, not excluded
+    participants, as the dashboard's default); returns the number of analysis rows."""
+    import pandas as pd
+
+    from app.experimenter.analysis import CSV_COLUMNS, analysis_rows
+    from app.experimenter.figures import write_figures
+    from app.experimenter.report import analyse_study
+
+    balanced = tuple(f"balanced_distance_{k}" for k in range(1, ranking_size + 1))
+    responses = pd.read_csv(
+        folder / "responses.csv",
+        usecols=[*ANALYSIS_READS["responses.csv"], *balanced],
+        dtype={"participant_id": str, "block": str, "planner": str, "layout": str},
+        keep_default_na=False,
+        na_values=[""],
+    )
+    participants = pd.read_csv(
+        folder / "participants.csv",
+        usecols=list(ANALYSIS_READS["participants.csv"]),
+        dtype=str,
+        keep_default_na=False,
+    )
+    result = analyse_study(responses, participants, runtime.definition)
+    table = CsvFile(folder / "analysis.csv", list(CSV_COLUMNS))
+    for row in analysis_rows(result):
+        table.write(row)
+    table.close()
+    write_figures(result, folder / "figures")
+    return table.rows
 
 
 def zip_folder(folder: Path, target: Path) -> Path:

@@ -7,7 +7,6 @@ offline. Next to it: ``analysis.csv`` (the tests and model terms) and ``figures/
 from __future__ import annotations
 
 import base64
-import csv
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from app.experimenter.analysis import (
     analyse,
     analysis_rows,
 )
+from app.experimenter.csvfile import write_csv
 from app.experimenter.numbers import FILTERS
 from app.study.definition import StudyDefinition
 
@@ -97,9 +97,6 @@ def write_report(
     title = definition.title if definition is not None else "Legibility study"
     page = out_dir / REPORT_FILE
     page.write_text(render_report(result, title=title), encoding="utf-8")
-    with (out_dir / "analysis.csv").open("w", newline="", encoding="utf-8") as f:
-        writer = csv.DictWriter(f, fieldnames=list(CSV_COLUMNS))
-        writer.writeheader()
-        writer.writerows(analysis_rows(result))
+    write_csv(out_dir / "analysis.csv", CSV_COLUMNS, analysis_rows(result))
     figures.write_figures(result, out_dir / "figures")
     return page

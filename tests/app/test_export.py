@@ -20,7 +20,8 @@ from app.core.config import Settings
 from app.core.db import Database
 from app.experimenter import columns
 from app.experimenter.dataset import load_frames
-from app.experimenter.export import FILES, ExportRefused, cell, write_export
+from app.experimenter.csvfile import cell
+from app.experimenter.export import FILES, ExportRefused, write_export
 from app.experimenter.scores import score_ranking
 from app.study.runtime import StudyRuntime
 from tests.app.admin_session import sign_in
@@ -57,7 +58,11 @@ def test_every_file_with_its_columns_and_rows(client: TestClient, tmp_path: Path
     db, runtime = _db_and_runtime(client)
     _set_open_answer(db, INJECTION)
     report = write_export(db, runtime, tmp_path / "out")
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(FILES)
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in (tmp_path / "out").iterdir())
+    assert names == sorted(FILES)
+    analysis = _read_csv(tmp_path / "out" / "analysis.csv")
+    assert analysis and list(analysis[0]) == [c.name for c in columns.ANALYSIS_COLUMNS]
+    assert {f.suffix for f in (tmp_path / "out" / "figures").iterdir()} == {".png", ".svg"}
     size = runtime.definition.ranking_size
     responses = _read_csv(tmp_path / "out" / "responses.csv")
     assert list(responses[0]) == [c.name for c in columns.response_columns(size)]
@@ -75,7 +80,9 @@ def test_every_file_with_its_columns_and_rows(client: TestClient, tmp_path: Path
     assert {p["status"] for p in people} == {"completed", "declined", "active"}
     assert all(p["participant_id"].startswith("P") for p in people)
     tokens = {completer.token}
-    text = "".join((tmp_path / "out" / name).read_text(encoding="utf-8") for name in FILES)
+    text = "".join(
+        (tmp_path / "out" / name).read_text(encoding="utf-8") for name in FILES if "." in name
+    )
     assert not any(token in text for token in tokens)  # never the token
     events = _read_csv(tmp_path / "out" / "events.csv")
     assert events and all(isinstance(json.loads(e["detail"]), dict) for e in events)
@@ -159,7 +166,7 @@ def test_the_codebook_describes_every_column_of_every_file(
     assert list(book[0]) == ["file", "name", "type", "unit", "allowed", "description"]
     described = {(r["file"], r["name"]) for r in book}
     assert all(r["description"] for r in book)
-    for name in ("responses.csv", "participants.csv", "events.csv"):
+    for name in ("responses.csv", "participants.csv", "events.csv", "analysis.csv"):
         with (tmp_path / "out" / name).open(encoding="utf-8", newline="") as f:
             header = next(csv.reader(f))
         assert {(name, column) for column in header} <= described, name
@@ -229,7 +236,8 @@ def test_the_downloads_page_and_its_zip(client: TestClient) -> None:
     assert response.headers["content-type"] == "application/zip"
     assert "attachment" in response.headers["content-disposition"]
     archive = zipfile.ZipFile(io.BytesIO(response.content))
-    assert sorted(archive.namelist()) == sorted(FILES)
+    names = {name.split("/")[0] + ("/" if "/" in name else "") for name in archive.namelist()}
+    assert names == set(FILES)
     assert b"zz-9" not in archive.read("participants.csv")
     with_ids = client.get("/admin/downloads/study-export.zip?external_ids=true")
     plain = zipfile.ZipFile(io.BytesIO(with_ids.content))
