@@ -19,8 +19,8 @@ from fastapi.testclient import TestClient
 from app.core.config import Settings
 from app.core.db import Database
 from app.experimenter import columns
-from app.experimenter.dataset import load_frames
 from app.experimenter.csvfile import cell
+from app.experimenter.dataset import load_frames
 from app.experimenter.export import FILES, ExportRefused, write_export
 from app.experimenter.scores import score_ranking
 from app.study.runtime import StudyRuntime
