@@ -6,6 +6,7 @@ Screenshots go to test-artifacts/dashboard/.
 
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -106,6 +107,37 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         page.goto(f"{dashboard_server}/admin/participants?excluded=yes")
         page.wait_for_selector("tr.excluded")
         assert page.locator("tr.excluded").count() == 1
+
+        # Downloads: the page, then the zip with every export file.
+        page.click("nav >> text=Downloads")
+        page.wait_for_selector("h2:has-text('responses.csv')")
+        shot(page, "downloads")
+        with page.expect_download(timeout=TIMEOUT_MS) as download:
+            page.click("button:has-text('Download the zip')")
+        archive = zipfile.ZipFile(download.value.path())
+        names = set(archive.namelist())
+        assert {"responses.csv", "participants.csv", "codebook.csv", "analysis.csv"} <= names
+        assert b"5f1a2b3c" not in archive.read("participants.csv")  # hashed by default
+
+        # Analysis: tables and figures (images from their own routes), switches.
+        # The only completer is excluded now: nothing to analyse until they are included.
+        page.click("nav >> text=Analysis")
+        page.wait_for_selector("text=No rankings match the selection")
+        page.check("input[name=excluded]")
+        page.check("input[name=models]")
+        page.click("button:has-text('Analyse')")
+        page.wait_for_selector("h2:has-text('Mixed-effects models')", timeout=TIMEOUT_MS)
+        assert page.locator("input[name=excluded]:checked").count() == 1
+        images = page.locator("figure img")
+        assert images.count() >= 3
+        for i in range(images.count()):
+            for _ in range(60):  # each figure is drawn by its own request
+                box = images.nth(i).bounding_box()
+                if box is not None and box["height"] > 150:
+                    break
+                page.wait_for_timeout(500)
+            assert box is not None and box["height"] > 150, "a figure did not load"
+        shot(page, "analysis")
 
         page.click("nav >> text=Study")
         page.wait_for_selector("h2:has-text('Layouts')")
