@@ -2,7 +2,8 @@
 
 Starts `python -m app serve` on a scratch database filled by app/simulate/population.py (their
 rankings are random draws, so the pictures show the dashboard, not results), signs in in
-Debian's Chromium and saves docs/dashboard-overview.png and docs/dashboard-participant.png.
+Debian's Chromium and saves docs/dashboard-overview.png, docs/dashboard-participant.png and
+docs/dashboard-analysis.png.
 
     .venv/bin/python docs/screenshots.py
 """
@@ -68,8 +69,12 @@ def main() -> int:
                 full_page=True,
                 clip={"x": 0, "y": 0, "width": VIEWPORT["width"], "height": 1500},
             )
+            page.goto(f"{server.base_url}/admin/analysis?models=1", timeout=600_000)
+            page.wait_for_selector("h2:has-text('Figures')")
+            page.wait_for_timeout(5000)  # the figures come from their own requests
+            page.screenshot(path=str(ROOT / "docs" / "dashboard-analysis.png"), full_page=True)
             browser.close()
-    print("wrote docs/dashboard-overview.png and docs/dashboard-participant.png")
+    print("wrote docs/dashboard-overview.png, -participant.png and -analysis.png")
     return 0
 
 
