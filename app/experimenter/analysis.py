@@ -42,6 +42,14 @@ from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.proportion import proportion_confint
 
 MAX_CROSSED_ROWS = 20_000  # the crossed linear fit holds rows x (participants + targets) floats
+# Above this many rankings (about 800 participants of the default study) the mixed models are
+# not fitted: statsmodels' fits then take many minutes and gigabytes (the logistic one's
+# variational optimiser over thousands of random effects); responses.csv has what lme4 needs.
+MAX_MODEL_ROWS = 50_000
+TOO_MANY = (
+    f"not fitted: more than {MAX_MODEL_ROWS} rankings (statsmodels would take many minutes and "
+    "gigabytes); fit it from responses.csv with a dedicated mixed-model package"
+)
 MIN_N = 3  # fewer observations (or pairs) than this: the test is not run, the row says why
 DEFAULT_BLOCKS = ("uncluttered", "cluttered")
 ADDED = "added, not in the paper"
@@ -542,6 +550,8 @@ def linear_model(
     if len(data) < 10 or data["participant_id"].nunique() < MIN_N:
         return _failed(kind, "rank-distance score", formula, method, data,
                        "too little data (needs 10 rankings of 3 participants)")  # fmt: skip
+    if len(data) > MAX_MODEL_ROWS:
+        return _failed(kind, "rank-distance score", formula, method, data, TOO_MANY)
     crossed = len(data) <= MAX_CROSSED_ROWS
     if not crossed:
         method = (
@@ -602,6 +612,8 @@ def logistic_model(
     if len(rows) < 10 or rows["participant_id"].nunique() < MIN_N:
         return _failed(kind, "top-1 correct", formula, method, rows,
                        "too little data (needs 10 rankings of 3 participants)")  # fmt: skip
+    if len(rows) > MAX_MODEL_ROWS:
+        return _failed(kind, "top-1 correct", formula, method, rows, TOO_MANY)
     if rows["correct"].nunique() < 2:
         return _failed(kind, "top-1 correct", formula, method, rows,
                        "every ranking is correct, or none is: nothing to model")  # fmt: skip

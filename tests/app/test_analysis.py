@@ -320,3 +320,13 @@ def test_analysis_rows(result: analysis.AnalysisResult) -> None:
     assert {r["test"] for r in models} == {"mixed linear", "mixed logistic"}
     assert len(models) == 16 and all(r["ci_low"] < r["statistic"] < r["ci_high"] for r in models)
     pd.DataFrame(rows).to_csv(index=False)  # writes as a CSV
+
+
+def test_models_are_not_fitted_above_the_size_limit(monkeypatch: pytest.MonkeyPatch) -> None:
+    from tests.app.analysis_data import random_study
+
+    responses, people = random_study(seed=5)
+    rows = analysis.select_rows(responses, people)
+    monkeypatch.setattr(analysis, "MAX_MODEL_ROWS", len(rows) - 1)
+    for fit in (analysis.linear_model(rows), analysis.logistic_model(rows)):
+        assert not fit.ok and "not fitted: more than" in fit.note
