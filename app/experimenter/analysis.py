@@ -332,8 +332,10 @@ def rank_biserial_independent(
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if len(x) == 0 or len(y) == 0:
         return math.nan
-    diff = x[:, None] - y[None, :]
-    return float((np.sum(diff > 0) - np.sum(diff < 0)) / diff.size)
+    # U_a from the midranks of the pooled sample: O(n log n), not an n_a x n_b matrix.
+    ranks = stats.rankdata(np.concatenate([x, y]))
+    u_a = float(ranks[: len(x)].sum()) - len(x) * (len(x) + 1) / 2
+    return 2 * u_a / (len(x) * len(y)) - 1
 
 
 def rank_biserial_paired(differences: Sequence[float] | np.ndarray) -> float:

@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy import stats
 from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.proportion import proportion_confint
@@ -330,3 +332,16 @@ def test_models_are_not_fitted_above_the_size_limit(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(analysis, "MAX_MODEL_ROWS", len(rows) - 1)
     for fit in (analysis.linear_model(rows), analysis.logistic_model(rows)):
         assert not fit.ok and "not fitted: more than" in fit.note
+
+
+@given(
+    st.lists(st.integers(0, 5), min_size=1, max_size=30),
+    st.lists(st.integers(0, 5), min_size=1, max_size=30),
+)
+def test_rank_biserial_from_ranks_equals_the_pairwise_definition(
+    a: list[int], b: list[int]
+) -> None:
+    x, y = np.asarray(a, float), np.asarray(b, float)
+    diff = x[:, None] - y[None, :]
+    pairwise = (np.sum(diff > 0) - np.sum(diff < 0)) / diff.size
+    assert analysis.rank_biserial_independent(x, y) == pytest.approx(pairwise)
