@@ -132,6 +132,15 @@ def main() -> int:
                     "/admin/study",
                     "/api/admin/overview",
                 ]
+                start = time.perf_counter()
+                cold = http.get("/admin/analysis")
+                assert cold.status_code == 200, cold.text[:300]
+                cold_ms = (time.perf_counter() - start) * 1000
+                print(
+                    f"{kind:<11}{'/admin/analysis (first: computes)':<44}{cold_ms:>7.0f}ms",
+                    flush=True,
+                )
+                pages.append("/admin/analysis")  # then kept until the data change
                 for path in pages:
                     median, slowest, size = timed(http, path, args.repeat)
                     flag = "" if slowest < GOAL_MS else "  (over the goal)"
