@@ -85,6 +85,8 @@ def test_the_dashboard_and_the_exports_on_postgresql(tmp_path) -> None:  # type:
             "/admin/participants?activity=online&search=pg1",
             f"/admin/participants/{done.token}",
             "/admin/study",
+            "/admin/analysis?excluded=1&models=1",
+            "/admin/downloads",
         ):
             assert client.get(path).status_code == 200, path
         state = client.app.state  # type: ignore[attr-defined]
