@@ -18,15 +18,16 @@ KEPT = 8  # results remembered (selections x data states)
 
 def data_version(session: Session) -> tuple[Any, ...]:
     """A cheap fingerprint of everything the analysis reads (one query)."""
-    rankings = select(func.count(Ranking.id), func.max(Ranking.id)).subquery()
-    people = select(
-        func.count(Participant.id),
-        func.max(Participant.id),
-        func.count(Participant.excluded_at),
-        func.count(Participant.completed_at),
-        func.sum(Participant.step_index),
-    ).subquery()
-    return tuple(session.execute(select(rankings, people)).one())
+    parts = (
+        select(func.count(Ranking.id)),
+        select(func.max(Ranking.id)),
+        select(func.count(Participant.id)),
+        select(func.max(Participant.id)),
+        select(func.count(Participant.excluded_at)),
+        select(func.count(Participant.completed_at)),
+        select(func.sum(Participant.step_index)),
+    )
+    return tuple(session.execute(select(*(part.scalar_subquery() for part in parts))).one())
 
 
 class AnalysisCache:
