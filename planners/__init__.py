@@ -51,7 +51,9 @@ from planners.motions import (
 from planners.potential_field import (
     PotentialFieldError,
     PotentialFieldParams,
+    PotentialFieldResult,
     plan_potential_field,
+    plan_potential_field_result,
 )
 from planners.straight import plan_straight_line
 from planners.trajectory import SectionCut, Trajectory, build_trajectory, sample_path
@@ -75,6 +77,7 @@ __all__ = [
     "MotionRequest",
     "PotentialFieldError",
     "PotentialFieldParams",
+    "PotentialFieldResult",
     "SceneObject",
     "SectionCut",
     "Table",
@@ -92,6 +95,7 @@ __all__ = [
     "observer_rankings",
     "plan_bodden",
     "plan_potential_field",
+    "plan_potential_field_result",
     "plan_straight_line",
     "point_position_ranking",
     "sample_path",

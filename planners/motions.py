@@ -37,8 +37,11 @@ from planners.trajectory import (
 )
 
 CACHE_FORMAT = "motion/2"
-# The published code keeps going after a stuck descent and joins the target to it; the study
-# does the same (the curve through the waypoints rounds that last stretch).
+# What a stuck potential-field descent does in the study (planners.potential_field
+# UNCONVERGED_CHOICES): the published code ends the path where the descent stopped ("stop");
+# the study joins the target to it with a straight segment ("append") so every motion reaches
+# its object. Such a motion is flagged by planners.validity (not converged; the segment may pass
+# through other objects); the shipped layouts have no stuck descent.
 PF_ON_UNCONVERGED = "append"
 STRAIGHT_LINE_WAYPOINTS = 60
 # Peak gripper speed of a study reach (m/s): even the shortest reach (0.37 m) gives sections of

@@ -53,9 +53,12 @@ SMOOTHER_MIN_SPACING = 0.03  # m: drop i when d(i-1, i) + d(i, i+1) is below thi
 STALL_STEP = 0.0  # m: off, as published; e.g. 1e-6 stops descents stuck in a local minimum early
 STALL_STEPS = 10  # ... once this many consecutive steps were shorter than stall_step
 DISTANCE_FLOOR = 1e-9  # m: smallest rho divided by; keeps 1/rho finite on top of an object
-UNCONVERGED_RAISE = "raise"
-UNCONVERGED_APPEND = "append"
-UNCONVERGED_CHOICES = (UNCONVERGED_RAISE, UNCONVERGED_APPEND)
+# What happens when a descent stops (``max_points`` or a stall) farther than ``goal_tolerance``
+# from its target, i.e. is stuck in a local minimum of the field:
+UNCONVERGED_STOP = "stop"  # as published: the path ends where the descent stopped
+UNCONVERGED_APPEND = "append"  # join the target to the stuck point with a straight segment
+UNCONVERGED_ERROR = "error"  # raise PotentialFieldError, naming the descent's target
+UNCONVERGED_CHOICES = (UNCONVERGED_STOP, UNCONVERGED_APPEND, UNCONVERGED_ERROR)
 
 
 class PotentialFieldError(RuntimeError):
@@ -92,10 +95,14 @@ class PotentialFieldParams:
       raw path, but its legs can still rise slightly (a leg's ellipsoids can push it up, and a later
       maximum can be higher than an earlier one); the paper's claim "height only decreases" is
       enforced here.  x and y are untouched.
-    * ``on_unconverged`` ("raise"): when a descent stops at ``max_points`` farther than
-      ``goal_tolerance`` from its target (a local minimum of the field), "raise" raises
-      ``PotentialFieldError``; "append" goes on as the published code does (the next leg starts at
-      its own waypoint) and appends the target, i.e. ends with a straight jump.
+    * ``on_unconverged`` ("error"): what a descent that stops (``max_points``, or a stall, see
+      ``stall_step``) farther than ``goal_tolerance`` from its target (a local minimum of the
+      field) does.  "error" raises ``PotentialFieldError`` naming the target.  "stop" is the
+      published behaviour: a stuck leg ends where it stopped, the next re-planned leg (if any)
+      starts at its own waypoint, and when the last leg is stuck the path ends at its stuck
+      point, short of the target.  "append" does the same but joins the target to the end with
+      a straight segment (which may pass through other objects; see ``planners.validity``).
+      ``plan_potential_field_result`` tells whether every leg converged.
     * ``stall_step`` (0 m, off): when > 0, a descent whose last ``STALL_STEPS`` steps were all
       shorter than this has settled in a local minimum and stops there (unconverged) instead of
       running on to ``max_points``.  That makes stuck descents 3-8x cheaper, but the published
@@ -125,7 +132,7 @@ class PotentialFieldParams:
     smooth: bool = True
     strict_local_maxima: bool = False
     monotone_height: bool = True
-    on_unconverged: str = UNCONVERGED_RAISE
+    on_unconverged: str = UNCONVERGED_ERROR
     stall_step: float = STALL_STEP
     distance_floor: float = DISTANCE_FLOOR
 
@@ -342,20 +349,27 @@ def _drop_close_points(path: np.ndarray, min_spacing: float) -> np.ndarray:
     return path
 
 
-def plan_potential_field(
-    start: Any, target: Any, obstacles: Any, *, xi: float, **params: Any
-) -> np.ndarray:
-    """Entropy-scaled potential-field path from ``start`` to ``target`` (paper Alg. 1).
+@dataclass(frozen=True, eq=False)
+class PotentialFieldResult:
+    """A planned potential-field path and how its descents ended.
 
-    ``obstacles`` are the non-target objects (M may be 0; an empty list is accepted), ``xi`` the
-    clutteredness in (0, 1].  ``params`` override ``PotentialFieldParams`` fields by name.
-    The first point is ``start`` and the last is exactly ``target``.  Pure: inputs are not
-    modified and equal inputs give bit-identical paths (for any order of ``obstacles``).
-
-    Shape: start (3,), target (3,), obstacles (M, 3) -> (T, 3), T >= 2.
-    Raises ValueError for bad inputs or parameters, PotentialFieldError when a descent is stuck
-    and ``on_unconverged`` is "raise".
+    ``converged`` is True when every descent (the raw one and each re-planned leg) came within
+    ``goal_tolerance`` of its goal; ``end_error`` is the distance of the path's last point from
+    the target (0 unless ``on_unconverged`` is "stop" and the last leg is stuck);
+    ``stuck_at`` holds the points where unconverged descents stopped.  Shape: path (T, 3),
+    stuck_at (K, 3).
     """
+
+    path: np.ndarray
+    converged: bool
+    end_error: float
+    stuck_at: np.ndarray
+
+
+def plan_potential_field_result(
+    start: Any, target: Any, obstacles: Any, *, xi: float, **params: Any
+) -> PotentialFieldResult:
+    """``plan_potential_field`` plus whether its descents converged (see PotentialFieldResult)."""
     s = point3(start, "start")
     g = point3(target, "target")
     obs = _obstacles(obstacles)
@@ -363,38 +377,66 @@ def plan_potential_field(
     if np.array_equal(s, g):
         raise ValueError("start and target must differ")
     p = PotentialFieldParams.from_overrides(**params)
+    stuck: list[np.ndarray] = []
 
-    def descend(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def descend(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
         leg, converged = _descend(a, b, obs, s, xi, p)
-        if not converged and p.on_unconverged == UNCONVERGED_RAISE:
-            raise PotentialFieldError(
-                f"descent from {a.tolist()} toward {b.tolist()} stopped after {p.max_points} "
-                f"points {np.linalg.norm(leg[-1] - b):.4f} m from its target (goal_tolerance "
-                f"{p.goal_tolerance} m); a local minimum of the field"
-            )
-        return leg
+        if not converged:
+            if p.on_unconverged == UNCONVERGED_ERROR:
+                raise PotentialFieldError(
+                    f"descent from {a.tolist()} toward {b.tolist()} (target {g.tolist()}) "
+                    f"stopped after {len(leg)} points {np.linalg.norm(leg[-1] - b):.4f} m from "
+                    f"its goal (goal_tolerance {p.goal_tolerance} m); a local minimum of the field"
+                )
+            stuck.append(leg[-1].copy())
+        return leg, converged
 
-    raw = descend(s, g)
+    raw, last_converged = descend(s, g)
     if p.smooth:
         maxima = _local_maxima(raw, p.strict_local_maxima)
         if len(maxima):
             waypoints = np.vstack([s, maxima, g])
-            path = np.vstack(
-                [descend(a, b) for a, b in zip(waypoints[:-1], waypoints[1:], strict=True)]
-            )
+            legs = [descend(a, b) for a, b in zip(waypoints[:-1], waypoints[1:], strict=True)]
+            path = np.vstack([leg for leg, _ in legs])
+            last_converged = legs[-1][1]
         else:  # the one re-planned leg s -> g would repeat the raw descent exactly
             path = raw
     else:
         path = raw
-    if not np.array_equal(path[-1], g):
+    reach = last_converged or p.on_unconverged == UNCONVERGED_APPEND
+    if reach and not np.array_equal(path[-1], g):
         path = np.vstack([path, g])
     if p.smooth:
         if p.monotone_height:
             path = path.copy()
             path[:, 2] = np.maximum(np.minimum.accumulate(path[:, 2]), g[2])
-            path[-1] = g
+            if reach:
+                path[-1] = g
         path = _drop_close_points(path, p.smoother_min_spacing)
-    return path
+    return PotentialFieldResult(
+        path=path,
+        converged=not stuck,
+        end_error=float(np.linalg.norm(path[-1] - g)),
+        stuck_at=np.array(stuck, dtype=float).reshape(-1, 3),
+    )
+
+
+def plan_potential_field(
+    start: Any, target: Any, obstacles: Any, *, xi: float, **params: Any
+) -> np.ndarray:
+    """Entropy-scaled potential-field path from ``start`` to ``target`` (paper Alg. 1).
+
+    ``obstacles`` are the non-target objects (M may be 0; an empty list is accepted), ``xi`` the
+    clutteredness in (0, 1].  ``params`` override ``PotentialFieldParams`` fields by name.
+    The first point is ``start``; the last is exactly ``target`` unless a descent is stuck and
+    ``on_unconverged`` is "stop" (then it is where the last descent stopped).  Pure: inputs are
+    not modified and equal inputs give bit-identical paths (for any order of ``obstacles``).
+
+    Shape: start (3,), target (3,), obstacles (M, 3) -> (T, 3), T >= 2.
+    Raises ValueError for bad inputs or parameters, PotentialFieldError when a descent is stuck
+    and ``on_unconverged`` is "error".
+    """
+    return plan_potential_field_result(start, target, obstacles, xi=xi, **params).path
 
 
 __all__ = [
@@ -407,6 +449,12 @@ __all__ = [
     "SMOOTHER_MIN_SPACING",
     "VERTICAL_GAIN",
     "PotentialFieldError",
+    "UNCONVERGED_APPEND",
+    "UNCONVERGED_CHOICES",
+    "UNCONVERGED_ERROR",
+    "UNCONVERGED_STOP",
     "PotentialFieldParams",
+    "PotentialFieldResult",
     "plan_potential_field",
+    "plan_potential_field_result",
 ]

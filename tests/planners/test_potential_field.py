@@ -16,9 +16,11 @@ from planners.potential_field import (
     GOAL_TOLERANCE,
     MAX_POINTS,
     SMOOTHER_MIN_SPACING,
+    UNCONVERGED_CHOICES,
     PotentialFieldError,
     PotentialFieldParams,
     plan_potential_field,
+    plan_potential_field_result,
 )
 from planners.straight import plan_straight_line
 
@@ -178,7 +180,7 @@ def test_defaults_are_the_published_values():
     assert (p.height_margin, p.goal_tolerance, p.max_points) == (0.005, 0.01, 300)
     assert p.smoother_min_spacing == 0.03
     assert (p.smooth, p.strict_local_maxima, p.monotone_height) == (True, False, True)
-    assert p.on_unconverged == "raise"
+    assert p.on_unconverged == "error"
 
 
 @pytest.mark.parametrize("xi", [1.0, 0.5, CLUTTER_XI])
@@ -345,6 +347,48 @@ def test_stuck_descent_raises():
     start, target, obs = stuck_scene()
     with pytest.raises(PotentialFieldError, match="local minimum"):
         plan_potential_field(start, target, obs, xi=0.05)
+
+
+def test_stuck_descent_error_names_the_target():
+    start, target, obs = stuck_scene()
+    with pytest.raises(PotentialFieldError, match=r"target \[0\.8, 0\.0, -0\.15\]"):
+        plan_potential_field(start, target, obs, xi=0.05, on_unconverged="error")
+
+
+def test_the_old_raise_name_is_gone():
+    with pytest.raises(ValueError, match="on_unconverged must be one of"):
+        PotentialFieldParams(on_unconverged="raise")
+    assert UNCONVERGED_CHOICES == ("stop", "append", "error")
+
+
+@pytest.mark.parametrize("smooth", [True, False])
+def test_stuck_descent_stop_ends_where_it_stopped(smooth):
+    start, target, obs = stuck_scene()
+    result = plan_potential_field_result(
+        start, target, obs, xi=0.05, on_unconverged="stop", smooth=smooth
+    )
+    path = result.path
+    assert not result.converged
+    assert np.array_equal(path[0], start)
+    assert result.end_error == pytest.approx(np.linalg.norm(path[-1] - target))
+    assert result.end_error > GOAL_TOLERANCE  # short of the target: nothing appended
+    np.testing.assert_array_equal(path[-1], result.stuck_at[-1])
+    appended = plan_potential_field(
+        start, target, obs, xi=0.05, on_unconverged="append", smooth=smooth
+    )
+    # "append" is "stop" plus the straight segment to the target
+    assert np.array_equal(appended[-1], target)
+    assert len(appended) >= len(path)
+
+
+def test_converged_result_reports_converged(row):
+    result = plan_potential_field_result(HOME, row[2], np.delete(row, 2, axis=0), xi=0.5)
+    assert result.converged and result.end_error == 0.0 and result.stuck_at.shape == (0, 3)
+    for mode in UNCONVERGED_CHOICES:  # the mode only matters for stuck descents
+        again = plan_potential_field(
+            HOME, row[2], np.delete(row, 2, axis=0), xi=0.5, on_unconverged=mode
+        )
+        assert np.array_equal(again, result.path)
 
 
 def test_stuck_descent_append_ends_at_target():
