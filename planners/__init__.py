@@ -13,6 +13,9 @@ Public API:
 - Layouts as data files (``load_layout``), Baxter kinematics (``load_baxter``), timed joint
   trajectories with section cuts (``build_trajectory``), and every motion of a study planned
   once and cached on disk (``study_motions``).
+- ``check_motion(path, layout, target_id, ...)``: is a motion valid (the gripper sphere clears
+  every other object, the path ends at the target, the field converged); ``check_motions``
+  runs it over planned motions.
 
 All positions are in the Baxter base frame (metres) unless a name says otherwise.
 ``planners.meshes`` (viewer meshes) is heavier and is imported on its own.
@@ -45,6 +48,7 @@ from planners.motions import (
     Motion,
     MotionRequest,
     Timing,
+    check_motions,
     keep_in_workspace,
     study_motions,
 )
@@ -57,10 +61,17 @@ from planners.potential_field import (
 )
 from planners.straight import plan_straight_line
 from planners.trajectory import SectionCut, Trajectory, build_trajectory, sample_path
+from planners.validity import (
+    GRIPPER_CLEARANCE_RADIUS,
+    MotionValidity,
+    check_motion,
+    format_failures,
+)
 
 __all__ = [
     "BASE_HEIGHT_IN_WORLD",
     "CLUTTER_VARIANTS",
+    "GRIPPER_CLEARANCE_RADIUS",
     "GRIPPER_FRAME",
     "HEURISTICS",
     "OBJECT_SIZE",
@@ -75,6 +86,7 @@ __all__ = [
     "Layout",
     "Motion",
     "MotionRequest",
+    "MotionValidity",
     "PotentialFieldError",
     "PotentialFieldParams",
     "PotentialFieldResult",
@@ -86,7 +98,10 @@ __all__ = [
     "available_layouts",
     "bodden_objective",
     "build_trajectory",
+    "check_motion",
+    "check_motions",
     "clutteredness",
+    "format_failures",
     "goal_probabilities",
     "keep_in_workspace",
     "legibility",

@@ -27,7 +27,7 @@ from planners.baxter import Q_HOME_RIGHT, Baxter, load_baxter
 from planners.bodden import plan_bodden
 from planners.clutter import clutteredness
 from planners.layouts import Layout
-from planners.potential_field import plan_potential_field
+from planners.potential_field import plan_potential_field_result
 from planners.straight import plan_straight_line
 from planners.trajectory import (
     DEFAULT_N_SECTIONS,
@@ -35,8 +35,9 @@ from planners.trajectory import (
     Trajectory,
     build_trajectory,
 )
+from planners.validity import MotionValidity, check_motion, format_failures
 
-CACHE_FORMAT = "motion/2"
+CACHE_FORMAT = "motion/3"  # 3: entries store whether the potential field converged
 # What a stuck potential-field descent does in the study (planners.potential_field
 # UNCONVERGED_CHOICES): the published code ends the path where the descent stopped ("stop");
 # the study joins the target to it with a straight segment ("append") so every motion reaches
@@ -57,25 +58,36 @@ PROGRESS_WIDTH = 30
 # waypoints outside too); `Motion.workspace_shift` reports how far.
 WORKSPACE_MIN_RADIUS = 0.30
 
-PlanFn = Callable[[np.ndarray, Layout, int, Mapping[str, Any]], np.ndarray]
+# What to do when a motion fails the validity check (planners.validity) in study_motions.
+ON_INVALID_CHOICES = ("ignore", "warn", "error")
+
+# A planner gives its waypoints and whether it converged (None: the notion does not apply).
+PlanFn = Callable[[np.ndarray, Layout, int, Mapping[str, Any]], tuple[np.ndarray, bool | None]]
 
 
-def _straight(start: np.ndarray, layout: Layout, target_id: int, params: Mapping) -> np.ndarray:
+def _straight(
+    start: np.ndarray, layout: Layout, target_id: int, params: Mapping
+) -> tuple[np.ndarray, bool | None]:
     n = int(params.get("n", STRAIGHT_LINE_WAYPOINTS))
-    return plan_straight_line(start, layout.by_id(target_id).position, n)
+    return plan_straight_line(start, layout.by_id(target_id).position, n), None
 
 
 def _potential_field(
     start: np.ndarray, layout: Layout, target_id: int, params: Mapping
-) -> np.ndarray:
+) -> tuple[np.ndarray, bool | None]:
     others = np.array([o.position for o in layout.objects if o.id != target_id]).reshape(-1, 3)
     xi = clutteredness(layout.positions, variant=PF_XI_VARIANT)
     params = {"on_unconverged": PF_ON_UNCONVERGED, **params}
-    return plan_potential_field(start, layout.by_id(target_id).position, others, xi=xi, **params)
+    result = plan_potential_field_result(
+        start, layout.by_id(target_id).position, others, xi=xi, **params
+    )
+    return result.path, result.converged
 
 
-def _bodden(start: np.ndarray, layout: Layout, target_id: int, params: Mapping) -> np.ndarray:
-    return plan_bodden(start, layout.by_id(target_id).position, layout.positions, **params)
+def _bodden(
+    start: np.ndarray, layout: Layout, target_id: int, params: Mapping
+) -> tuple[np.ndarray, bool | None]:
+    return plan_bodden(start, layout.by_id(target_id).position, layout.positions, **params), None
 
 
 # Planner name -> Cartesian path planner. Shape: start (3,) -> (N, 3), base frame.
@@ -106,6 +118,12 @@ class MotionRequest:
     def label(self) -> str:
         return f"{self.layout.name} target {self.target_id} {self.planner}"
 
+    @property
+    def title(self) -> str:
+        """The label with the target's own label, e.g. "cluttered-tools target J (id 10) bodden"."""
+        obj = self.layout.by_id(self.target_id)
+        return f"{self.layout.name} target {obj.label} (id {obj.id}) {self.planner}"
+
 
 @dataclass(frozen=True, eq=False)
 class Motion:
@@ -116,6 +134,16 @@ class Motion:
     trajectory: Trajectory
     key: str
     workspace_shift: float = 0.0  # m, largest move of a waypoint by keep_in_workspace
+    converged: bool | None = None  # the potential field's descents converged (None: other planner)
+
+    def validity(self) -> MotionValidity:
+        """The validity check (planners.validity) of the trajectory as the robot plays it."""
+        return check_motion(
+            self.trajectory.p_base_gripper,
+            self.request.layout,
+            self.request.target_id,
+            converged=self.converged,
+        )
 
 
 @dataclass(frozen=True)
@@ -127,10 +155,21 @@ class Timing:
     n_sections: int = DEFAULT_N_SECTIONS
 
 
+def plan_path_converged(
+    request: MotionRequest, *, start: np.ndarray
+) -> tuple[np.ndarray, bool | None]:
+    """The planner's Cartesian waypoints and whether it converged (None: not applicable).
+
+    Shape: start (3,) -> (N, 3).
+    """
+    plan = PLANNERS[request.planner]
+    path, converged = plan(start, request.layout, request.target_id, request.params)
+    return np.asarray(path), converged
+
+
 def plan_path(request: MotionRequest, *, start: np.ndarray) -> np.ndarray:
     """The planner's Cartesian waypoints for one request. Shape: start (3,) -> (N, 3)."""
-    plan = PLANNERS[request.planner]
-    return np.asarray(plan(start, request.layout, request.target_id, request.params))
+    return plan_path_converged(request, start=start)[0]
 
 
 def keep_in_workspace(
@@ -179,7 +218,7 @@ def compute_motion(
 ) -> Motion:
     """Plan one motion (no cache)."""
     T_base_start = baxter.fk(q_start)
-    planned = plan_path(request, start=T_base_start[:3, 3])
+    planned, converged = plan_path_converged(request, start=T_base_start[:3, 3])
     path = keep_in_workspace(planned, p_base_shoulder=baxter.p_base_shoulder)
     trajectory = build_trajectory(
         path,
@@ -192,7 +231,14 @@ def compute_motion(
     )
     key = motion_key(request, q_start=q_start, timing=timing)
     shift = float(np.linalg.norm(path - planned, axis=1).max())
-    return Motion(request=request, path=path, trajectory=trajectory, key=key, workspace_shift=shift)
+    return Motion(
+        request=request,
+        path=path,
+        trajectory=trajectory,
+        key=key,
+        workspace_shift=shift,
+        converged=converged,
+    )
 
 
 def _read(path: Path, request: MotionRequest, key: str) -> Motion | None:
@@ -206,6 +252,7 @@ def _read(path: Path, request: MotionRequest, key: str) -> Motion | None:
             trajectory=Trajectory.from_dict(data["trajectory"]),
             key=key,
             workspace_shift=float(data["workspace_shift"]),
+            converged=data["converged"],
         )
     except (OSError, ValueError, KeyError, TypeError):
         return None  # missing or damaged: plan it again
@@ -219,6 +266,7 @@ def _write(path: Path, motion: Motion) -> None:
         "planner": motion.request.planner,
         "path": motion.path.tolist(),
         "workspace_shift": motion.workspace_shift,
+        "converged": motion.converged,
         "trajectory": motion.trajectory.to_dict(),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -249,12 +297,18 @@ def study_motions(
     q_start: np.ndarray | None = None,
     baxter: Baxter | None = None,
     progress: TextIO | None = sys.stderr,
+    on_invalid: str = "warn",
 ) -> list[Motion]:
     """Every requested motion, from the disk cache where present, else planned and stored.
 
     A progress bar goes to ``progress`` (stderr; None for silence) while motions are computed.
     Raises the planner's or IK's error, naming the motion, if one cannot be planned.
+    Every motion then gets the validity check (``check_motions``); ``on_invalid`` says what
+    failures do: "warn" writes one line per failure, naming the motion, to stderr, "error"
+    raises ValueError with those lines, "ignore" skips the check.
     """
+    if on_invalid not in ON_INVALID_CHOICES:
+        raise ValueError(f"on_invalid must be one of {ON_INVALID_CHOICES}, got {on_invalid!r}")
     timing = timing or Timing()
     q_start = Q_HOME_RIGHT if q_start is None else np.asarray(q_start, dtype=float)
     requests = list(requests)
@@ -284,7 +338,19 @@ def study_motions(
             motions[i] = motion
         if progress is not None:
             _progress(progress, len(missing), len(missing), "done", started)
-    return [m for m in motions if m is not None]
+    ready = [m for m in motions if m is not None]
+    if on_invalid != "ignore":
+        failures = format_failures(check_motions(ready))
+        if failures and on_invalid == "error":
+            raise ValueError(f"invalid motions:\n{failures}")
+        if failures:
+            sys.stderr.write(f"warning: invalid motions:\n{failures}\n")
+    return ready
+
+
+def check_motions(motions: Iterable[Motion]) -> list[tuple[str, MotionValidity]]:
+    """The validity check of every motion, each with its title (layout, target label, planner)."""
+    return [(m.request.title, m.validity()) for m in motions]
 
 
 __all__ = [
@@ -292,10 +358,13 @@ __all__ = [
     "PLANNERS",
     "Motion",
     "MotionRequest",
+    "ON_INVALID_CHOICES",
     "Timing",
+    "check_motions",
     "compute_motion",
     "keep_in_workspace",
     "motion_key",
     "plan_path",
+    "plan_path_converged",
     "study_motions",
 ]
