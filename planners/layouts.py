@@ -8,7 +8,7 @@ File format (all positions in the Baxter base frame, metres)::
      "targets": [1, 2, 3, 4, 5]}
 
 ``label`` is the short mark shown over the object in the 3D view (and in ranking lists); an
-optional ``name`` says what the object is ("wrench"; default: the label). The optional
+optional ``name`` says what the object is ("red block"; default: the label). The optional
 ``targets`` lists the ids the robot may reach for in a study (default: every object).
 
 A layout is looked up by name (``"uncluttered-row"`` -> ``uncluttered_row.json``) or loaded from

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planners.baxter import TABLE
+from planners.clutter import clutteredness
 from planners.layouts import LAYOUT_DIR, Layout, SceneObject, available_layouts, load_layout
 
 ROW_FILE = LAYOUT_DIR / "uncluttered_row.json"
@@ -32,16 +34,56 @@ def test_the_row_loads() -> None:
     )
 
 
+def _lab(color: str) -> np.ndarray:
+    """sRGB '#RRGGBB' -> CIELAB (D65)."""
+    c = np.array([int(color[i : i + 2], 16) for i in (1, 3, 5)]) / 255
+    c = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    m = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]])
+    xyz = m @ c / np.array([0.95047, 1.0, 1.08883])
+    f = np.where(xyz > 0.008856, np.cbrt(xyz), 7.787 * xyz + 16 / 116)
+    return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
+
+
 def test_the_cluttered_tool_layout_loads() -> None:
     layout = load_layout("cluttered-tools")
     assert len(layout.objects) == 20 and len(layout.targets) == 10
     assert set(layout.targets) <= set(layout.ids)
     assert len({o.label for o in layout.objects}) == 20
-    assert all(o.name and o.name != o.label for o in layout.objects)  # every tool is named
+    assert all(o.name and o.name != o.label for o in layout.objects)  # every object is named
     xy = layout.positions[:, :2]
     gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2) + np.eye(20)
-    assert gaps.min() >= 0.08 - 1e-9  # 5 cm objects never touch
+    assert gaps.min() >= 0.09 - 1e-9  # "at least 9 cm apart"
     np.testing.assert_allclose(layout.positions[:, 2], -0.15)
+    np.testing.assert_allclose(np.ptp(xy, axis=0), [0.38, 0.76], atol=0.005)  # "0.38 x 0.76 m"
+    assert abs(clutteredness(xy, variant="paper") - 0.06) <= 0.005  # the paper's 0.06
+    assert f"xi = {clutteredness(xy, variant='paper'):.3f}" in layout.description
+    assert TABLE.contains_xy(xy).all()
+
+
+def test_cluttered_names_match_shapes_and_colours_differ() -> None:
+    layout = load_layout("cluttered-tools")
+    for o in layout.objects:
+        assert o.name.endswith({"cube": " block", "cylinder": " can"}[o.shape]), o.name
+    shapes = [o.shape for o in layout.objects]
+    assert shapes.count("cube") == shapes.count("cylinder") == 10  # "10 blocks and 10 cans"
+    assert len({o.name for o in layout.objects}) == 20
+    labs = np.array([_lab(o.color) for o in layout.objects])
+    delta = np.linalg.norm(labs[:, None] - labs[None], axis=2) + 1e3 * np.eye(20)
+    assert delta.min() >= 25.0  # "no two closer than 25 CIELAB units"
+
+
+def test_cluttered_targets_are_the_described_ones() -> None:
+    layout = load_layout("cluttered-tools")
+    labels = [layout.by_id(t).label for t in layout.targets]
+    assert ", ".join(labels) in layout.description
+    targets = np.array([layout.by_id(t).position[:2] for t in layout.targets])
+    np.testing.assert_allclose(np.ptp(targets, axis=0), np.ptp(layout.positions[:, :2], axis=0))
+
+
+def test_the_row_colours_are_okabe_ito() -> None:
+    okabe_ito = {"#E69F00", "#56B4E9", "#009E73", "#F0E442", "#0072B2", "#D55E00", "#CC79A7"}
+    colours = [o.color.upper() for o in load_layout("uncluttered-row").objects]
+    assert len(set(colours)) == 5 and set(colours) <= okabe_ito
 
 
 def test_optional_fields_default_sensibly() -> None:

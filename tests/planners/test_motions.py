@@ -13,6 +13,7 @@ from planners import (
     PLANNERS,
     MotionRequest,
     Timing,
+    format_failures,
     keep_in_workspace,
     load_layout,
     study_motions,
@@ -51,6 +52,23 @@ def test_every_study_motion_is_playable(all_motions: list) -> None:
         assert len(trajectory.cuts) == 2
         assert trajectory.duration > 3.0  # sections long enough to watch
         assert motion.workspace_shift < 0.10
+
+
+def test_every_compared_motion_is_valid(all_motions: list) -> None:
+    # The study compares the potential field and Bodden's planner; the practice motion is the
+    # row's straight line to object 3. Every one converges and clears the other objects.
+    checked = [
+        (m.request.title, m.validity())
+        for m in all_motions
+        if m.request.planner != "straight_line"
+        or (m.request.layout is ROW and m.request.target_id == 3)
+    ]
+    assert len(checked) == (5 + 10) * 2 + 1
+    assert format_failures(checked) == ""
+    for m in all_motions:
+        assert m.converged is (True if m.request.planner == "potential_field" else None)
+    clearance = min(check.min_clearance for title, check in checked if "cluttered-tools" in title)
+    assert clearance >= 0.03  # the layout's description: "at least 3 cm clear"
 
 
 def test_a_warm_cache_returns_equal_motions_without_planning(
