@@ -98,11 +98,13 @@ def plot_layout(
         )
         label = _legend_once(style["label"], shown)
         ax.plot(travelled, p[:, 2], color=style["color"], linestyle=style["linestyle"], label=label)
+        cuts = [c.index for c in motion.trajectory.cuts]
+        ax.plot(travelled[cuts], p[cuts, 2], "o", color=style["color"], markersize=3)
     if layout.objects:
         ax.axhline(layout.positions[:, 2].mean(), color="#b08454", linewidth=1, label="objects")
     ax.set_xlabel("horizontal distance travelled (m)")
     ax.set_ylabel("height z (m)")
-    ax.set_title(f"{layout.name}: side view")
+    ax.set_title(f"{layout.name}: side view (dots: section cuts)")
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(side_path, dpi=FIGURE_DPI)

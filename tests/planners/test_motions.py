@@ -164,6 +164,36 @@ def test_report_scores(all_motions: list) -> None:
     assert "clutteredness xi" in text and "cluttered-tools" in text and "bodden" in text
 
 
+def test_report_lists_every_motion(all_motions: list) -> None:
+    scores = [score_motion(m) for m in all_motions]
+    for score, motion in zip(scores, all_motions, strict=True):
+        trajectory = motion.trajectory
+        assert score.converged == motion.converged
+        assert score.min_clearance == motion.validity().min_clearance
+        assert score.cut_time_fractions == tuple(c.time_fraction for c in trajectory.cuts)
+        assert score.cut_arc_fractions == tuple(c.arc_fraction for c in trajectory.cuts)
+        assert len(score.section_durations) == 3
+        assert sum(score.section_durations) == pytest.approx(trajectory.duration)
+        assert all(d > 0 for d in score.section_durations)
+    lines = format_report([ROW, CLUTTER], scores).splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("per motion"))
+    rows = lines[start + 2 : start + 2 + len(scores)]
+    assert len(rows) == len(scores)
+    s = next(s for s in scores if s.layout == CLUTTER.name and s.planner == "potential_field")
+    row = next(r for r in rows if r.split()[:3] == [CLUTTER.name, s.target_label, s.planner])
+    assert row.split()[3] == "yes"  # converged
+    assert f"{100 * s.min_clearance:.1f}" in row
+    assert " ".join(f"{v:.2f}" for v in s.cut_time_fractions) in row
+    assert " ".join(f"{v:.2f}" for v in s.cut_arc_fractions) in row
+    assert " ".join(f"{v:.1f}" for v in s.section_durations) in row
+    assert f"{s.legibility:.3f}" in row
+    assert row.endswith("yes")  # valid
+    straight = [r for r in rows if "straight_line" in r and r.split()[0] == CLUTTER.name]
+    assert any("NO: the gripper" in r for r in straight)  # straight lines clip the clutter
+    invalid = sum(1 for s in scores if s.failures)
+    assert lines[start + 2 + len(scores)].strip().startswith(f"{invalid} of {len(scores)}")
+
+
 def test_cli_plot_report_cache_and_errors(
     cache: Path, all_motions: list, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
