@@ -1,7 +1,8 @@
 """Legible reach of Bodden et al. (2018), the study's "state-of-the-art" planner.
 
 An end-effector particle moves through ``N`` keyframes ``x_0 .. x_{N-1}`` (start and goal
-included, both held by equality constraints).  SLSQP, seeded with the straight line, minimises
+included, both held by equality constraints).  SLSQP, seeded with the straight line (by default;
+see ``BoddenParams.initial_guess``), minimises
 
     J = w_v sum_{t>=1} |x_t - x_{t-1}|^2                       (short, even steps)
       + w_G sum_{t>=1} |g - P_h(x_t, xdot_t, 1 - t/N)|^2       (observer predicts g early)
@@ -76,11 +77,36 @@ INSIDE_TOL = 1e-12  # m: points this close outside an edge still count as inside
 POINTING_MAX_LOOKAHEAD = 1.0  # pointing ray looks at most this many whole motions (N steps) ahead
 
 MIN_KEYFRAMES = 3  # at least one free keyframe between start and goal
+# Where the observer's prediction lies (BoddenParams.prediction):
+PREDICTION_GOAL_SET = "goal_set"  # default: the objects' convex hull at the goal plane
+PREDICTION_STUDY_LINE = "study_line"  # the published study script's prediction function
+PREDICTIONS = (PREDICTION_GOAL_SET, PREDICTION_STUDY_LINE)
+# Its height term P_z = z_ref - clamp(x_z - z_ref, lo, hi) (the script: -clamp(z, -0.03, 0.112)).
+STUDY_HEIGHT_CLAMP = (-0.03, 0.112)  # m
+STUDY_HEIGHT_REFERENCE = 0.0  # m: z_ref, the frame's origin as in the script's formula
+# The optimiser's starting keyframes (BoddenParams.initial_guess):
+INITIAL_STRAIGHT_LINE = "straight_line"  # default: the straight line start -> target
+INITIAL_ZERO = "zero"  # every keyframe at the origin, as Bodden's optimiser and the study code
+INITIAL_GUESSES = (INITIAL_STRAIGHT_LINE, INITIAL_ZERO)
 
 
 @dataclass(frozen=True)
 class BoddenParams:
-    """Weights and solver settings (names after the spec's ``w_v``, ``w_G``, ``w_S``)."""
+    """Weights and solver settings (names after the spec's ``w_v``, ``w_G``, ``w_S``).
+
+    Variants of the published study code (defaults unchanged):
+
+    * ``prediction`` ("goal_set"): where the observer heuristic's prediction lies.
+      "goal_set" projects onto the objects' convex hull at the goal plane (see ``GoalSet``).
+      "study_line" is the study script's prediction function: x-y clamped onto the fixed line
+      of objects (the segment between the two extreme objects along their principal axis; the
+      row itself for the study row) and the height term
+      P_z = z_ref - clamp(x_z - z_ref, lo, hi) with (lo, hi) = ``study_height_clamp`` and
+      z_ref = ``study_height_reference`` (0: the script's -clamp(z, -0.03, 0.112) literally,
+      in this frame).  It rewards hovering; the script's own frame is not documented.
+    * ``initial_guess`` ("straight_line"): SLSQP's starting keyframes; "zero" puts them all at
+      the origin, as Bodden's public optimiser and the study code do.
+    """
 
     n_keyframes: int = N_KEYFRAMES
     w_v: float = W_V
@@ -88,8 +114,27 @@ class BoddenParams:
     w_S: float = W_S
     max_iter: int = MAX_ITER
     tol: float = TOL
+    prediction: str = PREDICTION_GOAL_SET
+    initial_guess: str = INITIAL_STRAIGHT_LINE
+    study_height_clamp: tuple[float, float] = STUDY_HEIGHT_CLAMP
+    study_height_reference: float = STUDY_HEIGHT_REFERENCE
 
     def __post_init__(self) -> None:
+        if self.prediction not in PREDICTIONS:
+            raise ValueError(f"prediction must be one of {PREDICTIONS}, got {self.prediction!r}")
+        if self.initial_guess not in INITIAL_GUESSES:
+            raise ValueError(
+                f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}"
+            )
+        clamp = tuple(float(v) for v in self.study_height_clamp)
+        if len(clamp) != 2 or not all(map(math.isfinite, clamp)) or not clamp[0] < clamp[1]:
+            raise ValueError(
+                f"study_height_clamp must be (lo, hi) with lo < hi, got {self.study_height_clamp!r}"
+            )
+        object.__setattr__(self, "study_height_clamp", clamp)
+        if not math.isfinite(float(self.study_height_reference)):
+            raise ValueError("study_height_reference must be finite")
+        object.__setattr__(self, "study_height_reference", float(self.study_height_reference))
         for name, low in (("n_keyframes", MIN_KEYFRAMES), ("max_iter", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer):
@@ -177,6 +222,52 @@ class GoalSet:
             inside = np.all(cross >= -INSIDE_TOL * np.sqrt(len2)[None], axis=1)
             out[inside, :2] = p[inside]
             jac[inside, :2, :2] = np.eye(2)
+        return out, jac
+
+
+@dataclass(frozen=True, eq=False)
+class StudyLine:
+    """The study script's prediction set: a segment of objects plus a clamped height term.
+
+    ``ends`` Shape: (2, 2) (equal rows: a single point).  See ``BoddenParams.prediction``.
+    """
+
+    ends: np.ndarray
+    clamp: tuple[float, float]
+    reference: float
+
+    @classmethod
+    def from_objects(
+        cls, objects: npt.ArrayLike, clamp: tuple[float, float], reference: float
+    ) -> StudyLine:
+        xy = np.asarray(objects, dtype=float)[:, :2]
+        spread = xy - xy.mean(axis=0)
+        _, sv, vt = np.linalg.svd(spread, full_matrices=False)
+        if sv[0] <= COINCIDENT_TOL:
+            return cls(np.repeat(xy.mean(axis=0, keepdims=True), 2, axis=0), clamp, reference)
+        along = spread @ vt[0]
+        return cls(xy[[int(np.argmin(along)), int(np.argmax(along))]], clamp, reference)
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Shape: points (K, 3) -> prediction (K, 3), Jacobian (K, 3, 3)."""
+        p = np.asarray(points, dtype=float)
+        k = len(p)
+        out = np.empty((k, 3))
+        jac = np.zeros((k, 3, 3))
+        a, edge = self.ends[0], self.ends[1] - self.ends[0]
+        len2 = float(edge @ edge)
+        if len2 > 0.0:
+            u = (p[:, :2] - a) @ edge / len2
+            s = np.clip(u, 0.0, 1.0)
+            out[:, :2] = a + s[:, None] * edge
+            inner = (u > 0.0) & (u < 1.0)
+            jac[inner, :2, :2] = np.outer(edge, edge) / len2
+        else:
+            out[:, :2] = a
+        h = p[:, 2] - self.reference
+        lo, hi = self.clamp
+        out[:, 2] = self.reference - np.clip(h, lo, hi)
+        jac[(h > lo) & (h < hi), 2, 2] = -1.0
         return out, jac
 
 
@@ -270,6 +361,13 @@ def _check_target_in_objects(target: np.ndarray, objects: np.ndarray) -> None:
         )
 
 
+def _goal_set(objects: np.ndarray, p: BoddenParams) -> Any:
+    """The prediction set the heuristics project onto (``GoalSet`` or ``StudyLine``)."""
+    if p.prediction == PREDICTION_STUDY_LINE:
+        return StudyLine.from_objects(objects, p.study_height_clamp, p.study_height_reference)
+    return GoalSet.from_objects(objects)
+
+
 def _params_from(overrides: Mapping[str, Any]) -> BoddenParams:
     unknown = sorted(set(overrides) - set(PARAM_NAMES))
     if unknown:
@@ -324,7 +422,7 @@ def bodden_objective(
     objs = _check_objects(objects)
     fn = _check_heuristic(heuristic)
     _check_target_in_objects(goal_point, objs)
-    value, _ = _objective(arr, goal_point, GoalSet.from_objects(objs), fn, p)
+    value, _ = _objective(arr, goal_point, _goal_set(objs, p), fn, p)
     return value
 
 
@@ -352,8 +450,12 @@ def plan_bodden(
     _check_target_in_objects(g, objs)
 
     n = p.n_keyframes
-    goal = GoalSet.from_objects(objs)
-    seed = plan_straight_line(s, g, n)
+    goal = _goal_set(objs, p)
+    seed = (
+        plan_straight_line(s, g, n)
+        if p.initial_guess == INITIAL_STRAIGHT_LINE
+        else np.zeros((n, 3))
+    )
     ends = np.concatenate([s, g])
     # Endpoint constraints are linear: a constant Jacobian picking rows 0 and N-1.
     ends_jac = np.zeros((6, 3 * n))

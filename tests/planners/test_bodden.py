@@ -226,7 +226,7 @@ def test_analytic_gradient_matches_finite_differences(heuristic: str) -> None:
 def test_params_defaults_overrides_and_validation() -> None:
     p = BoddenParams()
     assert (p.n_keyframes, p.w_v, p.w_G, p.w_S, p.max_iter, p.tol) == (15, 75, 7.5, 0.75, 200, 1e-6)
-    assert PARAM_NAMES == ("n_keyframes", "w_v", "w_G", "w_S", "max_iter", "tol")
+    assert PARAM_NAMES[:6] == ("n_keyframes", "w_v", "w_G", "w_S", "max_iter", "tol")
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.w_v = 1.0  # type: ignore[misc]
     assert plan_bodden(START, ROW[2], ROW, n_keyframes=7).shape == (7, 3)
@@ -328,3 +328,73 @@ def test_failed_solve_without_a_usable_iterate_raises(monkeypatch: pytest.Monkey
         monkeypatch.setattr(bodden, "minimize", _fake_solver(iterates, final))
         with pytest.raises(RuntimeError, match="fake: iteration limit"):
             plan_bodden(START, ROW[0], ROW)
+
+
+# --- the published study code's variants ---------------------------------------------------------
+
+
+def test_study_variants_default_off() -> None:
+    p = BoddenParams()
+    assert (p.prediction, p.initial_guess) == ("goal_set", "straight_line")
+    assert p.study_height_clamp == (-0.03, 0.112) and p.study_height_reference == 0.0
+    for bad in (
+        {"prediction": "hull"},
+        {"initial_guess": "random"},
+        {"study_height_clamp": (0.1, 0.0)},
+    ):
+        with pytest.raises(ValueError, match="must be"):
+            BoddenParams(**bad)
+
+
+def test_study_line_prediction_by_hand() -> None:
+    line = bodden.StudyLine.from_objects(ROW, (-0.03, 0.112), 0.0)
+    points = np.array(
+        [
+            [0.7, -0.30, 0.05],  # beside the row, within the clamp: P_z = -z
+            [0.3, 0.20, 0.50],  # beyond the row's end, above the clamp
+            [0.5, -0.50, -0.10],  # below the clamp
+        ]
+    )
+    pred, jac = line.project(points)
+    np.testing.assert_allclose(pred[0], [0.52, -0.30, -0.05], atol=1e-12)
+    np.testing.assert_allclose(pred[1], [0.52, -0.06, -0.112], atol=1e-12)  # clamped end
+    np.testing.assert_allclose(pred[2], [0.52, -0.50, 0.03], atol=1e-12)
+    np.testing.assert_allclose(jac[0], np.diag([0.0, 1.0, -1.0]), atol=1e-12)
+    np.testing.assert_allclose(jac[1], 0.0)
+    np.testing.assert_allclose(jac[2], np.diag([0.0, 1.0, 0.0]), atol=1e-12)
+
+
+def test_study_line_objective_gradient_matches_finite_differences() -> None:
+    p = BoddenParams(prediction="study_line")
+    target = ROW[1]
+    path = plan_straight_line(START, target, p.n_keyframes) + np.array([0.01, -0.02, 0.03])
+    goal = bodden._goal_set(ROW, p)
+    fn = HEURISTICS["point_position"]
+    value, grad = bodden._objective(path, target, goal, fn, p)
+    numeric = approx_fprime(
+        path.ravel(), lambda f: bodden._objective(f.reshape(-1, 3), target, goal, fn, p)[0], 1e-7
+    )
+    np.testing.assert_allclose(grad.ravel(), numeric, rtol=1e-4, atol=1e-4)
+    assert value == bodden_objective(path, target, ROW, params=p)
+
+
+@pytest.mark.parametrize("initial_guess", ["straight_line", "zero"])
+def test_study_variants_plan_a_better_than_straight_path(initial_guess: str) -> None:
+    params = {"prediction": "study_line", "initial_guess": initial_guess}
+    p = BoddenParams(**params)
+    for target in ROW[[0, 2, 4]]:
+        path = plan_bodden(START, target, ROW, **params)
+        assert path.shape == (p.n_keyframes, 3)
+        assert np.array_equal(path[0], START) and np.array_equal(path[-1], target)
+        line = plan_straight_line(START, target, p.n_keyframes)
+        assert bodden_objective(path, target, ROW, params=p) < bodden_objective(
+            line, target, ROW, params=p
+        )
+
+
+def test_zero_guess_finds_the_default_optimum_on_the_row() -> None:
+    default = plan_bodden(START, ROW[2], ROW)
+    zero = plan_bodden(START, ROW[2], ROW, initial_guess="zero")
+    assert bodden_objective(zero, ROW[2], ROW) == pytest.approx(
+        bodden_objective(default, ROW[2], ROW), rel=1e-3
+    )
