@@ -13,6 +13,7 @@ from planners import (
     PLANNERS,
     MotionRequest,
     Timing,
+    format_failures,
     keep_in_workspace,
     load_layout,
     study_motions,
@@ -51,6 +52,23 @@ def test_every_study_motion_is_playable(all_motions: list) -> None:
         assert len(trajectory.cuts) == 2
         assert trajectory.duration > 3.0  # sections long enough to watch
         assert motion.workspace_shift < 0.10
+
+
+def test_every_compared_motion_is_valid(all_motions: list) -> None:
+    # The study compares the potential field and Bodden's planner; the practice motion is the
+    # row's straight line to object 3. Every one converges and clears the other objects.
+    checked = [
+        (m.request.title, m.validity())
+        for m in all_motions
+        if m.request.planner != "straight_line"
+        or (m.request.layout is ROW and m.request.target_id == 3)
+    ]
+    assert len(checked) == (5 + 10) * 2 + 1
+    assert format_failures(checked) == ""
+    for m in all_motions:
+        assert m.converged is (True if m.request.planner == "potential_field" else None)
+    clearance = min(check.min_clearance for title, check in checked if "cluttered-tools" in title)
+    assert clearance >= 0.03  # the layout's description: "at least 3 cm clear"
 
 
 def test_a_warm_cache_returns_equal_motions_without_planning(
@@ -144,6 +162,36 @@ def test_report_scores(all_motions: list) -> None:
     )
     text = format_report([ROW, CLUTTER], scores)
     assert "clutteredness xi" in text and "cluttered-tools" in text and "bodden" in text
+
+
+def test_report_lists_every_motion(all_motions: list) -> None:
+    scores = [score_motion(m) for m in all_motions]
+    for score, motion in zip(scores, all_motions, strict=True):
+        trajectory = motion.trajectory
+        assert score.converged == motion.converged
+        assert score.min_clearance == motion.validity().min_clearance
+        assert score.cut_time_fractions == tuple(c.time_fraction for c in trajectory.cuts)
+        assert score.cut_arc_fractions == tuple(c.arc_fraction for c in trajectory.cuts)
+        assert len(score.section_durations) == 3
+        assert sum(score.section_durations) == pytest.approx(trajectory.duration)
+        assert all(d > 0 for d in score.section_durations)
+    lines = format_report([ROW, CLUTTER], scores).splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("per motion"))
+    rows = lines[start + 2 : start + 2 + len(scores)]
+    assert len(rows) == len(scores)
+    s = next(s for s in scores if s.layout == CLUTTER.name and s.planner == "potential_field")
+    row = next(r for r in rows if r.split()[:3] == [CLUTTER.name, s.target_label, s.planner])
+    assert row.split()[3] == "yes"  # converged
+    assert f"{100 * s.min_clearance:.1f}" in row
+    assert " ".join(f"{v:.2f}" for v in s.cut_time_fractions) in row
+    assert " ".join(f"{v:.2f}" for v in s.cut_arc_fractions) in row
+    assert " ".join(f"{v:.1f}" for v in s.section_durations) in row
+    assert f"{s.legibility:.3f}" in row
+    assert row.endswith("yes")  # valid
+    straight = [r for r in rows if "straight_line" in r and r.split()[0] == CLUTTER.name]
+    assert any("NO: the gripper" in r for r in straight)  # straight lines clip the clutter
+    invalid = sum(1 for s in scores if s.failures)
+    assert lines[start + 2 + len(scores)].strip().startswith(f"{invalid} of {len(scores)}")
 
 
 def test_cli_plot_report_cache_and_errors(
