@@ -70,7 +70,9 @@ def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:
 
 
 def build_runtime(definition: StudyDefinition, *, rate_hz: float, cache_dir: Path) -> StudyRuntime:
-    """Load the definition's layouts and every motion it can schedule (cached on disk)."""
+    """Load the definition's layouts and every motion it can schedule (cached on disk).
+
+    ValueError naming each motion that fails the validity check (planners.validity)."""
     baxter = load_baxter()
     layouts = {block.name: load_layout(block.layout) for block in definition.blocks}
     keys: list[MotionKey] = [
@@ -88,6 +90,7 @@ def build_runtime(definition: StudyDefinition, *, rate_hz: float, cache_dir: Pat
         cache_dir=cache_dir,
         timing=Timing(rate_hz=rate_hz, n_sections=definition.n_sections),
         baxter=baxter,
+        on_invalid="error",  # a motion through an object, or off its target, stops the study
     )
     motions = {
         key: PlayableMotion(trajectory=m.trajectory, arm_wxyz=arm_rotations(baxter, m.trajectory.q))
