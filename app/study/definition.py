@@ -28,13 +28,28 @@ REDIRECT_PREFIXES: tuple[str, ...] = ("https://", "http://")
 LAYOUT_FILE_SUFFIX = ".json"  # such layouts are paths relative to the TOML file's folder
 
 
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BlockCameraDef:
+    """A block's own camera (``[blocks.viewer]``), world frame; it overrides ``[viewer]``'s."""
+
+    camera_position: Vec3
+    camera_look_at: Vec3
+
+
 @dataclass(frozen=True)
 class BlockDef:
-    """A block of trials on one table layout; ``layout`` is what ``load_layout`` takes."""
+    """A block of trials on one table layout; ``layout`` is what ``load_layout`` takes.
+
+    ``camera``: the block's own viewpoint while its layout is shown (None: ``[viewer]``'s).
+    """
 
     name: str
     layout: str
     targets: tuple[int, ...]
+    camera: BlockCameraDef | None = None
 
 
 @dataclass(frozen=True)
@@ -50,8 +65,8 @@ class PracticeDef:
 class ViewerDef:
     """The 3D view: camera in the world frame (floor z = 0) and the smallest usable window."""
 
-    camera_position: tuple[float, float, float]
-    camera_look_at: tuple[float, float, float]
+    camera_position: Vec3
+    camera_look_at: Vec3
     allow_camera_control: bool
     min_screen_width: int
     min_screen_height: int
@@ -118,6 +133,8 @@ class StudyDefinition:
         del content["source"]
         folder = Path(self.source).parent if self.source else None
         for block in content["blocks"]:
+            if block["camera"] is None:  # studies without block cameras keep their hash
+                del block["camera"]
             # Layout files are resolved to absolute paths on load; hash them as written
             # relative to the definition so moving the study folder keeps its hash.
             if folder is not None and block["layout"].endswith(LAYOUT_FILE_SUFFIX):
@@ -143,6 +160,13 @@ class StudyDefinition:
                 return block
         known = ", ".join(block.name for block in self.blocks)
         raise KeyError(f"unknown block {name!r}; the study's blocks: {known}")
+
+    def camera_of(self, block_name: str) -> tuple[Vec3, Vec3]:
+        """(position, look_at) of the camera while this block's layout is shown."""
+        camera = self.block(block_name).camera
+        if camera is None:
+            return (self.viewer.camera_position, self.viewer.camera_look_at)
+        return (camera.camera_position, camera.camera_look_at)
 
     def question(self, item_id: str) -> QuestionDef:
         """The question or demographics item with this id; KeyError otherwise."""

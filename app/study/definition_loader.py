@@ -26,6 +26,7 @@ from app.study.definition import (
     PREFER_NOT_TO_SAY,
     QUESTION_KINDS,
     REDIRECT_PREFIXES,
+    BlockCameraDef,
     BlockDef,
     CompletionDef,
     ConsentDef,
@@ -61,7 +62,11 @@ _STUDY_KEYS: tuple[frozenset[str], frozenset[str]] = (
     ),
     frozenset(),
 )
-_BLOCK_KEYS = (frozenset({"name", "layout"}), frozenset({"targets"}))
+_BLOCK_KEYS = (frozenset({"name", "layout"}), frozenset({"targets", "viewer"}))
+_BLOCK_VIEWER_KEYS: tuple[frozenset[str], frozenset[str]] = (
+    frozenset({"camera_position", "camera_look_at"}),
+    frozenset(),
+)
 _PRACTICE_KEYS: tuple[frozenset[str], frozenset[str]] = (
     frozenset({"block", "target", "planner"}),
     frozenset(),
@@ -243,10 +248,21 @@ class _Loader:
                             f"{where}.targets",
                             f"{target} is not an object of layout {layout.name!r}",
                         )
-            blocks.append(BlockDef(name=name, layout=layout_ref, targets=targets))
+            camera = (
+                self.block_camera(f"{where}.viewer", item["viewer"]) if "viewer" in item else None
+            )
+            blocks.append(BlockDef(name=name, layout=layout_ref, targets=targets, camera=camera))
             counts[name] = len(layout.objects)
             object_ids[name] = layout.ids
         return tuple(blocks), counts, object_ids
+
+    def block_camera(self, where: str, raw: Any) -> BlockCameraDef:
+        item = self.table(where, raw, _BLOCK_VIEWER_KEYS)
+        position = self.vector(f"{where}.camera_position", item["camera_position"])
+        look_at = self.vector(f"{where}.camera_look_at", item["camera_look_at"])
+        if position == look_at:
+            raise self.fail(f"{where}.camera_look_at", "must differ from camera_position")
+        return BlockCameraDef(camera_position=position, camera_look_at=look_at)
 
     def practice(self, raw: Any, block_ids: Mapping[str, tuple[int, ...]]) -> PracticeDef:
         item = self.table("practice", raw, _PRACTICE_KEYS)

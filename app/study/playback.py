@@ -43,7 +43,11 @@ def view_for(
     trial = trial_at(session, participant_id, position)
     motion = runtime.motion(trial.block, trial.target_id, trial.planner)
     pose = motion.rest_after(section) if after else motion.rest_before(section)
-    return ViewState(layout=runtime.layouts[trial.block], arm_wxyz=pose)
+    return ViewState(
+        layout=runtime.layouts[trial.block],
+        arm_wxyz=pose,
+        camera=runtime.definition.camera_of(trial.block),
+    )
 
 
 def view_of_token(db: Database, runtime: StudyRuntime, token: str) -> ViewState | None:

@@ -124,7 +124,11 @@ def request_play(
     return PlayOrder(
         token=participant.token,
         play_id=play_id,
-        view=ViewState(layout=runtime.layouts[row.block], arm_wxyz=motion.rest_before(section)),
+        view=ViewState(
+            layout=runtime.layouts[row.block],
+            arm_wxyz=motion.rest_before(section),
+            camera=runtime.definition.camera_of(row.block),
+        ),
         arm_wxyz=motion.section_samples(section),
     )
 

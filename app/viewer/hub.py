@@ -91,8 +91,8 @@ class PlaybackListener(Protocol):
 class ViewState:
     """What a participant's view shows when nothing plays: a layout and the arm at rest.
 
-    Previews may also draw a planned path and set their viewers' camera; participants' views
-    leave both None (no path, the study camera).
+    Previews may also draw a planned path; `camera` moves the viewers' camera (a participant's
+    view carries its block's camera; None leaves the camera where it is).
     """
 
     layout: Any

@@ -177,6 +177,11 @@ class ViserClientView:
         self._path: viser.SceneNodeHandle | None = None
 
     @property
+    def camera(self) -> CameraSpec:
+        """The viewpoint this view shows now (a locked camera is kept there)."""
+        return self._camera
+
+    @property
     def client_id(self) -> int:
         return self.client.client_id
 
@@ -386,7 +391,11 @@ class ViserClientView:
     def set_camera(
         self, position: tuple[float, float, float], look_at: tuple[float, float, float]
     ) -> None:
-        """Move this client's camera (world frame; quick: only queues messages)."""
+        """Move this client's camera (world frame; quick: only queues messages).
+
+        It becomes the view's viewpoint: a locked camera is kept here from now on.
+        """
+        self._camera = CameraSpec(position, look_at, self._camera.allow_control)
         camera = self.client.camera
         # As in reset_camera: the position first, since setting it shifts look_at along.
         camera.position = position

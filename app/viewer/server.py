@@ -234,6 +234,8 @@ class ViewerServer:
                 client, self._assets, camera=self._camera, on_pick=self._pick_reporter(token)
             )
         view_state, pose = snapshot
+        if view_state.camera is not None and not preview:  # the block's camera from the start
+            view.set_camera(*view_state.camera)
         view.build(view_state.layout, pose)
         throttle = CameraThrottle(
             _ignore_camera if preview else self._camera_reporter(token, client.client_id)
@@ -269,7 +271,7 @@ class ViewerServer:
             position = _vec3(camera.position)
             look_at = _vec3(camera.look_at)
             throttle.update(position, look_at)
-            if locked and camera_drifted(self._camera, position, look_at):
+            if locked and camera_drifted(view.camera, position, look_at):
                 view.reset_camera()
 
         return on_update

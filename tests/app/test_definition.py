@@ -18,6 +18,7 @@ from app.study.answers import validate_answer
 from app.study.definition import (
     DEFAULT_DEFINITION_PATH,
     PREFER_NOT_TO_SAY,
+    BlockCameraDef,
     BlockDef,
     CompletionDef,
     PracticeDef,
@@ -257,13 +258,24 @@ def test_default_study_is_the_papers() -> None:
     assert study.planners == ("potential_field", "bodden")
     assert (study.n_sections, study.rank_after_sections, study.ranking_size) == (3, (1, 2), 5)
     assert study.block_order == "counterbalanced"
-    assert study.block("uncluttered") == BlockDef("uncluttered", "uncluttered-row", (1, 2, 3, 4, 5))
+    uncluttered = study.block("uncluttered")
+    assert (uncluttered.name, uncluttered.layout, uncluttered.targets) == (
+        "uncluttered",
+        "uncluttered-row",
+        (1, 2, 3, 4, 5),
+    )
     cluttered = study.block("cluttered")
     assert cluttered.targets == load_layout("cluttered-tools").targets
     assert len(cluttered.targets) == 10
     assert study.layout_names == {"uncluttered": "uncluttered-row", "cluttered": "cluttered-tools"}
     assert study.practice == PracticeDef("uncluttered", 3, "straight_line")
     assert study.viewer == ViewerDef((1.6, -0.45, 1.8), (0.45, -0.45, 0.95), False, 1000, 600)
+    for block in study.blocks:  # each block frames its own table (tests/app/test_cameras.py)
+        assert block.camera is not None
+        assert study.camera_of(block.name) == (
+            block.camera.camera_position,
+            block.camera.camera_look_at,
+        )
     assert [q.id for q in study.questions] == ["more_legible"]
     assert study.questions[0].prompt == "What would make the motion of the robot more legible?"
     assert study.questions[0].kind == "text" and study.questions[0].required
@@ -355,6 +367,21 @@ def test_custom_study_with_its_own_layout(study_dir: Path) -> None:
     moved = study_dir.parent / "moved"
     shutil.copytree(study_dir, moved)
     assert load_definition(moved / "custom.toml").hash == study.hash
+
+
+def test_a_block_camera_overrides_the_viewers(study_dir: Path) -> None:
+    doc = copy.deepcopy(CUSTOM)
+    doc["blocks"][1]["viewer"] = {
+        "camera_position": [1, -0.4, 1.2],
+        "camera_look_at": [0.5, -0.4, 0.8],
+    }
+    study = load_definition(write(study_dir, doc))
+    assert study.block("row").camera == BlockCameraDef((1.0, -0.4, 1.2), (0.5, -0.4, 0.8))
+    assert study.camera_of("row") == ((1.0, -0.4, 1.2), (0.5, -0.4, 0.8))
+    assert study.block("cubes").camera is None
+    assert study.camera_of("cubes") == (study.viewer.camera_position, study.viewer.camera_look_at)
+    plain = load_definition(write(study_dir, CUSTOM, "plain.toml"))
+    assert plain.hash != study.hash  # a block camera is content
 
 
 def test_practice_and_questions_are_optional(study_dir: Path) -> None:
@@ -452,6 +479,30 @@ ERRORS: list[tuple[list[tuple[str, Any]], str]] = [
     ),
     # [viewer]
     ([("viewer.zoom", 2)], "viewer: unknown keys ['zoom']"),
+    # [blocks.viewer]: a block's own camera
+    ([("blocks[1].viewer", 3)], "blocks[1].viewer: must be a table"),
+    ([("blocks[1].viewer", {"camera_position": [1, 0, 1]})], "blocks[1].viewer: missing keys"),
+    (
+        [
+            (
+                "blocks[1].viewer",
+                {"camera_position": [1, 0, 1], "camera_look_at": [0, 0, 1], "fov": 1},
+            )
+        ],
+        "blocks[1].viewer: unknown keys ['fov']",
+    ),
+    (
+        [("blocks[1].viewer", {"camera_position": [1, 0], "camera_look_at": [0, 0, 1]})],
+        "blocks[1].viewer.camera_position: must be 3 finite numbers",
+    ),
+    (
+        [("blocks[1].viewer", {"camera_position": [1, 0, 1], "camera_look_at": [0, math.nan, 1]})],
+        "blocks[1].viewer.camera_look_at: must be 3 finite numbers",
+    ),
+    (
+        [("blocks[0].viewer", {"camera_position": [1, 0, 1], "camera_look_at": [1, 0, 1]})],
+        "blocks[0].viewer.camera_look_at: must differ from camera_position",
+    ),
     ([("viewer.camera_position", [1, 2])], "viewer.camera_position: must be 3 finite numbers"),
     ([("viewer.camera_position", [1, 2, math.inf])], "viewer.camera_position: must be 3 finite"),
     ([("viewer.camera_position", [1, True, 0])], "viewer.camera_position: must be 3 finite"),

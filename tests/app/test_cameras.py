@@ -1,0 +1,109 @@
+"""The default study's cameras: each block's camera frames its table, looks down enough that depth
+reads, keeps every object and every gripper sample of every motion on screen, and shows the
+objects apart from each other. Pinhole projection as viser draws it (75 deg vertical field of
+view) in a 16:10 view; no browser needed.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.core.config import Settings
+from app.main import create_app
+from app.study.definition_loader import load_definition
+from app.study.runtime import StudyRuntime, build_runtime
+from app.viewer.projection import REFERENCE_VIEW_PX, pitch_down_deg, project
+from app.viewer.scene import world_from_base
+from planners import BASE_HEIGHT_IN_WORLD, OBJECT_SIZE
+
+CLUTTERED_STUDY = Path(__file__).resolve().parents[1] / "browser" / "cluttered_study.toml"
+WIDTH, HEIGHT = REFERENCE_VIEW_PX
+SCREEN_MARGIN_PX = 25  # everything stays this far inside the view's edges
+MIN_OBJECT_SEPARATION_PX = 30  # centres of two objects at least this far apart on screen
+PITCH_DOWN_DEG = (35.0, 50.0)
+MIN_WIDTH_FILLED = 0.6  # the objects of a block span at least this share of the view's width
+
+
+@pytest.fixture(scope="module")
+def runtime(tmp_path_factory: pytest.TempPathFactory) -> StudyRuntime:
+    cache = tmp_path_factory.mktemp("camera-motions")
+    return build_runtime(load_definition(), rate_hz=30.0, cache_dir=cache)
+
+
+def object_corners(centres: np.ndarray) -> np.ndarray:
+    """The 8 corners of each object's bounding cube. Shape: (N, 3) -> (8 N, 3)."""
+    h = OBJECT_SIZE / 2
+    offsets = np.array(list(itertools.product((-h, h), repeat=3)))
+    return (centres[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
+
+
+def block_names(runtime: StudyRuntime) -> list[str]:
+    return [block.name for block in runtime.definition.blocks]
+
+
+def test_every_block_has_its_own_camera_looking_down(runtime: StudyRuntime) -> None:
+    for block in runtime.definition.blocks:
+        assert block.camera is not None, block.name
+        position, look_at = runtime.definition.camera_of(block.name)
+        low, high = PITCH_DOWN_DEG
+        assert low <= pitch_down_deg(position, look_at) <= high, block.name
+
+
+def test_objects_and_the_gripper_stay_on_screen_in_every_motion(runtime: StudyRuntime) -> None:
+    checked = 0
+    for name in block_names(runtime):
+        position, look_at = runtime.definition.camera_of(name)
+        layout = runtime.layouts[name]
+        centres = np.array([world_from_base(obj.position) for obj in layout.objects])
+        points = [object_corners(centres)]
+        for (block, _target, _planner), motion in runtime.motions.items():
+            if block == name:
+                gripper = motion.trajectory.p_base_gripper + (0.0, 0.0, BASE_HEIGHT_IN_WORLD)
+                points.append(gripper)
+                checked += 1
+        pixels = project(np.concatenate(points), position, look_at, WIDTH, HEIGHT)
+        assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
+        x, y = pixels[:, 0], pixels[:, 1]
+        margin = min(x.min(), WIDTH - x.max(), y.min(), HEIGHT - y.max())
+        assert margin >= SCREEN_MARGIN_PX, f"{name}: only {margin:.0f} px inside the view"
+    assert checked == len(runtime.motions)
+
+
+def test_objects_are_apart_on_screen_and_fill_the_view(runtime: StudyRuntime) -> None:
+    for name in block_names(runtime):
+        position, look_at = runtime.definition.camera_of(name)
+        layout = runtime.layouts[name]
+        centres = np.array([world_from_base(obj.position) for obj in layout.objects])
+        pixels = project(centres, position, look_at, WIDTH, HEIGHT)
+        gaps = np.linalg.norm(pixels[:, None, :] - pixels[None, :, :], axis=-1)
+        gaps[np.diag_indices(len(gaps))] = np.inf
+        i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+        assert gaps[i, j] >= MIN_OBJECT_SEPARATION_PX, (
+            f"{name}: {layout.objects[i].label} and {layout.objects[j].label} are "
+            f"{gaps[i, j]:.0f} px apart"
+        )
+        span = np.ptp(project(object_corners(centres), position, look_at, WIDTH, HEIGHT)[:, 0])
+        assert span >= MIN_WIDTH_FILLED * WIDTH, f"{name}: objects span {span / WIDTH:.0%}"
+
+
+def test_the_browser_tests_study_uses_the_default_cameras() -> None:
+    default, cluttered = load_definition(), load_definition(CLUTTERED_STUDY)
+    for block in cluttered.blocks:
+        assert cluttered.camera_of(block.name) == default.camera_of(block.name)
+    assert cluttered.practice is not None and cluttered.practice.block == "cluttered"
+
+
+def test_a_participants_view_carries_the_camera_of_the_block_shown(settings: Settings) -> None:
+    study = settings.model_copy(update={"definition": CLUTTERED_STUDY})
+    definition = load_definition(CLUTTERED_STUDY)
+    with TestClient(create_app(study)) as client:
+        token = client.post("/api/participants", json={"url_params": {}}).json()["token"]
+        snapshot = client.app.state.hub.snapshot(token)  # type: ignore[attr-defined]
+        assert snapshot is not None
+        view, _pose = snapshot
+        assert view.camera == definition.camera_of("cluttered")  # the practice's block
