@@ -27,6 +27,7 @@ from app.api.routes import (
     dashboard_auth,
     dashboard_downloads,
     dashboard_viewer,
+    favicon,
     health,
     pages,
     participants,
@@ -158,6 +159,7 @@ def create_app(
     app.include_router(dashboard_viewer.viewer_router)
     app.include_router(viewer.router)
     app.include_router(health.router)
+    app.include_router(favicon.router)
     app.include_router(pages.router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     return app

@@ -157,8 +157,10 @@ class AnswerOut(BaseModel):
 class DraftRequest(BaseModel):
     model_config = REQUEST
 
-    ranking: list[ObjectId] = Field(
-        description="Object ids ranked so far, rank 1 first.", max_length=100
+    ranking: list[ObjectId | None] = Field(
+        description="Object ids ranked so far, rank 1 first; null for a rank left empty (the "
+        "ranks after it keep their numbers).",
+        max_length=100,
     )
 
 

@@ -101,7 +101,32 @@ async function call(method, url, body, { retry = true } = {}) {
 }
 
 function setStatus(text) { $("status").textContent = text || ""; }
-function setError(text) { $("error").textContent = text || ""; }
+
+// An error shows beside what it is about: a field (a rank's list, a question's input, the
+// submit button), or at the bottom of the panel when it is about no field (an unknown link).
+// Setting one clears the others.
+function setError(text, field = null) {
+  for (const old of document.querySelectorAll(".field-error")) {
+    const owner = old.dataset.for && $(old.dataset.for);
+    if (owner) owner.removeAttribute("aria-invalid");
+    old.remove();
+  }
+  $("error").textContent = "";
+  if (!text) return;
+  if (!field) {
+    $("error").textContent = text;
+    return;
+  }
+  const message = el("p", {
+    className: "field-error", id: `${field.id}-error`, textContent: text,
+  });
+  message.setAttribute("role", "alert");
+  message.dataset.for = field.id;
+  field.setAttribute("aria-invalid", "true");
+  field.setAttribute("aria-describedby", message.id);
+  const row = field.closest(".rank-row, .question") || field;
+  row.after(message);
+}
 
 function el(tag, props = {}, ...children) {
   const node = document.createElement(tag);
@@ -120,18 +145,20 @@ function swatch(color) {
   return span;
 }
 
+// Where the participant is, in their words: "Practice", "Motion 3 of 30", "Questions".
+const STAGES = {
+  consent: "Before you start", check: "Before you start", instructions: "Instructions",
+  question: "Questions", demographics: "Questions", done: "Finished", declined: "Finished",
+};
+
+function progressText(s) {
+  if (s.trial) return s.trial.is_practice ? "Practice" : `Motion ${s.trial.number} of ${s.n_trials}`;
+  return STAGES[s.step.kind] || "";
+}
+
 function renderProgress(s) {
   const { done, total } = s.progress;
-  let text = "";
-  if (s.trial) {
-    const motion = s.trial.is_practice ? "Practice motion" : `Motion ${s.trial.number} of ${s.n_trials}`;
-    text = `${motion} · section ${s.step.section} of ${s.n_sections}`;
-  } else if (s.step.kind === "done" || s.step.kind === "declined") {
-    text = "Finished";
-  } else {
-    text = `Step ${done + 1} of ${total}`;
-  }
-  $("progress-text").textContent = text;
+  $("progress-text").textContent = progressText(s);
   $("progress-fill").style.width = `${Math.round((100 * done) / Math.max(total, 1))}%`;
 }
 
@@ -164,7 +191,7 @@ function busyButton(button, action) {
     try {
       await action();
     } catch (err) {
-      setError(err.message);
+      setError(err.message, button);
       for (const b of buttons) b.disabled = false;
     }
   });
@@ -251,8 +278,10 @@ function currentRanking() {
   return [...document.querySelectorAll("#ranking select")].map((sel) => Number(sel.value) || null);
 }
 
+// The badges in 3D are numbered as the lists: an empty rank is sent as null, so the ranks after
+// it keep their numbers ([–, H, P] badges H "#2" and P "#3").
 function sendDraft() {
-  const ranking = currentRanking().filter((v) => v !== null);
+  const ranking = currentRanking();
   // Badges are a convenience only: not retried, and a failure is not shown.
   call("POST", `${api}/draft`, { ranking }, { retry: false }).catch(() => {});
 }
@@ -265,7 +294,9 @@ function applyPick(objectId) {
     ranked.value = "";
   } else {
     const empty = selects.find((sel) => !sel.value);
-    if (!empty) return setError("All ranks are filled; click a ranked object to remove it first.");
+    if (!empty) {
+      return setError("All ranks are filled; click a ranked object to remove it first.", $("submit-ranking"));
+    }
     empty.value = String(objectId);
   }
   setError("");
@@ -301,8 +332,11 @@ function renderRank(s) {
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     const ranking = currentRanking();
-    if (ranking.some((v) => v === null)) return setError("Please choose an object for every rank.");
-    if (new Set(ranking).size !== ranking.length) return setError("Each object can be chosen only once.");
+    const selects = [...form.querySelectorAll("select")];
+    const empty = ranking.indexOf(null);
+    if (empty >= 0) return setError("Please choose an object for this rank.", selects[empty]);
+    const repeated = ranking.findIndex((v, i) => ranking.indexOf(v) !== i);
+    if (repeated >= 0) return setError("This object is ranked already.", selects[repeated]);
     submit.disabled = true;
     setError("");
     try {
@@ -315,7 +349,7 @@ function renderRank(s) {
       });
     } catch (err) {
       if (!movedOn(err)) {
-        setError(err.message);
+        setError(err.message, submit);
         submit.disabled = false;
         return;
       }
@@ -375,7 +409,10 @@ function renderQuestions(s) {
     try {
       await answer(Object.fromEntries(s.page.questions.map((q) => [q.id, readAnswer(q)])));
     } catch (err) {
-      setError(err.message);
+      // The server names the question: "<prompt>: <problem>".
+      const q = s.page.questions.find((item) => err.message.startsWith(`${item.prompt}: `));
+      if (q) setError(err.message.slice(q.prompt.length + 2), $(`answer-${q.id}`));
+      else setError(err.message, submit);
       submit.disabled = false;
     }
   });

@@ -10,7 +10,7 @@ idempotency key, or the same answer again) returns what was stored.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -218,19 +218,23 @@ def _validate_ranking(runtime: StudyRuntime, block: str, ranking: list[int]) -> 
 
 
 def validate_draft(
-    session: Session, runtime: StudyRuntime, participant: Row, ranking: list[int]
+    session: Session, runtime: StudyRuntime, participant: Row, ranking: Sequence[int | None]
 ) -> None:
-    """Check a partial ranking to show as badges in 3D while the participant ranks."""
+    """Check a partial ranking to show as badges in 3D while the participant ranks.
+
+    None is a rank left empty: the ranks after it keep their numbers.
+    """
     check_active(runtime, participant)
     step = current_step(runtime, participant.step_index)
     if step.kind != "rank" or step.trial is None:
         raise StepConflict(f"this participant is at step {describe(step)}, not ranking")
-    if len(ranking) > runtime.definition.ranking_size or len(set(ranking)) != len(ranking):
+    ids = [object_id for object_id in ranking if object_id is not None]
+    if len(ranking) > runtime.definition.ranking_size or len(set(ids)) != len(ids):
         raise InvalidAnswer("a draft lists distinct object ids, at most one per rank")
     trial = trial_at(session, participant.id, step.trial)
     known = {obj.id for obj in runtime.layouts[trial.block].objects}
-    if set(ranking) - known:
-        raise InvalidAnswer(f"unknown object ids {sorted(set(ranking) - known)}")
+    if set(ids) - known:
+        raise InvalidAnswer(f"unknown object ids {sorted(set(ids) - known)}")
 
 
 def submit_answer(

@@ -53,8 +53,9 @@ class ClientView(Protocol):
     def set_arm(self, arm_wxyz: np.ndarray) -> None:
         """Pose the 7 arm joint frames. Shape: (7, 4), w first."""
 
-    def show_ranking(self, ranking: list[int]) -> None:
-        """Badge the ranked objects with their rank (ranking[0] is rank 1), no others."""
+    def show_ranking(self, ranking: list[int | None]) -> None:
+        """Badge the ranked objects with their rank (ranking[0] is rank 1; None an empty rank,
+        which keeps the numbers of the ranks after it), no others."""
 
     def show_path(self, points: np.ndarray | None) -> None:
         """Draw a planned gripper path over the table (world frame, Shape: (N, 3)); None: none."""
@@ -112,7 +113,7 @@ class _Playback:
     play_id: int
     arm_wxyz: np.ndarray  # Shape: (S, 7, 4), the section's samples, first = rest pose
     record: bool = True  # False: no milestones at all (previews)
-    ranking_after: tuple[int, ...] | None = None  # badges to show once the section ended
+    ranking_after: tuple[int | None, ...] | None = None  # badges to show once the section ended
     t0: float | None = None
     last_index: int = -1
 
@@ -122,7 +123,7 @@ class _Participant:
     view: ViewState
     clients: list[ClientView] = field(default_factory=list)
     playback: _Playback | None = None
-    ranking: tuple[int, ...] = ()  # object ids, rank 1 first; shown by every viewer
+    ranking: tuple[int | None, ...] = ()  # object ids (None: empty), rank 1 first
 
 
 def _now_utc() -> datetime:
@@ -265,14 +266,16 @@ class PlaybackHub:
                 entry.ranking = ()  # badges belong to the old objects (show_layout drops them)
             clients = list(entry.clients)
             pose = self._current_pose(entry)
+        # The camera first: a view lays its labels out for the camera it has (scene.py).
+        self._push_extras(clients, view, path=False, camera=camera_changed)
         for client in clients:
             if changed:
                 client.show_layout(view.layout)
         self._push(clients, pose)
-        self._push_extras(clients, view, path=path_changed, camera=camera_changed)
+        self._push_extras(clients, view, path=path_changed, camera=False)
 
-    def show_ranking(self, token: str, ranking: Sequence[int]) -> None:
-        """Show this ranking (object ids, rank 1 first) in the participant's viewers.
+    def show_ranking(self, token: str, ranking: Sequence[int | None]) -> None:
+        """Show this ranking (object ids, rank 1 first, None an empty rank) in the viewers.
 
         Kept per participant, so a viewer that reconnects shows it too; a new layout clears it.
         """
@@ -281,11 +284,11 @@ class PlaybackHub:
             entry = self._entry(token)
             if entry is None:
                 raise KeyError(f"unknown participant {token!r}")
-            entry.ranking = tuple(int(object_id) for object_id in ranking)
+            entry.ranking = tuple(None if i is None else int(i) for i in ranking)
             # Pushed under the lock so two quick changes reach every viewer in order.
             self._push_ranking(list(entry.clients), entry.ranking)
 
-    def ranking(self, token: str) -> tuple[int, ...]:
+    def ranking(self, token: str) -> tuple[int | None, ...]:
         """The ranking the participant's viewers show (empty if none)."""
         with self._lock:
             entry = self._participants.get(token)
@@ -375,7 +378,7 @@ class PlaybackHub:
                 log.exception("viewer update failed; detaching it")
                 self.detach(client)
 
-    def _push_ranking(self, clients: list[ClientView], ranking: tuple[int, ...]) -> None:
+    def _push_ranking(self, clients: list[ClientView], ranking: tuple[int | None, ...]) -> None:
         for client in clients:
             try:
                 client.show_ranking(list(ranking))

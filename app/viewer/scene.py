@@ -32,33 +32,28 @@ ROBOT_ROOT = "/baxter"
 TABLE_COLOR = (176, 132, 84)
 TABLE_THICKNESS = 0.03
 TABLE_LEG = 0.04
-LABEL_HEIGHT_ABOVE_OBJECT = 0.035
-LABEL_FONT_SCALE = 1.4
 # Standing across the table, facing the robot (world frame, metres).
 CAMERA_POSITION = (1.60, -0.45, 1.80)
 CAMERA_LOOK_AT = (0.45, -0.45, 0.95)
 CAMERA_UP = (0.0, 0.0, 1.0)
 
-# Click targets. viser labels cannot be clicked, so each object carries two invisible boxes: one
-# a little larger than the object, and a thin plate facing the viewpoint where the label is
-# drawn. Clicks on them bubble up to the object's own click handler. Labels keep a constant
-# size on screen, so their size in the scene grows with distance; viser draws a label's "em"
-# 0.3 * font scale * (depth / 10) * tan(fov / 2) * (800 px / view height) tall, and the plates
-# are sized for its default 75 deg field of view in a view LABEL_REFERENCE_VIEW_PX tall.
+# Labels are tiles lying flat on the table beside their object, in front of it as the camera
+# sees it where there is room (else to a side, else behind): part of the 3D scene, so they are
+# in place from the first frame, never float over another object, and neighbours hide them
+# rather than they the neighbours. A tile is a child of its object: a click on it picks that
+# object. An invisible box a little larger than the object is the object's other click target;
+# objects further apart than OBJECT_SIZE + 2 * PICK_MARGIN never share a click target.
 PICK_MARGIN = 0.008
-LABEL_REFERENCE_VIEW_PX = 720
-LABEL_EM_PER_METRE = (
-    0.3 * LABEL_FONT_SCALE / 10 * math.tan(math.radians(75 / 2)) * 800 / LABEL_REFERENCE_VIEW_PX
-)
-LABEL_PICK_EMS_HIGH = 1.36  # a label's background box, measured in Chromium
-LABEL_PICK_EMS_PER_CHAR = 0.6
-LABEL_PICK_EMS_PADDING = 0.25  # 1 character: 0.85 em wide, as measured
-LABEL_PICK_THICKNESS = 0.01
-# Rank badges: a larger "#k" label just above the object's label and a gold disc under it.
-RANK_BADGE_GAP = 0.005
-RANK_FONT_SCALE = 2.0
+LABEL_TILE = (0.05, 0.032)  # width (along the view's horizontal) x depth on the table, metres
+LABEL_GAP = 0.006  # between an object and its tile, and between tiles and other objects
+LABEL_LIFT = 0.001  # above the table top, so the tile is not lost in it
+LABEL_TILE_PX = 100  # texture height; the width follows the tile's aspect
+LABEL_COLOR = (255, 255, 255)
+LABEL_INK = (29, 35, 48)
+# Rank badges: a gold tile "C #k" over the object's label tile, and a gold disc under the object.
 RANK_COLOR = (255, 190, 0)
-RANK_DISC_RADIUS = 0.038
+RANK_LIFT = 0.002
+RANK_DISC_RADIUS = OBJECT_SIZE / 2 + 0.004  # clear of the label tile
 RANK_DISC_THICKNESS = 0.003
 # A planned gripper path drawn for the experimenter (previews only).
 PATH_NODE = "/planned_path"
@@ -126,22 +121,135 @@ def object_node_name(object_id: int) -> str:
     return f"/objects/o{object_id}"
 
 
-def facing_wxyz(at: np.ndarray, viewer: np.ndarray) -> tuple[float, float, float, float]:
-    """Rotation whose x axis points from `at` to `viewer` and whose z axis stays upright."""
-    normal = viewer - at
-    normal = normal / np.linalg.norm(normal)
-    side = np.cross((0.0, 0.0, 1.0), normal)
-    if np.linalg.norm(side) < 1e-9:  # viewer straight above: any upright side will do
-        side = np.array([0.0, 1.0, 0.0])
-    side = side / np.linalg.norm(side)
-    up = np.cross(normal, side)
-    w, x, y, z = (float(v) for v in SO3.from_matrix(np.column_stack([normal, side, up])).wxyz)
+def view_axes(camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """(right, away) on the table as this camera sees it: unit vectors in the xy plane."""
+    forward = np.subtract(camera.look_at, camera.position)[:2].astype(float)
+    if np.linalg.norm(forward) < 1e-9:  # looking straight down: the robot is "away"
+        forward = np.array([-1.0, 0.0])
+    away = forward / np.linalg.norm(forward)
+    right = np.array([away[1], -away[0]])
+    return right, away
+
+
+def tile_wxyz(camera: CameraSpec) -> tuple[float, float, float, float]:
+    """Rotation of a flat label tile: text along the view's horizontal, its top away from it."""
+    right, away = view_axes(camera)
+    matrix = np.column_stack([[*right, 0.0], [*away, 0.0], [0.0, 0.0, 1.0]])
+    w, x, y, z = (float(v) for v in SO3.from_matrix(matrix).wxyz)
     return (w, x, y, z)
 
 
-def label_em(at: np.ndarray, viewer: Sequence[float]) -> float:
-    """Height (m) of a label's em at `at` seen from `viewer` (see LABEL_EM_PER_METRE)."""
-    return LABEL_EM_PER_METRE * float(np.linalg.norm(np.subtract(viewer, at)))
+def label_spots(layout: Layout, camera: CameraSpec) -> dict[int, tuple[float, float]]:
+    """Where each object's tile lies: (x, y) offset from the object's centre (metres).
+
+    The first free spot of: in front, front-right, front-left, right, left, behind; free means
+    on the table, clear of the tiles placed before and of every other object's footprint and
+    of the strip of table behind it that the object hides from the camera (else, failing that,
+    clear of the footprints only; behind its own object only as the last resort).
+    """
+    right, away = view_axes(camera)
+    width, depth = LABEL_TILE
+    front = OBJECT_SIZE / 2 + LABEL_GAP + depth / 2
+    side = OBJECT_SIZE / 2 + LABEL_GAP + width / 2
+    candidates = [(0.0, -front), (side, -front), (-side, -front), (side, 0.0), (-side, 0.0)]
+    candidates.append((0.0, front))
+    reach = OBJECT_SIZE / math.sqrt(2)  # an object's footprint, square or round, fits in this
+    placed: list[np.ndarray] = []  # tile centres, (u, v) in the view's axes
+    spots: dict[int, tuple[float, float]] = {}
+    # The table an object hides behind it: its height over the tangent of the camera's pitch.
+    run = float(np.linalg.norm(np.subtract(camera.look_at, camera.position)[:2]))
+    hidden = OBJECT_SIZE * run / max(camera.position[2] - camera.look_at[2], 1e-9)
+    uv = {
+        obj.id: np.array([obj.position[:2] @ right, obj.position[:2] @ away])
+        for obj in layout.objects
+    }
+    for obj in layout.objects:
+        chosen = candidates[0]
+        free = [
+            (du, dv)
+            for du, dv in candidates
+            if _on_table(obj.position[:2] + du * right + dv * away, right, away)
+            and _tile_is_free(uv[obj.id] + (du, dv), obj.id, uv, placed, reach, 0.0)
+        ]
+        seen = [  # behind its own object, a tile is hidden by it
+            c
+            for c in free
+            if c[1] <= 0 and _tile_is_free(uv[obj.id] + c, obj.id, uv, placed, reach, hidden)
+        ]
+        if seen or free:
+            chosen = (seen or free)[0]
+        placed.append(uv[obj.id] + chosen)
+        offset = chosen[0] * right + chosen[1] * away
+        spots[obj.id] = (float(offset[0]), float(offset[1]))
+    return spots
+
+
+def _tile_is_free(
+    centre: np.ndarray,
+    object_id: int,
+    uv: dict[int, np.ndarray],
+    placed: list[np.ndarray],
+    reach: float,
+    hidden: float,
+) -> bool:
+    """Clear of the placed tiles, and of the other objects swept `hidden` away from the view."""
+    width, depth = LABEL_TILE
+    for other, at in uv.items():
+        if other == object_id:
+            continue
+        du = abs(at[0] - centre[0]) - width / 2
+        dv_near = at[1] - centre[1]  # the object's centre relative to the tile's, "away" axis
+        if dv_near >= 0:  # the object is beyond the tile
+            dv = max(dv_near - depth / 2, 0.0)
+        elif dv_near > -hidden:  # the tile is in the strip the object hides
+            dv = 0.0
+        else:  # the tile is beyond that strip
+            dv = max(-dv_near - hidden - depth / 2, 0.0)
+        if math.hypot(max(du, 0.0), dv) < reach + LABEL_GAP:
+            return False
+    return all(
+        abs(du) >= width + LABEL_GAP or abs(dv) >= depth + LABEL_GAP
+        for du, dv in (tile - centre for tile in placed)
+    )
+
+
+def _on_table(centre_xy: np.ndarray, right: np.ndarray, away: np.ndarray) -> bool:
+    width, depth = LABEL_TILE
+    for su in (-0.5, 0.5):
+        for sv in (-0.5, 0.5):
+            x, y = centre_xy + su * width * right + sv * depth * away
+            if not (TABLE.x_min <= x <= TABLE.x_max and TABLE.y_min <= y <= TABLE.y_max):
+                return False
+    return True
+
+
+@lru_cache(maxsize=256)
+def tile_image(text: str, background: tuple[int, int, int]) -> np.ndarray:
+    """A label tile's texture: `text` centred on `background`, a thin dark border. RGB uint8."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    height = LABEL_TILE_PX
+    width = round(height * LABEL_TILE[0] / LABEL_TILE[1])
+    image = Image.new("RGB", (width, height), background)
+    draw = ImageDraw.Draw(image)
+    draw.rectangle((0, 0, width - 1, height - 1), outline=LABEL_INK, width=4)
+    size = int(height * 0.78)
+    while True:  # the largest font (Pillow's own, no download) that fits
+        font = ImageFont.load_default(size=size)
+        left, top, right, bottom = draw.textbbox((0, 0), text, font=font)
+        if (right - left <= width * 0.88 and bottom - top <= height * 0.8) or size <= 8:
+            break
+        size -= 2
+    x = (width - (right - left)) / 2 - left
+    y = (height - (bottom - top)) / 2 - top
+    draw.text((x, y), text, fill=LABEL_INK, font=font)
+    # viser maps an image's first row to the plane's -y edge: flip it so the text's top is +y.
+    return np.ascontiguousarray(np.asarray(image, dtype=np.uint8)[::-1])
+
+
+def badge_text(label: str, rank: int) -> str:
+    """What a ranked object's gold tile says."""
+    return f"{label} #{rank}"
 
 
 def world_from_base(p_base: np.ndarray) -> np.ndarray:
@@ -172,7 +280,8 @@ class ViserClientView:
         self._lock = threading.RLock()
         self._arm_frames: list[viser.FrameHandle] = []
         self._objects: dict[int, viser.SceneNodeHandle] = {}
-        self._label_tops: dict[int, float] = {}  # object id -> label top above its centre
+        self._labels: dict[int, str] = {}  # object id -> label
+        self._label_spots: dict[int, tuple[float, float]] = {}  # object id -> tile offset
         self._badges: list[viser.SceneNodeHandle] = []
         self._path: viser.SceneNodeHandle | None = None
 
@@ -254,7 +363,8 @@ class ViserClientView:
         with self._lock, self.client.atomic():
             for handle in self._objects.values():
                 handle.remove()  # children (label, click targets, badge) too
-            self._label_tops = {}
+            self._labels = {obj.id: obj.label for obj in layout.objects}
+            self._label_spots = label_spots(layout, self._camera)
             self._objects = {obj.id: self._add_object(obj) for obj in layout.objects}
             self._badges = []
 
@@ -275,39 +385,34 @@ class ViserClientView:
             handle = scene.add_box(
                 name, color=_rgb(obj.color), dimensions=(OBJECT_SIZE,) * 3, position=p_world
             )
-        label_z = OBJECT_SIZE / 2 + LABEL_HEIGHT_ABOVE_OBJECT
-        label_bottom = p_world + np.array([0.0, 0.0, label_z])
-        em = label_em(label_bottom, self._camera.position)
-        self._label_tops[obj.id] = label_z + em * LABEL_PICK_EMS_HIGH
-        scene.add_label(
-            f"{name}/label",
-            obj.label,
-            position=(0.0, 0.0, label_z),
-            anchor="bottom-center",
-            font_screen_scale=LABEL_FONT_SCALE,
-        )
+        dx, dy = self._label_spots[obj.id]
+        self._add_tile(f"{name}/label", obj.label, LABEL_COLOR, (dx, dy, LABEL_LIFT))
         if self._on_pick is not None:
-            self._add_pick_box(name)
-            self._add_label_pick_plate(name, obj, label_bottom, em)
+            size = OBJECT_SIZE + 2 * PICK_MARGIN
+            self._add_click_target(f"{name}/pick", (size, size, size), (0.0, 0.0, 0.0))
             handle.on_click(self._click_handler(obj.id))
         return handle
 
-    def _add_pick_box(self, name: str) -> None:
-        size = OBJECT_SIZE + 2 * PICK_MARGIN
-        self._add_click_target(f"{name}/pick", (size, size, size), (0.0, 0.0, 0.0))
-
-    def _add_label_pick_plate(
-        self, name: str, obj: SceneObject, label_bottom: np.ndarray, em: float
-    ) -> None:
-        label_z = OBJECT_SIZE / 2 + LABEL_HEIGHT_ABOVE_OBJECT
-        width = em * (LABEL_PICK_EMS_PADDING + LABEL_PICK_EMS_PER_CHAR * len(obj.label))
-        height = em * LABEL_PICK_EMS_HIGH
-        wxyz = facing_wxyz(label_bottom, np.asarray(self._camera.position, dtype=float))
-        self._add_click_target(
-            f"{name}/pick_label",
-            (LABEL_PICK_THICKNESS, width, height),
-            (0.0, 0.0, label_z + height / 2),
-            wxyz=wxyz,
+    def _add_tile(
+        self,
+        name: str,
+        text: str,
+        background: tuple[int, int, int],
+        at: tuple[float, float, float],
+    ) -> viser.SceneNodeHandle:
+        """A flat tile on the table; `at` is its offset from the object's centre, z from the
+        table top."""
+        dx, dy, lift = at
+        return self.client.scene.add_image(
+            name,
+            tile_image(text, background),
+            render_width=LABEL_TILE[0],
+            render_height=LABEL_TILE[1],
+            format="png",
+            cast_shadow=False,
+            receive_shadow=False,
+            position=(dx, dy, -OBJECT_SIZE / 2 + lift),
+            wxyz=tile_wxyz(self._camera),
         )
 
     def _add_click_target(
@@ -340,27 +445,27 @@ class ViserClientView:
 
         return clicked
 
-    def show_ranking(self, ranking: Sequence[int]) -> None:
-        """Badge the ranked objects "#1", "#2", ... (ranking[0] first); the others get none."""
+    def show_ranking(self, ranking: Sequence[int | None]) -> None:
+        """Badge the ranked objects with their rank: ranking[k] gets "#k+1"; None is an empty
+        rank (numbered as the lists are: the ranks after it keep their numbers)."""
         with self._lock, self.client.atomic():
             for handle in self._badges:
                 handle.remove()
             self._badges = []
             for rank, object_id in enumerate(ranking, start=1):
-                if object_id in self._objects:
+                if object_id is not None and object_id in self._objects:
                     self._badges.extend(self._add_badge(object_id, rank))
 
     def _add_badge(self, object_id: int, rank: int) -> list[viser.SceneNodeHandle]:
-        scene = self.client.scene
         name = object_node_name(object_id)
-        label = scene.add_label(
+        dx, dy = self._label_spots[object_id]
+        tile = self._add_tile(
             f"{name}/rank",
-            f"#{rank}",
-            position=(0.0, 0.0, self._label_tops[object_id] + RANK_BADGE_GAP),
-            anchor="bottom-center",
-            font_screen_scale=RANK_FONT_SCALE,
+            badge_text(self._labels[object_id], rank),
+            RANK_COLOR,
+            (dx, dy, RANK_LIFT),
         )
-        disc = scene.add_cylinder(
+        disc = self.client.scene.add_cylinder(
             f"{name}/rank_disc",
             radius=RANK_DISC_RADIUS,
             height=RANK_DISC_THICKNESS,
@@ -369,7 +474,7 @@ class ViserClientView:
             receive_shadow=False,
             position=(0.0, 0.0, -OBJECT_SIZE / 2 + RANK_DISC_THICKNESS / 2 + 0.0005),
         )
-        return [label, disc]
+        return [tile, disc]
 
     def show_path(self, points: np.ndarray | None) -> None:
         """Draw a path (world frame, Shape: (N, 3)) as a smooth line; None removes it."""

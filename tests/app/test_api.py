@@ -240,6 +240,20 @@ def test_drafts_are_only_taken_while_ranking(client: TestClient) -> None:
     assert bad.status_code == 422 and "unknown object ids [42]" in bad.json()["detail"]
 
 
+def test_a_draft_keeps_its_empty_ranks(client: TestClient) -> None:
+    """Badges are numbered as the lists: [-, 2, 4, 1, -] badges 2 "#2", 4 "#3", 1 "#4"."""
+    token = _enrol(client)
+    _to_first_play(client, token)
+    _play_until_rank(client, token)
+    draft = {"ranking": [None, 2, 4, 1, None]}
+    assert client.post(f"/api/participants/{token}/draft", json=draft).status_code == 204
+    assert client.app.state.hub.ranking(token) == (None, 2, 4, 1, None)  # type: ignore[attr-defined]
+    twice = {"ranking": [None, 2, 2]}
+    assert client.post(f"/api/participants/{token}/draft", json=twice).status_code == 422
+    too_long = {"ranking": [None] * 6}
+    assert client.post(f"/api/participants/{token}/draft", json=too_long).status_code == 422
+
+
 def test_questions_are_validated(client: TestClient) -> None:
     token = _enrol(client)
     _to_first_play(client, token)
@@ -307,3 +321,15 @@ def test_openapi_schema_lists_the_participant_api(client: TestClient) -> None:
         assert f"/api/participants/{{token}}{path}" in schema["paths"]
     assert "/api/admin/participants" in schema["paths"]
     assert not any(path.startswith("/viewer") for path in schema["paths"])
+
+
+def test_the_favicon_is_served(client: TestClient) -> None:
+    import io
+
+    from PIL import Image
+
+    response = client.get("/favicon.ico")
+    assert response.status_code == 200
+    assert response.headers["content-type"] == "image/x-icon"
+    icon = Image.open(io.BytesIO(response.content))
+    assert icon.format == "ICO" and icon.size[0] >= 16

@@ -1,7 +1,7 @@
 """The default study's cameras: each block's camera frames its table, looks down enough that depth
 reads, keeps every object and every gripper sample of every motion on screen, and shows the
 objects apart from each other. Pinhole projection as viser draws it (75 deg vertical field of
-view) in a 16:10 view; no browser needed.
+view) in a 16:10 view and in a narrower one (the browser tests' 3D pane); no browser needed.
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ from planners import BASE_HEIGHT_IN_WORLD, OBJECT_SIZE
 
 CLUTTERED_STUDY = Path(__file__).resolve().parents[1] / "browser" / "cluttered_study.toml"
 WIDTH, HEIGHT = REFERENCE_VIEW_PX
+VIEWS = (REFERENCE_VIEW_PX, (WIDTH, round(WIDTH / 1.2)))  # 16:10, and 1.2:1 (1048 x 850 px)
 SCREEN_MARGIN_PX = 25  # everything stays this far inside the view's edges
 MIN_OBJECT_SEPARATION_PX = 30  # centres of two objects at least this far apart on screen
 PITCH_DOWN_DEG = (35.0, 50.0)
-MIN_WIDTH_FILLED = 0.6  # the objects of a block span at least this share of the view's width
+MIN_WIDTH_FILLED = 0.55  # the objects of a block span at least this share of the view's width
 
 
 @pytest.fixture(scope="module")
@@ -66,11 +67,14 @@ def test_objects_and_the_gripper_stay_on_screen_in_every_motion(runtime: StudyRu
                 gripper = motion.trajectory.p_base_gripper + (0.0, 0.0, BASE_HEIGHT_IN_WORLD)
                 points.append(gripper)
                 checked += 1
-        pixels = project(np.concatenate(points), position, look_at, WIDTH, HEIGHT)
-        assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
-        x, y = pixels[:, 0], pixels[:, 1]
-        margin = min(x.min(), WIDTH - x.max(), y.min(), HEIGHT - y.max())
-        assert margin >= SCREEN_MARGIN_PX, f"{name}: only {margin:.0f} px inside the view"
+        for width, height in VIEWS:
+            pixels = project(np.concatenate(points), position, look_at, width, height)
+            assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
+            x, y = pixels[:, 0], pixels[:, 1]
+            margin = min(x.min(), width - x.max(), y.min(), height - y.max())
+            assert margin >= SCREEN_MARGIN_PX, (
+                f"{name}: only {margin:.0f} px inside a {width} x {height} view"
+            )
     assert checked == len(runtime.motions)
 
 

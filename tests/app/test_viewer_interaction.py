@@ -7,6 +7,7 @@ sends the messages viser's browser client sends; the robot has no meshes, so thi
 from __future__ import annotations
 
 import asyncio
+import io
 import queue
 import time
 from collections.abc import Callable, Iterator
@@ -14,11 +15,20 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from app.simulate import viewer_client
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
-from app.viewer.scene import CameraSpec, RobotAssets, object_node_name, robot_assets
+from app.viewer.scene import (
+    RANK_COLOR,
+    CameraSpec,
+    RobotAssets,
+    badge_text,
+    object_node_name,
+    robot_assets,
+    tile_image,
+)
 from app.viewer.server import (
     CAMERA_LOG_INTERVAL_S,
     CameraThrottle,
@@ -265,29 +275,77 @@ def test_the_camera_throttle_reports_first_and_last() -> None:
     assert drain(reports) == []
 
 
-# -- rank badges ---------------------------------------------------------------------------------
+# -- labels and rank badges -----------------------------------------------------------------------
 def badge(name: str) -> Callable[[viewer_client.ServerMessage], bool]:
-    return viewer_client.is_message("LabelMessage", f"{name}/rank")
+    return viewer_client.is_message("ImageMessage", f"{name}/rank")
 
 
-def test_badges_are_drawn_above_the_ranked_objects(free_rig: Rig) -> None:
+def tile_text(message: viewer_client.ServerMessage, object_id: int, rank: int) -> bool:
+    """True if an image message carries the tile of this object's badge for this rank."""
+    image = Image.open(io.BytesIO(message["props"]["_data"])).convert("RGB")
+    label = load_layout(LAYOUT).by_id(object_id).label
+    return bool(np.array_equal(np.asarray(image), tile_image(badge_text(label, rank), RANK_COLOR)))
+
+
+def test_labels_are_tiles_on_the_table_from_the_first_frame(free_rig: Rig) -> None:
+    """No floating (HTML) labels: each label is a flat image child of its object, sent with it."""
+
+    async def scenario() -> list[viewer_client.ServerMessage]:
+        ws = await viewer_client.open_viewer(free_rig.url("known-a"))
+        received = await ws.receive_all(QUIET_S)
+        await ws.close()
+        return received
+
+    received = asyncio.run(scenario())
+    assert not any(m["type"] == "LabelMessage" for m in received)
+    for obj in load_layout(LAYOUT).objects:
+        name = f"{object_node_name(obj.id)}/label"
+        (tile,) = [m for m in received if m.get("name") == name and "props" in m]
+        assert tile["type"] == "ImageMessage"
+        (at,) = [m["position"] for m in received if m.get("name") == name and "position" in m]
+        assert at[2] < -0.02  # at the object's foot: on the table
+
+
+def test_label_tiles_cover_no_other_object() -> None:
+    """Every tile lies clear of every other object's footprint and of every other tile."""
+    from app.viewer.scene import LABEL_TILE, label_spots, view_axes
+    from planners import OBJECT_SIZE
+
+    for name in (LAYOUT, "cluttered-tools"):
+        layout = load_layout(name)
+        camera = CameraSpec((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
+        spots = label_spots(layout, camera)
+        right, away = view_axes(camera)
+        xy = {o.id: o.position[:2] for o in layout.objects}
+        uv = {i: np.array([p @ right, p @ away]) for i, p in xy.items()}
+        tiles = {i: uv[i] + (np.array(spots[i]) @ right, np.array(spots[i]) @ away) for i in uv}
+        half = np.array(LABEL_TILE) / 2
+        for i, tile in tiles.items():
+            for j in uv:
+                if j != i:  # the other object's square footprint, corners included
+                    gap = np.maximum(np.abs(uv[j] - tile) - half, 0.0)
+                    assert np.linalg.norm(gap) >= OBJECT_SIZE / np.sqrt(2), (name, i, j)
+                    assert (np.abs(tiles[j] - tile) >= 2 * half).any(), (name, i, j)
+
+
+def test_badges_are_numbered_as_the_lists(free_rig: Rig) -> None:
     async def scenario() -> None:
         ws, _ = await attach(free_rig, "known-a")
         free_rig.hub.show_ranking("known-a", [3, 1])
         first = await ws.receive_until(badge(object_node_name(3)))
         second = await ws.receive_until(badge(object_node_name(1)))
-        assert (first["props"]["text"], second["props"]["text"]) == ("#1", "#2")
+        assert tile_text(first, 3, 1) and tile_text(second, 1, 2)
         # A viewer that connects now (a reload) draws the same badges.
         late, _ = await attach(free_rig, "known-a")
-        assert (await late.receive_until(badge(object_node_name(3))))["props"]["text"] == "#1"
-        # Unranking object 3 removes its badge; object 1 moves up.
-        free_rig.hub.show_ranking("known-a", [1])
+        assert tile_text(await late.receive_until(badge(object_node_name(3))), 3, 1)
+        # Unranking object 3 leaves rank 1 empty: object 1 keeps its number, as in the lists.
+        free_rig.hub.show_ranking("known-a", [None, 1, 4, None])
         removed = await ws.receive_until(
             viewer_client.is_message("RemoveSceneNodeMessage", f"{object_node_name(3)}/rank")
         )
         assert removed
-        moved_up = await ws.receive_until(badge(object_node_name(1)))
-        assert moved_up["props"]["text"] == "#1"
+        assert tile_text(await ws.receive_until(badge(object_node_name(1))), 1, 2)
+        assert tile_text(await ws.receive_until(badge(object_node_name(4))), 4, 3)
         await ws.close()
         await late.close()
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import io
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -80,8 +79,8 @@ def test_a_participant_takes_the_study_in_chromium(
     definition = load_definition(settings.definition)
     camera = definition.viewer
     layout = load_layout(definition.blocks[0].layout)
-    if ARTIFACTS.exists():
-        shutil.rmtree(ARTIFACTS)
+    for old in ARTIFACTS.glob("0*.png"):  # this test's screenshots (other tests keep theirs)
+        old.unlink()
 
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
