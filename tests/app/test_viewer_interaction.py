@@ -223,6 +223,31 @@ def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
     assert moved in reported  # the attempt is logged too
 
 
+def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Rig) -> None:
+    """A participant's view carries its block's camera: the viewer moves there and a locked
+    camera is put back there, not at the study's [viewer] camera."""
+    layout = load_layout(LAYOUT)
+    rest = locked_rig.hub.snapshot("known-a")[0].arm_wxyz  # type: ignore[index]
+    block_camera = ((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
+    moved = (1.5, 0.2, 1.0)
+
+    async def scenario() -> tuple[list, list]:
+        ws, _ = await attach(locked_rig, "known-a")
+        await ws.receive_all(QUIET_S)
+        locked_rig.hub.show("known-a", ViewState(layout, rest, camera=block_camera))
+        shown = await ws.receive_all(QUIET_S)
+        await ws.send(viewer_client.camera_message(*block_camera))
+        await ws.send(viewer_client.camera_message(moved, block_camera[1]))
+        after_move = await ws.receive_all(QUIET_S)
+        await ws.close()
+        return camera_commands(shown), camera_commands(after_move)
+
+    shown, after_move = asyncio.run(scenario())
+    for commands in (shown, after_move):
+        positions = [m["position"] for m in commands if m["type"] == "SetCameraPositionMessage"]
+        assert positions and np.allclose(positions[-1], block_camera[0])
+
+
 def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
     spec = locked_rig.server.camera
 
