@@ -112,6 +112,7 @@ class MotionPreview:
     legibility: float  # toward the target, against every other object on the table
     goal_scores: tuple[GoalScore, ...]  # layout order
     beta: float
+    camera: tuple[Vec3, Vec3]  # (position, look_at) of the block's camera, where the view opens
 
     @property
     def target_label(self) -> str:
@@ -228,6 +229,7 @@ def build_preview(runtime: StudyRuntime, block: str, target_id: int, planner: st
         legibility=next(s.legibility for s in scores if s.is_target),
         goal_scores=scores,
         beta=DEFAULT_BETA,
+        camera=runtime.definition.camera_of(block),
     )
 
 
@@ -338,14 +340,10 @@ def replay_sections(
     return tuple(sections)
 
 
-def study_camera(runtime: StudyRuntime) -> ReplayCamera:
-    """The study's viewpoint, where every participant's view starts."""
-    viewer = runtime.definition.viewer
-    return ReplayCamera(
-        tuple(viewer.camera_position),  # type: ignore[arg-type]
-        tuple(viewer.camera_look_at),  # type: ignore[arg-type]
-        source="study",
-    )
+def study_camera(runtime: StudyRuntime, block: str) -> ReplayCamera:
+    """The study's viewpoint for this block, where participants' views of its table start."""
+    position, look_at = runtime.definition.camera_of(block)
+    return ReplayCamera(tuple(position), tuple(look_at), source="study")  # type: ignore[arg-type]
 
 
 def _vec3(value: object) -> Vec3 | None:
@@ -419,7 +417,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
             plays=plays,
             rankings=rankings,
             poses=poses,
-            fallback=study_camera(runtime),
+            fallback=study_camera(runtime, trial.block),
         ),
     )
 
@@ -438,7 +436,8 @@ def preview_playback(preview: MotionPreview) -> tuple[ViewState, dict[int, Previ
         )
         for s in preview.sections
     }
-    return ViewState(layout, motion.rest_before(1), path=path), sections
+    # Only the first view sets the camera: an experimenter who orbits keeps their view.
+    return ViewState(layout, motion.rest_before(1), path=path, camera=preview.camera), sections
 
 
 def replay_playback(replay: Replay) -> tuple[ViewState, dict[int, PreviewSection]]:

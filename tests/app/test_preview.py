@@ -101,7 +101,9 @@ def test_the_preview_playback_draws_the_path_and_plays_each_section(
 ) -> None:
     preview = build_preview(runtime, "uncluttered", 2, "straight_line")
     initial, sections = preview_playback(preview)
-    assert initial.path is preview.path_world and initial.camera is None
+    assert initial.path is preview.path_world
+    assert initial.camera == runtime.definition.camera_of("uncluttered")  # where the view opens
+    assert all(s.view.camera is None for s in sections.values())  # then the camera stays free
     assert sorted(sections) == [1, 2, 3]
     for number, section in sections.items():
         samples = preview.motion.section_samples(number)
