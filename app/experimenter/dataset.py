@@ -313,20 +313,6 @@ def participant_row(
     return row
 
 
-def answers_by_participant(
-    session: Session, participant_ids: Sequence[int]
-) -> dict[int, list[Answer]]:
-    """The answers of these participants in step order."""
-    out: dict[int, list[Answer]] = {pid: [] for pid in participant_ids}
-    for answer in session.scalars(
-        select(Answer)
-        .where(Answer.participant_id.in_(participant_ids))
-        .order_by(Answer.participant_id, Answer.step_index)
-    ):
-        out[answer.participant_id].append(answer)
-    return out
-
-
 def event_rows(session: Session, participant_ids: Sequence[int]) -> Iterator[dict[str, Any]]:
     """events.csv rows of these participants, in time order per participant."""
     for event in session.scalars(

@@ -22,6 +22,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
+from app import crud
 from app.core.db import Database
 from app.experimenter import columns
 from app.experimenter.columns import Column
@@ -29,7 +30,6 @@ from app.experimenter.csvfile import CsvFile
 from app.experimenter.dataset import (
     ParticipantData,
     StudyFacts,
-    answers_by_participant,
     event_rows,
     iso,
     participant_batches,
@@ -215,7 +215,7 @@ def write_export(
             first = True
             for batch in participant_batches(session):
                 ids = [d.participant.id for d in batch]
-                answers = answers_by_participant(session, ids)
+                answers = crud.answers_of(session, participant_ids=ids)
                 for loaded in batch:
                     participant = loaded.participant
                     for row in response_rows(facts, loaded):
