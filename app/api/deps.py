@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 import secrets
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, TypeVar
 
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPBasic, HTTPBasicCredentials
@@ -29,6 +30,7 @@ from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
 
 ADMIN_USER = "admin"
+T = TypeVar("T")
 
 
 # The app's shared objects. `async` so FastAPI resolves them on the event loop: a plain `def`
@@ -92,6 +94,16 @@ async def limit_enrolment(request: Request) -> None:
 
 
 EnrolGuardDep = Annotated[None, Depends(limit_enrolment)]
+
+
+async def run_write(db: Database, fn: Callable[[Session], T]) -> T:
+    """`fn` in one write transaction, run as the database runs requests (see Database.run)."""
+
+    def write() -> T:
+        with db.write() as session:
+            return fn(session)
+
+    return await db.run(write)
 
 
 def participant_or_404(session: Session, token: str, *, for_update: bool = False) -> Row:

@@ -36,6 +36,10 @@ class ActionRefused(ValueError):
     """An experimenter's action that cannot be done as asked (the message says why)."""
 
 
+class ParticipantNotFound(ActionRefused):
+    """No participant has the token (or external id) the action names."""
+
+
 @dataclass(frozen=True)
 class Control:
     """Whether the study enrols, and the live quota (None: no quota)."""
@@ -57,7 +61,7 @@ def _participant(session: Session, token: str) -> Participant:
         select(Participant).where(Participant.token == token).with_for_update()
     ).one_or_none()
     if participant is None:
-        raise ActionRefused("no participant has this token")
+        raise ParticipantNotFound("no participant has this token")
     return participant
 
 
@@ -115,7 +119,7 @@ def find_token(session: Session, *, token_or_external_id: str) -> str:
         )
     )
     if not tokens:
-        raise ActionRefused("no participant has this token or external id")
+        raise ParticipantNotFound("no participant has this token or external id")
     if len(tokens) > 1:
         raise ActionRefused(
             "several participants have this id under different link parameters; "

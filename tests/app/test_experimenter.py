@@ -421,3 +421,14 @@ def test_steps_read_in_words_and_a_trials_steps_are_one_stage() -> None:
     steps = (Step("consent"), Step("done"))
     assert progress_words(steps, 0, "declined", **words) == "declined consent"
     assert progress_words(steps, 99, "active", **words) == "completion page"
+
+
+def test_api_actions_say_unknown_participant_or_conflict(client: TestClient) -> None:
+    token = client.post("/api/participants", json={}).json()["token"]
+    body = {"reason": "test"}
+    unknown = client.post("/api/admin/participants/nobody/exclude", json=body, auth=ADMIN)
+    assert unknown.status_code == 404 and "no participant" in unknown.json()["detail"]
+    path = f"/api/admin/participants/{token}/exclude"
+    assert client.post(path, json=body, auth=ADMIN).status_code == 204
+    again = client.post(path, json=body, auth=ADMIN)
+    assert again.status_code == 409 and "already excluded" in again.json()["detail"]

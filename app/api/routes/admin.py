@@ -13,7 +13,7 @@ from fastapi import APIRouter, HTTPException, Query, status
 from pydantic import BaseModel, Field
 
 from app import crud
-from app.api.deps import AdminDep, CsrfDep, DatabaseDep, RuntimeDep, SettingsDep
+from app.api.deps import AdminDep, CsrfDep, DatabaseDep, RuntimeDep, SettingsDep, run_write
 from app.core.db import Database
 from app.experimenter import actions, overview
 from app.models import Answer, Participant, utcnow
@@ -153,15 +153,11 @@ async def study_overview(db: DatabaseDep, runtime: RuntimeDep, settings: Setting
 
 
 async def _act(db: Database, fn: Any) -> Any:
-    def write() -> Any:
-        with db.write() as session:
-            return fn(session)
-
     try:
-        return await db.run(write)
+        return await run_write(db, fn)
+    except actions.ParticipantNotFound as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
     except actions.ActionRefused as exc:
-        if "no participant" in str(exc):
-            raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
 
 

@@ -13,7 +13,14 @@ from urllib.parse import urlencode
 from fastapi import APIRouter, Form, HTTPException, Query, Request, status
 from fastapi.responses import HTMLResponse, PlainTextResponse, RedirectResponse
 
-from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep, SettingsDep
+from app.api.deps import (
+    AdminPageDep,
+    DatabaseDep,
+    PageCsrfDep,
+    RuntimeDep,
+    SettingsDep,
+    run_write,
+)
 from app.api.templating import render
 from app.core.db import Database
 from app.experimenter import actions, overview, participants, records, study_info
@@ -240,12 +247,8 @@ def _confirmed(confirm: str | None) -> None:
 
 
 async def _act(db: Database, fn: Any) -> Any:
-    def write() -> Any:
-        with db.write() as s:
-            return fn(s)
-
     try:
-        return await db.run(write)
+        return await run_write(db, fn)
     except actions.ActionRefused as exc:
         raise HTTPException(422, str(exc)) from exc
 
