@@ -22,39 +22,23 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 sys.path.insert(0, str(ROOT))
 
 import argparse  # noqa: E402
-import os  # noqa: E402
 import re  # noqa: E402
 import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
 import httpx  # noqa: E402
-from alembic import command  # noqa: E402
 
 from app.core.db import Database  # noqa: E402
-from app.core.migrate import alembic_config, upgrade_to_head  # noqa: E402
 from app.models import utcnow  # noqa: E402
 from app.simulate.population import populate  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
 from app.study.definition_loader import load_definition  # noqa: E402
 from app.study.runtime import build_runtime  # noqa: E402
+from bench.scratch_db import fresh_database  # noqa: E402
 
 PASSWORD = "bench"
 GOAL_MS = 500.0  # a page an experimenter waits for
-
-
-def fresh_database(kind: str, scratch: Path) -> str | None:
-    if kind == "sqlite":
-        url = f"sqlite:///{scratch / 'dashboard.db'}"
-    else:
-        url = os.environ.get("STUDY_BENCH_POSTGRES_URL") or os.environ.get(
-            "STUDY_TEST_POSTGRES_URL", ""
-        )
-        if not url:
-            return None
-        command.downgrade(alembic_config(url), "base")
-    upgrade_to_head(url)
-    return url
 
 
 def sign_in(http: httpx.Client) -> None:
@@ -96,7 +80,7 @@ def main() -> int:
     print("-" * len(header))
     with tempfile.TemporaryDirectory(prefix="bench-dashboard-") as scratch:
         for kind in args.databases:
-            url = fresh_database(kind, Path(scratch))
+            url = fresh_database(kind, Path(scratch) / "dashboard.db")
             if url is None:
                 print(f"{kind:<11}skipped: set STUDY_BENCH_POSTGRES_URL")
                 continue

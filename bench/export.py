@@ -26,15 +26,13 @@ import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
-from alembic import command  # noqa: E402
-
 from app.core.db import Database  # noqa: E402
-from app.core.migrate import alembic_config, upgrade_to_head  # noqa: E402
 from app.experimenter.export import zip_folder  # noqa: E402
 from app.models import utcnow  # noqa: E402
 from app.simulate.population import populate  # noqa: E402
 from app.study.definition_loader import load_definition  # noqa: E402
 from app.study.runtime import build_runtime  # noqa: E402
+from bench.scratch_db import fresh_database  # noqa: E402
 
 # Peak memory of the export process, measured by the kernel, printed by a wrapper.
 MEASURE = (
@@ -45,20 +43,6 @@ MEASURE = (
     "print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
     "sys.exit(code)"
 )
-
-
-def fresh_database(kind: str, scratch: Path, n: int) -> str | None:
-    if kind == "sqlite":
-        url = f"sqlite:///{scratch / f'export-{n}.db'}"
-    else:
-        url = os.environ.get("STUDY_BENCH_POSTGRES_URL") or os.environ.get(
-            "STUDY_TEST_POSTGRES_URL", ""
-        )
-        if not url:
-            return None
-        command.downgrade(alembic_config(url), "base")
-    upgrade_to_head(url)
-    return url
 
 
 def main() -> int:
@@ -78,7 +62,7 @@ def main() -> int:
         scratch = Path(scratch_name)
         for kind in args.databases:
             for n in args.participants:
-                url = fresh_database(kind, scratch, n)
+                url = fresh_database(kind, scratch / f"export-{n}.db")
                 if url is None:
                     print(f"{kind:<11}skipped: set STUDY_BENCH_POSTGRES_URL")
                     break

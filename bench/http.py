@@ -30,11 +30,9 @@ import os  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
-from alembic import command  # noqa: E402
-
-from app.core.migrate import alembic_config, upgrade_to_head  # noqa: E402
 from app.simulate.crowd import CrowdReport, crowd  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
+from bench.scratch_db import fresh_database  # noqa: E402
 
 GOAL_SUBMIT_P99_MS = 100.0
 
@@ -42,21 +40,6 @@ GOAL_SUBMIT_P99_MS = 100.0
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def fresh_database(kind: str, scratch: Path) -> str | None:
-    if kind == "sqlite":
-        path = scratch / f"study-{time.monotonic_ns()}.db"
-        url = f"sqlite:///{path}"
-    else:
-        url = os.environ.get("STUDY_BENCH_POSTGRES_URL") or os.environ.get(
-            "STUDY_TEST_POSTGRES_URL", ""
-        )
-        if not url:
-            return None
-        command.downgrade(alembic_config(url), "base")
-    upgrade_to_head(url)
-    return url
 
 
 def run(
@@ -107,7 +90,7 @@ def main() -> int:
         cache = ROOT / "data" / "cache"
         for database in args.databases:
             for n in args.participants:
-                url = fresh_database(database, Path(scratch))
+                url = fresh_database(database, Path(scratch) / f"study-{time.monotonic_ns()}.db")
                 if url is None:
                     print(f"{database:<11}skipped: set STUDY_BENCH_POSTGRES_URL")
                     break
