@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 from alembic import command
@@ -22,19 +23,24 @@ POSTGRES_URL = os.environ.get("STUDY_TEST_POSTGRES_URL")
 pytestmark = pytest.mark.skipif(not POSTGRES_URL, reason="STUDY_TEST_POSTGRES_URL is not set")
 
 
-def test_bot_walks_the_trial_on_postgresql(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def fresh_settings(tmp_path: Path) -> Settings:
+    """The small study on an emptied, migrated PostgreSQL database (no 3D server)."""
     assert POSTGRES_URL is not None
     command.downgrade(alembic_config(POSTGRES_URL), "base")
     upgrade_to_head(POSTGRES_URL)
-    settings = Settings(
+    return Settings(
         definition=SMALL_STUDY,
         database_url=POSTGRES_URL,
         admin_password=ADMIN_PASSWORD,
         viewer_enabled=False,
         require_viewer=False,
         playback_speed=50.0,
-        cache_dir=tmp_path,
+        cache_dir=tmp_path / "cache",
     )
+
+
+def test_bot_walks_the_trial_on_postgresql(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    settings = fresh_settings(tmp_path)
     with TestClient(create_app(settings)) as client:
         run = walk(client, url_params={"PROLIFIC_PID": "pg"})
         assert len(run.rankings) == 4 and len(run.answers) == 5
@@ -53,18 +59,7 @@ def test_the_dashboard_and_the_exports_on_postgresql(tmp_path) -> None:  # type:
     """The experimenter's queries use backend-specific SQL (durations, JSON as text)."""
     from tests.app.admin_session import sign_in
 
-    assert POSTGRES_URL is not None
-    command.downgrade(alembic_config(POSTGRES_URL), "base")
-    upgrade_to_head(POSTGRES_URL)
-    settings = Settings(
-        definition=SMALL_STUDY,
-        database_url=POSTGRES_URL,
-        admin_password=ADMIN_PASSWORD,
-        viewer_enabled=False,
-        require_viewer=False,
-        playback_speed=50.0,
-        cache_dir=tmp_path / "cache",
-    )
+    settings = fresh_settings(tmp_path)
     from app.experimenter.export import write_export
 
     auth = ("admin", ADMIN_PASSWORD)
