@@ -11,7 +11,7 @@ import asyncio
 from typing import Annotated, Any
 from urllib.parse import urlencode
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
 
 from app.api.deps import AdminPageDep, DatabaseDep, RuntimeDep
@@ -28,13 +28,22 @@ router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
 Switch = Annotated[bool, Query()]
 
 
-def _selection(pilots: bool, simulated: bool, excluded: bool, incomplete: bool) -> Selection:
+def _selection(
+    pilots: Switch = False,
+    simulated: Switch = False,
+    excluded: Switch = False,
+    incomplete: Switch = False,
+) -> Selection:
+    """Whose rankings count, from the page's switches (a dependency of both routes)."""
     return Selection(
         include_pilots=pilots,
         include_simulated=simulated,
         include_excluded=excluded,
         include_incomplete=incomplete,
     )
+
+
+SelectionDep = Annotated[Selection, Depends(_selection)]
 
 
 def _query(selection: Selection) -> str:
@@ -78,14 +87,10 @@ async def analysis_page(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
-    pilots: Switch = False,
-    simulated: Switch = False,
-    excluded: Switch = False,
-    incomplete: Switch = False,
+    selection: SelectionDep,
     models: Switch = False,
 ) -> HTMLResponse:
     """The analysis of the chosen participants' rankings (the mixed models when asked)."""
-    selection = _selection(pilots, simulated, excluded, incomplete)
     result, n_people = await _analysis(request, db, runtime, selection, models=models)
     return render(
         request,
@@ -110,15 +115,11 @@ async def analysis_figure(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
-    pilots: Switch = False,
-    simulated: Switch = False,
-    excluded: Switch = False,
-    incomplete: Switch = False,
+    selection: SelectionDep,
 ) -> Response:
     """One figure of the analysis page as a PNG (the models are not fitted for it)."""
     if name not in figures.FIGURES:
         raise HTTPException(404, f"there is no figure {name[:40]!r}")
-    selection = _selection(pilots, simulated, excluded, incomplete)
     result, _n = await _analysis(request, db, runtime, selection, models=False)
     png = await asyncio.to_thread(figures.figure_png, result, name)
     return Response(png, media_type="image/png", headers=NO_STORE)
