@@ -325,10 +325,27 @@ def get_play(session: Session, *, trial_id: int, section: int) -> Row | None:
     )
 
 
-def create_play(session: Session, *, trial_id: int, section: int) -> int:
-    """Record that a section's playback was requested; returns the play's id."""
+def create_play(
+    session: Session,
+    *,
+    trial_id: int,
+    section: int,
+    fractions: tuple[float, float, float, float],
+) -> int:
+    """Record that a section's playback was requested, with what it shows (start time, end
+    time, start path, end path fractions of the motion); returns the play's id."""
+    start_t, end_t, start_p, end_p = fractions
     result = session.connection().execute(
-        _INSERT_PLAY, {"trial_id": trial_id, "section": section, "requested_at": utcnow()}
+        _INSERT_PLAY,
+        {
+            "trial_id": trial_id,
+            "section": section,
+            "requested_at": utcnow(),
+            "start_time_fraction": start_t,
+            "end_time_fraction": end_t,
+            "start_path_fraction": start_p,
+            "end_path_fraction": end_p,
+        },
     )
     return _new_id(result)
 

@@ -9,6 +9,7 @@ from sqlalchemy import (
     JSON,
     Boolean,
     DateTime,
+    Float,
     ForeignKey,
     Index,
     Integer,
@@ -106,7 +107,12 @@ class Trial(Base):
 
 
 class SectionPlay(Base):
-    """Playback of one section: requested, started once a viewer was attached, ended."""
+    """Playback of one section: requested, started once a viewer was attached, ended.
+
+    What it showed, as fractions of the whole motion's duration and gripper path length: from
+    ``start_*`` (the pause before it, or 0 when it replays from the home pose) to ``end_*`` (the
+    section's end). Empty on plays stored before these were recorded.
+    """
 
     __tablename__ = "section_plays"
     __table_args__ = (UniqueConstraint("trial_id", "section"),)
@@ -117,6 +123,10 @@ class SectionPlay(Base):
     requested_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(default=None)
     ended_at: Mapped[datetime | None] = mapped_column(default=None)
+    start_time_fraction: Mapped[float | None] = mapped_column(Float, default=None)
+    end_time_fraction: Mapped[float | None] = mapped_column(Float, default=None)
+    start_path_fraction: Mapped[float | None] = mapped_column(Float, default=None)
+    end_path_fraction: Mapped[float | None] = mapped_column(Float, default=None)
 
     trial: Mapped[Trial] = relationship(back_populates="plays")
 

@@ -32,12 +32,16 @@ from planners.straight import plan_straight_line
 from planners.trajectory import (
     DEFAULT_N_SECTIONS,
     DEFAULT_RATE_HZ,
+    DEFAULT_SECTION_CUT,
+    DEFAULT_SECTION_TIMING,
+    SECTION_CUTS,
+    SECTION_TIMINGS,
     Trajectory,
     build_trajectory,
 )
 from planners.validity import MotionValidity, check_motion, format_failures
 
-CACHE_FORMAT = "motion/3"  # 3: entries store whether the potential field converged
+CACHE_FORMAT = "motion/4"  # 4: section cut rule and section timing are named choices
 # What a stuck potential-field descent does in the study (planners.potential_field
 # UNCONVERGED_CHOICES): the published code ends the path where the descent stopped ("stop");
 # the study joins the target to it with a straight segment ("append") so every motion reaches
@@ -136,23 +140,39 @@ class Motion:
     workspace_shift: float = 0.0  # m, largest move of a waypoint by keep_in_workspace
     converged: bool | None = None  # the potential field's descents converged (None: other planner)
 
-    def validity(self) -> MotionValidity:
+    def validity(self, *, min_section_duration: float = 0.0) -> MotionValidity:
         """The validity check (planners.validity) of the trajectory as the robot plays it."""
         return check_motion(
             self.trajectory.p_base_gripper,
             self.request.layout,
             self.request.target_id,
             converged=self.converged,
+            section_durations=self.trajectory.section_durations(),
+            min_section_duration=min_section_duration,
         )
 
 
 @dataclass(frozen=True)
 class Timing:
-    """How paths become trajectories (part of every cache key)."""
+    """How paths become trajectories (part of every cache key); see planners.trajectory for
+    ``section_cut`` (where sections end) and ``section_timing`` (rest to rest or continuous)."""
 
     rate_hz: float = DEFAULT_RATE_HZ
     peak_speed: float = STUDY_PEAK_SPEED
     n_sections: int = DEFAULT_N_SECTIONS
+    section_cut: str = DEFAULT_SECTION_CUT
+    section_timing: str = DEFAULT_SECTION_TIMING
+
+    def __post_init__(self) -> None:
+        if self.section_cut not in SECTION_CUTS:
+            raise ValueError(
+                f"section_cut must be one of {', '.join(SECTION_CUTS)}; got {self.section_cut!r}"
+            )
+        if self.section_timing not in SECTION_TIMINGS:
+            raise ValueError(
+                f"section_timing must be one of {', '.join(SECTION_TIMINGS)}; "
+                f"got {self.section_timing!r}"
+            )
 
 
 def plan_path_converged(
@@ -205,7 +225,13 @@ def motion_key(request: MotionRequest, *, q_start: np.ndarray, timing: Timing) -
         "planner": request.planner,
         "params": {k: request.params[k] for k in sorted(request.params)},
         "q_start": [float(v) for v in q_start],
-        "timing": [timing.rate_hz, timing.peak_speed, timing.n_sections],
+        "timing": [
+            timing.rate_hz,
+            timing.peak_speed,
+            timing.n_sections,
+            timing.section_cut,
+            timing.section_timing,
+        ],
         "pf_xi_variant": PF_XI_VARIANT,
         "workspace_min_radius": WORKSPACE_MIN_RADIUS,
     }
@@ -228,6 +254,8 @@ def compute_motion(
         n_sections=timing.n_sections,
         rate_hz=timing.rate_hz,
         peak_speed=timing.peak_speed,
+        section_cut=timing.section_cut,
+        section_timing=timing.section_timing,
     )
     key = motion_key(request, q_start=q_start, timing=timing)
     shift = float(np.linalg.norm(path - planned, axis=1).max())
@@ -298,6 +326,7 @@ def study_motions(
     baxter: Baxter | None = None,
     progress: TextIO | None = sys.stderr,
     on_invalid: str = "warn",
+    min_section_duration: float = 0.0,
 ) -> list[Motion]:
     """Every requested motion, from the disk cache where present, else planned and stored.
 
@@ -305,7 +334,8 @@ def study_motions(
     Raises the planner's or IK's error, naming the motion, if one cannot be planned.
     Every motion then gets the validity check (``check_motions``); ``on_invalid`` says what
     failures do: "warn" writes one line per failure, naming the motion, to stderr, "error"
-    raises ValueError with those lines, "ignore" skips the check.
+    raises ValueError with those lines, "ignore" skips the check. A section shorter than
+    ``min_section_duration`` seconds fails the check.
     """
     if on_invalid not in ON_INVALID_CHOICES:
         raise ValueError(f"on_invalid must be one of {ON_INVALID_CHOICES}, got {on_invalid!r}")
@@ -340,7 +370,7 @@ def study_motions(
             _progress(progress, len(missing), len(missing), "done", started)
     ready = [m for m in motions if m is not None]
     if on_invalid != "ignore":
-        failures = format_failures(check_motions(ready))
+        failures = format_failures(check_motions(ready, min_section_duration=min_section_duration))
         if failures and on_invalid == "error":
             raise ValueError(f"invalid motions:\n{failures}")
         if failures:
@@ -348,9 +378,13 @@ def study_motions(
     return ready
 
 
-def check_motions(motions: Iterable[Motion]) -> list[tuple[str, MotionValidity]]:
+def check_motions(
+    motions: Iterable[Motion], *, min_section_duration: float = 0.0
+) -> list[tuple[str, MotionValidity]]:
     """The validity check of every motion, each with its title (layout, target label, planner)."""
-    return [(m.request.title, m.validity()) for m in motions]
+    return [
+        (m.request.title, m.validity(min_section_duration=min_section_duration)) for m in motions
+    ]
 
 
 __all__ = [

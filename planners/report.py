@@ -44,7 +44,7 @@ class MotionScore:
     failures: tuple[str, ...] = ()  # the validity check's reasons; empty: valid
 
 
-def score_motion(motion: Motion) -> MotionScore:
+def score_motion(motion: Motion, *, min_section_duration: float = 0.0) -> MotionScore:
     """Legibility and the observer's rank of the target at each cut of one motion."""
     layout, trajectory = motion.request.layout, motion.trajectory
     goals = layout.positions
@@ -53,8 +53,7 @@ def score_motion(motion: Motion) -> MotionScore:
     for cut in trajectory.cuts:
         order = point_position_ranking(trajectory.p_base_gripper[cut.index], goals)
         ranks.append(int(np.flatnonzero(order == target)[0]) + 1)
-    check = motion.validity()
-    bounds = [0.0, *(c.time for c in trajectory.cuts), trajectory.duration]
+    check = motion.validity(min_section_duration=min_section_duration)
     return MotionScore(
         converged=motion.converged,
         min_clearance=check.min_clearance,
@@ -62,7 +61,7 @@ def score_motion(motion: Motion) -> MotionScore:
         end_error=check.end_error,
         cut_time_fractions=tuple(c.time_fraction for c in trajectory.cuts),
         cut_arc_fractions=tuple(c.arc_fraction for c in trajectory.cuts),
-        section_durations=tuple(b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)),
+        section_durations=tuple(float(d) for d in trajectory.section_durations()),
         target_label=layout.by_id(motion.request.target_id).label,
         failures=check.failures,
         layout=layout.name,
@@ -81,6 +80,7 @@ def study_report(
     planners: Sequence[str] = tuple(PLANNERS),
     cache_dir: str | os.PathLike[str],
     timing: Timing | None = None,
+    min_section_duration: float = 0.0,
 ) -> list[MotionScore]:
     """Scores of every (layout target, planner) motion."""
     requests = [
@@ -90,7 +90,7 @@ def study_report(
         for planner in planners
     ]
     motions = study_motions(requests, cache_dir=cache_dir, timing=timing, on_invalid="ignore")
-    return [score_motion(m) for m in motions]
+    return [score_motion(m, min_section_duration=min_section_duration) for m in motions]
 
 
 def format_report(layouts: Sequence[Layout], scores: Sequence[MotionScore]) -> str:

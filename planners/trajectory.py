@@ -1,9 +1,10 @@
 """Timed joint trajectories for the study: a Cartesian path, smooth timing, IK, section cuts.
 
 ``build_trajectory`` turns a Cartesian gripper path (waypoints in the base frame) into samples at
-``rate_hz``: arc length follows a minimum-jerk profile s(tau) = L (10 tau^3 - 15 tau^4 + 6 tau^5),
-whose peak speed is 1.875 L / D, so the duration D = 1.875 L / peak_speed makes the peak Cartesian
-speed exactly ``peak_speed``.  Samples lie at i / rate_hz plus one final sample exactly at D.
+``rate_hz``: over a stretch of arc length L, arc length follows a minimum-jerk profile
+s(tau) = L (10 tau^3 - 15 tau^4 + 6 tau^5), whose peak speed is 1.875 L / D, so the duration
+D = 1.875 L / peak_speed makes the peak Cartesian speed exactly ``peak_speed``.  The stretch is the
+whole path or each section (``section_timing`` below).
 
 Between waypoints the gripper follows a curve through every waypoint, parameterised by chord
 length: x-y follow a natural cubic spline (tangents are continuous, so a planner's keyframe
@@ -11,11 +12,25 @@ polyline plays without corners), height follows a shape-preserving cubic (PCHIP)
 that only decreases along the waypoints (the potential field's) only decreases along the curve.
 Both reproduce straight lines exactly.
 
-The trajectory is split into ``n_sections`` sections as the published study code does: the cuts
-sit at waypoint-index fractions k / n_sections of the Cartesian path (rounded to the nearest
-waypoint).  Each cut is mapped to the sample nearest its arc-length position; the robot pauses on
-that sample, so a cut's ``time``, ``time_fraction`` and ``arc_fraction`` are those of the sample
-(within half a sample step of the waypoint's own arc-length fraction).
+The trajectory is split into ``n_sections`` sections; where the cuts fall and how the sections
+are timed are two named choices (the paper says neither; the published study script answers both):
+
+``section_cut``
+    ``"waypoints"`` (the published study script): the script slices the list of N waypoints at
+    floor(k N / n) and plays each slice as its own motion, so section k ends on the last waypoint
+    of slice k, index floor(k N / n) - 1 (the next section starts there and passes the first
+    waypoint of its slice).  ``"time"``: where one continuous minimum-jerk motion reaches k / n of
+    its duration.  ``"arc_length"``: at k / n of the path's length.
+``section_timing``
+    ``"rest_to_rest"`` (the published study script): every section is its own minimum-jerk
+    motion from rest to rest with the same peak speed, so the arm stops at each cut and the cut
+    sample is exactly the cut point.  ``"continuous"``: one minimum-jerk motion over the whole
+    path; the arm pauses on the sample nearest the cut's arc length (within half a sample step),
+    and a cut's ``time``, ``time_fraction`` and ``arc_fraction`` are those of that sample.
+
+Samples lie ``1 / rate_hz`` apart within each timed motion, which ends on one extra sample exactly
+at its end (with rest-to-rest timing, at every cut too): the viewer plays a section by indexing
+its samples at ``rate_hz`` from the section's start.
 """
 
 from __future__ import annotations
@@ -30,6 +45,11 @@ from scipy.interpolate import CubicSpline, PchipInterpolator
 from planners.baxter import RIGHT_ARM_JOINTS, Baxter
 
 DEFAULT_N_SECTIONS = 3
+SECTION_CUTS: tuple[str, ...] = ("waypoints", "time", "arc_length")
+SECTION_TIMINGS: tuple[str, ...] = ("rest_to_rest", "continuous")
+# What the published study script does (see the module docstring).
+DEFAULT_SECTION_CUT = "waypoints"
+DEFAULT_SECTION_TIMING = "rest_to_rest"
 DEFAULT_RATE_HZ = 30.0
 DEFAULT_PEAK_SPEED = 0.25  # m/s: a calm, realistic speed for Baxter reaching over a table
 # Peak of d sigma / d tau for the minimum-jerk profile sigma = 10 tau^3 - 15 tau^4 + 6 tau^5.
@@ -158,6 +178,20 @@ class Trajectory:
         bounds = [0, *(c.index for c in self.cuts), self.n_samples - 1]
         return bounds[k - 1], bounds[k]
 
+    def section_bounds(self) -> tuple[int, ...]:
+        """Sample index where each section starts, then the last sample: (n_sections + 1,)."""
+        return (0, *(c.index for c in self.cuts), self.n_samples - 1)
+
+    def section_durations(self) -> np.ndarray:
+        """Seconds of every section. Shape: (n_sections,)."""
+        return np.diff(self.t[list(self.section_bounds())])
+
+    def boundary_fractions(self) -> tuple[tuple[float, float], ...]:
+        """(time, path length) fractions of every section boundary: the start (0, 0), each
+        cut's, the end (1, 1). Length n_sections + 1."""
+        inner = tuple((c.time_fraction, c.arc_fraction) for c in self.cuts)
+        return ((0.0, 0.0), *inner, (1.0, 1.0))
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form (plain lists and floats; round-trips exactly through json)."""
         return {
@@ -223,7 +257,19 @@ def _check_path(path: Any) -> np.ndarray:
     return path
 
 
-def _check_timing(path: np.ndarray, n_sections: Any, rate_hz: Any, peak_speed: Any) -> None:
+def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+
+
+def _check_timing(
+    path: np.ndarray,
+    n_sections: Any,
+    rate_hz: Any,
+    peak_speed: Any,
+    section_cut: Any = DEFAULT_SECTION_CUT,
+    section_timing: Any = DEFAULT_SECTION_TIMING,
+) -> None:
     if isinstance(n_sections, bool) or not isinstance(n_sections, int | np.integer):
         raise ValueError(f"n_sections must be an integer, got {n_sections!r}")
     if n_sections < 1:
@@ -232,10 +278,51 @@ def _check_timing(path: np.ndarray, n_sections: Any, rate_hz: Any, peak_speed: A
         raise ValueError(
             f"{n_sections} sections need at least {n_sections + 1} waypoints, got {len(path)}"
         )
+    _check_choice(section_cut, "section_cut", SECTION_CUTS)
+    _check_choice(section_timing, "section_timing", SECTION_TIMINGS)
+    if section_cut == "waypoints" and n_sections > 1 and len(path) < 2 * n_sections:
+        raise ValueError(
+            f'section_cut "waypoints" needs at least {2 * n_sections} waypoints for '
+            f"{n_sections} sections (the first section ends on waypoint floor(N / {n_sections}) "
+            f"- 1, which must not be the start), got {len(path)}"
+        )
     _positive(rate_hz, "rate_hz")
     _positive(peak_speed, "peak_speed")
     if not np.any(np.diff(path, axis=0)):
         raise ValueError("path has zero length (all waypoints coincide)")
+
+
+def cut_arc_lengths(
+    s_waypoints: np.ndarray, *, n_sections: int, section_cut: str = DEFAULT_SECTION_CUT
+) -> np.ndarray:
+    """Arc length of each inner cut (see the module docstring for the rules).
+
+    Shape: s_waypoints (N,) the arc length of every waypoint, increasing -> (n_sections - 1,).
+    """
+    s_waypoints = np.asarray(s_waypoints, dtype=float)
+    _check_choice(section_cut, "section_cut", SECTION_CUTS)
+    n = len(s_waypoints)
+    length = float(s_waypoints[-1])
+    k = np.arange(1, n_sections)
+    if section_cut == "waypoints":
+        return s_waypoints[(k * n) // n_sections - 1]
+    if section_cut == "time":
+        return length * min_jerk(k / n_sections)
+    return length * k / n_sections
+
+
+def _timed(length: float, *, rate_hz: float, peak_speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times and arc lengths of one minimum-jerk motion over ``length`` from rest to rest.
+
+    Shape: -> (t (S,), s (S,)), t from 0 to its duration, samples 1 / rate_hz apart plus one
+    exactly at the end.
+    """
+    duration = MIN_JERK_PEAK_RATIO * length / peak_speed
+    t = np.arange(math.ceil(duration * rate_hz)) / rate_hz
+    t = np.append(t[t < duration - TIME_TOLERANCE], duration)
+    s = length * min_jerk(t / duration)
+    s[-1] = length
+    return t, s
 
 
 def sample_path(
@@ -244,45 +331,59 @@ def sample_path(
     n_sections: int = DEFAULT_N_SECTIONS,
     rate_hz: float = DEFAULT_RATE_HZ,
     peak_speed: float = DEFAULT_PEAK_SPEED,
+    section_cut: str = DEFAULT_SECTION_CUT,
+    section_timing: str = DEFAULT_SECTION_TIMING,
 ) -> tuple[np.ndarray, np.ndarray, tuple[SectionCut, ...]]:
     """Timing and section cuts of a Cartesian path, without IK (pure; see module docstring).
 
     Shape: path (N, 3) -> (t (T,), p (T, 3), cuts: n_sections - 1 SectionCut).
     """
     path = _check_path(path)
-    _check_timing(path, n_sections, rate_hz, peak_speed)
+    _check_timing(path, n_sections, rate_hz, peak_speed, section_cut, section_timing)
+    rate_hz, peak_speed = float(rate_hz), float(peak_speed)
     curve, s_way = _curve(path)
     length = float(s_way[-1])
+    s_cuts = cut_arc_lengths(s_way, n_sections=n_sections, section_cut=section_cut)
+    bounds_s = np.concatenate([[0.0], s_cuts, [length]])
+    if np.any(np.diff(bounds_s) <= 0):
+        raise ValueError(
+            f"the cuts at arc lengths {np.round(s_cuts, 4).tolist()} m of {length:.4f} m leave "
+            "an empty section: a section of the path has no length (repeated waypoints)"
+        )
 
-    # Minimum jerk in arc length; this duration makes the peak speed exactly peak_speed.
-    duration = MIN_JERK_PEAK_RATIO * length / float(peak_speed)
-    t = np.arange(math.ceil(duration * rate_hz)) / float(rate_hz)
-    t = np.append(t[t < duration - TIME_TOLERANCE], duration)
-    s = length * min_jerk(t / duration)
-    s[-1] = length
+    if section_timing == "rest_to_rest":
+        t_parts, s_parts, indices = [np.zeros(1)], [np.zeros(1)], []
+        for a, b in zip(bounds_s[:-1], bounds_s[1:], strict=True):
+            t_k, s_k = _timed(b - a, rate_hz=rate_hz, peak_speed=peak_speed)
+            t_parts.append(t_parts[-1][-1] + t_k[1:])
+            s_parts.append(a + s_k[1:])
+            indices.append(sum(len(part) for part in t_parts) - 1)
+        t, s = np.concatenate(t_parts), np.concatenate(s_parts)
+        s[indices] = bounds_s[1:]  # exactly on the cut, whatever the round-off of the sums
+        indices = indices[:-1]
+    else:
+        t, s = _timed(length, rate_hz=rate_hz, peak_speed=peak_speed)
+        indices = [int(np.argmin(np.abs(s - cut))) for cut in s_cuts]
     p = curve(s)
     p[0], p[-1] = path[0], path[-1]
 
-    cuts = []
-    for k in range(1, n_sections):
-        waypoint = math.floor(k * (len(path) - 1) / n_sections + 0.5)
-        index = int(np.argmin(np.abs(s - s_way[waypoint])))
-        cuts.append(
-            SectionCut(
-                index=index,
-                time=float(t[index]),
-                time_fraction=float(t[index] / duration),
-                arc_fraction=float(s[index] / length),
-            )
+    duration = float(t[-1])
+    cuts = tuple(
+        SectionCut(
+            index=index,
+            time=float(t[index]),
+            time_fraction=float(t[index] / duration),
+            arc_fraction=float(s[index] / length),
         )
-    bounds = [0, *(c.index for c in cuts), len(t) - 1]
+        for index in indices
+    )
+    bounds = [0, *indices, len(t) - 1]
     if any(b <= a for a, b in zip(bounds, bounds[1:], strict=False)):
         raise ValueError(
             f"cut samples {bounds[1:-1]} of {len(t)} leave an empty section: too few samples "
-            f"for {n_sections} sections (raise rate_hz or lower peak_speed) or a section of "
-            "the path has no length"
+            f"for {n_sections} sections (raise rate_hz or lower peak_speed)"
         )
-    return t, p, tuple(cuts)
+    return t, p, cuts
 
 
 def _curve(path: np.ndarray) -> tuple[Any, np.ndarray]:
@@ -333,6 +434,8 @@ def build_trajectory(
     n_sections: int = DEFAULT_N_SECTIONS,
     rate_hz: float = DEFAULT_RATE_HZ,
     peak_speed: float = DEFAULT_PEAK_SPEED,
+    section_cut: str = DEFAULT_SECTION_CUT,
+    section_timing: str = DEFAULT_SECTION_TIMING,
 ) -> Trajectory:
     """Time a Cartesian gripper path, solve IK per sample, and cut it into sections.
 
@@ -355,9 +458,16 @@ def build_trajectory(
         raise ValueError("R_base_gripper must be finite")
     if np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE or np.linalg.det(R) < 0:
         raise ValueError("R_base_gripper must be a rotation matrix (orthonormal, det +1)")
-    _check_timing(path, n_sections, rate_hz, peak_speed)
+    _check_timing(path, n_sections, rate_hz, peak_speed, section_cut, section_timing)
 
-    t, p, cuts = sample_path(path, n_sections=n_sections, rate_hz=rate_hz, peak_speed=peak_speed)
+    t, p, cuts = sample_path(
+        path,
+        n_sections=n_sections,
+        rate_hz=rate_hz,
+        peak_speed=peak_speed,
+        section_cut=section_cut,
+        section_timing=section_timing,
+    )
     q = baxter.ik_path(p, R, q_start)
     return Trajectory(t=t, p_base_gripper=p, q=q, cuts=cuts)
 
@@ -366,9 +476,14 @@ __all__ = [
     "DEFAULT_N_SECTIONS",
     "DEFAULT_PEAK_SPEED",
     "DEFAULT_RATE_HZ",
+    "DEFAULT_SECTION_CUT",
+    "DEFAULT_SECTION_TIMING",
+    "SECTION_CUTS",
+    "SECTION_TIMINGS",
     "SectionCut",
     "Trajectory",
     "build_trajectory",
+    "cut_arc_lengths",
     "min_jerk",
     "sample_path",
 ]

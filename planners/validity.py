@@ -7,7 +7,9 @@ point (the point every planner moves).  A motion is valid when
   boxes) or upright cylinders (diameter and height ``OBJECT_SIZE``) centred at their positions,
   and distances to them are exact (signed: negative inside);
 * the path ends at the target, within ``END_TOLERANCE``;
-* the potential field converged, when the planner reports it (``converged`` not None).
+* the potential field converged, when the planner reports it (``converged`` not None);
+* every section lasts at least ``min_section_duration`` seconds, when section durations are given
+  (a participant must see enough of a section to judge it).
 
 The path is a polyline; each segment is sampled every ``SAMPLE_STEP`` at most, so a reported
 clearance is at most ``SAMPLE_STEP / 2`` above the exact one (for a timed trajectory pass its
@@ -16,6 +18,7 @@ samples, ``Trajectory.p_base_gripper``, which follow the curve the robot plays).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -97,14 +100,28 @@ def check_motion(
     target_id: int,
     *,
     converged: bool | None = None,
+    section_durations: Any = (),
+    min_section_duration: float = 0.0,
     radius: float = GRIPPER_CLEARANCE_RADIUS,
     end_tolerance: float = END_TOLERANCE,
     step: float = SAMPLE_STEP,
 ) -> MotionValidity:
     """Check one gripper path (base frame) reaching for ``target_id`` of ``layout``.
 
-    Shape: path (N, 3).  See the module docstring for the conditions.
+    Shape: path (N, 3), section_durations (S,) seconds (empty: not checked).  See the module
+    docstring for the conditions.
     """
+    durations = np.asarray(section_durations, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(durations)) or np.any(durations < 0):
+        raise ValueError("section_durations must be finite and >= 0")
+    if isinstance(min_section_duration, bool) or not isinstance(
+        min_section_duration, int | float | np.number
+    ):
+        raise ValueError(f"min_section_duration must be a number, got {min_section_duration!r}")
+    if not (math.isfinite(min_section_duration) and min_section_duration >= 0):
+        raise ValueError(
+            f"min_section_duration must be finite and >= 0, got {min_section_duration!r}"
+        )
     target = layout.by_id(target_id)
     points = densify(path, step)
     failures: list[str] = []
@@ -130,6 +147,10 @@ def check_motion(
         )
     if converged is False:
         failures.append("the potential-field descent did not converge (stuck in a local minimum)")
+    short = [(k, d) for k, d in enumerate(durations, start=1) if d < min_section_duration]
+    if short:
+        listed = ", ".join(f"section {k} lasts {d:.2f} s" for k, d in short)
+        failures.append(f"{listed} (minimum {min_section_duration:.2f} s)")
     return MotionValidity(
         min_clearance=best,
         closest_object=None if best_obj is None else best_obj.label,

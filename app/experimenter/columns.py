@@ -58,9 +58,17 @@ def response_columns(ranking_size: int) -> tuple[Column, ...]:
         Column("planner", "string", "The planner of the motion"),
         Column("section", "integer", "The section after which the ranking was made (from 1)"),
         Column("section_end_time_fraction", "number",
-               "Where the section ended, as a fraction of the motion's duration", unit="1"),
+               "Where the section ended (the robot paused there for the ranking), as a fraction "
+               "of the motion's duration", unit="1"),
         Column("section_end_path_fraction", "number",
                "Where the section ended, as a fraction of the gripper path's length", unit="1"),
+        Column("section_start_time_fraction", "number",
+               "Where the play before the ranking started, as a fraction of the motion's "
+               "duration: the previous pause, or 0 when it replayed from the home pose "
+               "(section_playback = from_start)", unit="1"),
+        Column("section_start_path_fraction", "number",
+               "Where the play before the ranking started, as a fraction of the gripper path's "
+               "length", unit="1"),
         *(Column(f"rank_{k}", "string", f"Label of the object ranked {k}") for k in ranks),
         *(Column(f"rank_{k}_id", "integer", f"Object id ranked {k}") for k in ranks),
         Column("target_rank", "integer", "Rank given to the target (empty when not ranked)"),

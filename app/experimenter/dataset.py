@@ -15,7 +15,6 @@ from datetime import UTC, datetime
 from functools import cached_property
 from typing import Any
 
-import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -44,10 +43,11 @@ def keyed_hash(key: bytes, value: str) -> str:
 
 @dataclass(frozen=True)
 class MotionFacts:
-    """Per (block, target, planner): where each section ends, in time and in path length."""
+    """Per (block, target, planner): what a play of each section shows, as fractions of the
+    motion's time and path length (start time, end time, start path, end path); for plays
+    stored before plays recorded it themselves."""
 
-    time_fraction: dict[int, float]
-    path_fraction: dict[int, float]
+    play_fractions: dict[int, tuple[float, float, float, float]]
 
 
 class StudyFacts:
@@ -90,21 +90,11 @@ class StudyFacts:
 
     @cached_property
     def motions(self) -> dict[tuple[str, int, str], MotionFacts]:
-        facts = {}
-        for key, motion in self.runtime.motions.items():
-            trajectory = motion.trajectory
-            steps = np.linalg.norm(np.diff(trajectory.p_base_gripper, axis=0), axis=1)
-            arc = np.concatenate([[0.0], np.cumsum(steps)])
-            n_sections = self.definition.n_sections
-            ends = {s: trajectory.section_slice(s)[1] for s in range(1, n_sections + 1)}
-            total_t, total_arc = float(trajectory.t[-1]), float(arc[-1])
-            facts[key] = MotionFacts(
-                time_fraction={s: float(trajectory.t[i]) / total_t for s, i in ends.items()},
-                path_fraction={
-                    s: float(arc[i]) / total_arc if total_arc > 0 else 1.0 for s, i in ends.items()
-                },
-            )
-        return facts
+        sections = range(1, self.definition.n_sections + 1)
+        return {
+            key: MotionFacts(play_fractions={s: motion.play_fractions(s) for s in sections})
+            for key, motion in self.runtime.motions.items()
+        }
 
     @cached_property
     def answer_columns(self) -> dict[str, str]:
@@ -144,7 +134,8 @@ _TRIALS = select(
 )  # fmt: skip
 _PLAYS = select(
     SectionPlay.trial_id, SectionPlay.section, SectionPlay.requested_at, SectionPlay.started_at,
-    SectionPlay.ended_at,
+    SectionPlay.ended_at, SectionPlay.start_time_fraction, SectionPlay.end_time_fraction,
+    SectionPlay.start_path_fraction, SectionPlay.end_path_fraction,
 )  # fmt: skip
 _RANKINGS = select(
     Ranking.trial_id, Ranking.section, Ranking.ranking, Ranking.submitted_at,
@@ -200,6 +191,23 @@ def participant_batches(session: Session) -> Iterator[list[ParticipantData]]:
         session.expunge_all()
 
 
+_FRACTION_COLUMNS = {
+    "section_start_time_fraction": "start_time_fraction",
+    "section_end_time_fraction": "end_time_fraction",
+    "section_start_path_fraction": "start_path_fraction",
+    "section_end_path_fraction": "end_path_fraction",
+}
+
+
+def _play_fractions(play: Any, motion: MotionFacts | None, section: int) -> dict[str, Any]:
+    """What the play before a ranking showed: as stored with the play; for plays stored
+    before plays recorded it, what the study's motion shows now (None if it has gone)."""
+    if play is not None and play.end_time_fraction is not None:
+        return {column: getattr(play, name) for column, name in _FRACTION_COLUMNS.items()}
+    values = motion.play_fractions.get(section) if motion else None
+    return dict(zip(_FRACTION_COLUMNS, values or (None,) * 4, strict=True))
+
+
 def response_rows(facts: StudyFacts, data: ParticipantData) -> Iterator[dict[str, Any]]:
     """responses.csv rows of one participant."""
     participant = data.participant
@@ -235,12 +243,7 @@ def response_rows(facts: StudyFacts, data: ParticipantData) -> Iterator[dict[str
                 "target_id": trial.target_id,
                 "planner": trial.planner,
                 "section": ranking.section,
-                "section_end_time_fraction": motion.time_fraction.get(ranking.section)
-                if motion
-                else None,
-                "section_end_path_fraction": motion.path_fraction.get(ranking.section)
-                if motion
-                else None,
+                **_play_fractions(play, motion, ranking.section),
                 "target_rank": scored.target_rank if scored else None,
                 "correct": scored.correct if scored else None,
                 "rank_distance_score": scored.score if scored else None,

@@ -28,6 +28,13 @@ BATCH = 500  # participants per transaction
 # Shares of the population by how far they got.
 SHARES = {"completed": 0.6, "declined": 0.08, "stalled": 0.12, "in_progress": 0.2}
 SECONDS_PER_STEP = 9.0
+# SectionPlay columns, in the order of PlayableMotion.play_fractions.
+PLAY_FRACTIONS = (
+    "start_time_fraction",
+    "end_time_fraction",
+    "start_path_fraction",
+    "end_path_fraction",
+)
 
 
 @dataclass(frozen=True)
@@ -204,10 +211,15 @@ def _history(runtime: StudyRuntime, pid: int, person: dict[str, Any]) -> dict[st
         done = at + timedelta(seconds=step_s)
         ms = int(step_s * 1000 * rng.uniform(0.4, 1.0))  # the rest of the step is watching
         if step.kind == "play":
-            assert step.trial is not None
+            assert step.trial is not None and step.section is not None
+            spec = schedule.trials[step.trial]
+            fractions = runtime.motion(spec.block, spec.target_id, spec.planner).play_fractions(
+                step.section
+            )
             out["hung"].append(
                 (pid, step.trial, "play",
-                 {"section": step.section, "requested_at": at, "started_at": at, "ended_at": done})
+                 {"section": step.section, "requested_at": at, "started_at": at, "ended_at": done,
+                  **dict(zip(PLAY_FRACTIONS, fractions, strict=True))})
             )  # fmt: skip
             out["events"].append(
                 {"participant_id": pid, "at": done, "kind": "playback_ended",

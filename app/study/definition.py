@@ -26,6 +26,18 @@ MIN_RANKING_SIZE = 2
 MIN_CHOICE_OPTIONS = 2
 REDIRECT_PREFIXES: tuple[str, ...] = ("https://", "http://")
 LAYOUT_FILE_SUFFIX = ".json"  # such layouts are paths relative to the TOML file's folder
+# How a section plays: "continue" from the pause, or "from_start" (before each ranking, the
+# motion replays from the home pose up to the cut; asked for by the paper's participants).
+SECTION_PLAYBACKS: tuple[str, ...] = ("continue", "from_start")
+# Defaults when a study file leaves them out: what the published study script did (cuts at
+# floor(k N / 3) of the N waypoints, each section its own motion from rest to rest), and
+# playback that continues, as in the paper's study.
+DEFAULT_SECTION_CUT = "waypoints"
+DEFAULT_SECTION_TIMING = "rest_to_rest"
+DEFAULT_SECTION_PLAYBACK = "continue"
+# Seconds: no section of any motion may be shorter (the validity check at start-up). Every
+# section of the default study lasts at least 0.8 s at its peak speed.
+DEFAULT_MIN_SECTION_DURATION = 0.75
 
 
 Vec3 = tuple[float, float, float]
@@ -43,13 +55,16 @@ class BlockCameraDef:
 class BlockDef:
     """A block of trials on one table layout; ``layout`` is what ``load_layout`` takes.
 
-    ``camera``: the block's own viewpoint while its layout is shown (None: ``[viewer]``'s).
+    ``camera``: the block's own viewpoint while its layout is shown (None: ``[viewer]``'s);
+    ``section_cut`` / ``section_timing``: the block's own (None: the study's).
     """
 
     name: str
     layout: str
     targets: tuple[int, ...]
     camera: BlockCameraDef | None = None
+    section_cut: str | None = None
+    section_timing: str | None = None
 
 
 @dataclass(frozen=True)
@@ -116,6 +131,10 @@ class StudyDefinition:
     rank_after_sections: tuple[int, ...]  # ascending, each in 1..n_sections-1
     ranking_size: int
     block_order: str
+    section_cut: str  # planners.trajectory SECTION_CUTS; blocks may override it
+    section_timing: str  # planners.trajectory SECTION_TIMINGS; blocks may override it
+    min_section_duration: float  # seconds
+    section_playback: str  # SECTION_PLAYBACKS
     blocks: tuple[BlockDef, ...]
     practice: PracticeDef | None
     viewer: ViewerDef
@@ -133,8 +152,9 @@ class StudyDefinition:
         del content["source"]
         folder = Path(self.source).parent if self.source else None
         for block in content["blocks"]:
-            if block["camera"] is None:  # studies without block cameras keep their hash
-                del block["camera"]
+            for optional in ("camera", "section_cut", "section_timing"):
+                if block[optional] is None:  # unset block options leave the hash as it was
+                    del block[optional]
             # Layout files are resolved to absolute paths on load; hash them as written
             # relative to the definition so moving the study folder keeps its hash.
             if folder is not None and block["layout"].endswith(LAYOUT_FILE_SUFFIX):
@@ -167,6 +187,18 @@ class StudyDefinition:
         if camera is None:
             return (self.viewer.camera_position, self.viewer.camera_look_at)
         return (camera.camera_position, camera.camera_look_at)
+
+    def sections_of(self, block_name: str) -> tuple[str, str]:
+        """(section_cut, section_timing) of this block's motions: its own, else the study's."""
+        block = self.block(block_name)
+        return (
+            block.section_cut or self.section_cut,
+            block.section_timing or self.section_timing,
+        )
+
+    def plays_from_start(self, section: int) -> bool:
+        """Whether this section's play starts at the home pose (``section_playback``)."""
+        return self.section_playback == "from_start" and section in self.rank_after_sections
 
     def question(self, item_id: str) -> QuestionDef:
         """The question or demographics item with this id; KeyError otherwise."""

@@ -19,6 +19,10 @@ from typing import Any
 from app.study.definition import (
     DEFAULT_DEFINITION_PATH,
     DEFAULT_MAX_LENGTH,
+    DEFAULT_MIN_SECTION_DURATION,
+    DEFAULT_SECTION_CUT,
+    DEFAULT_SECTION_PLAYBACK,
+    DEFAULT_SECTION_TIMING,
     LAYOUT_FILE_SUFFIX,
     MIN_CHOICE_OPTIONS,
     MIN_RANKING_SIZE,
@@ -26,6 +30,7 @@ from app.study.definition import (
     PREFER_NOT_TO_SAY,
     QUESTION_KINDS,
     REDIRECT_PREFIXES,
+    SECTION_PLAYBACKS,
     BlockCameraDef,
     BlockDef,
     CompletionDef,
@@ -37,6 +42,7 @@ from app.study.definition import (
 )
 from app.vocabulary import BlockOrderPolicy
 from planners import PLANNERS, load_layout
+from planners.trajectory import SECTION_CUTS, SECTION_TIMINGS
 
 # Names end up in URLs, DOM ids (#answer-<id>) and stored block orders: keep them plain.
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
@@ -60,9 +66,12 @@ _STUDY_KEYS: tuple[frozenset[str], frozenset[str]] = (
             "block_order",
         }
     ),
-    frozenset(),
+    frozenset({"section_cut", "section_timing", "min_section_duration", "section_playback"}),
 )
-_BLOCK_KEYS = (frozenset({"name", "layout"}), frozenset({"targets", "viewer"}))
+_BLOCK_KEYS = (
+    frozenset({"name", "layout"}),
+    frozenset({"targets", "viewer", "section_cut", "section_timing"}),
+)
 _BLOCK_VIEWER_KEYS: tuple[frozenset[str], frozenset[str]] = (
     frozenset({"camera_position", "camera_look_at"}),
     frozenset(),
@@ -140,6 +149,29 @@ class _Loader:
                 f"must be one of {_quoted(tuple(p.value for p in BlockOrderPolicy))}",
             )
 
+        section_cut = self.choice(
+            "study.section_cut", study.get("section_cut", DEFAULT_SECTION_CUT), SECTION_CUTS
+        )
+        section_timing = self.choice(
+            "study.section_timing",
+            study.get("section_timing", DEFAULT_SECTION_TIMING),
+            SECTION_TIMINGS,
+        )
+        section_playback = self.choice(
+            "study.section_playback",
+            study.get("section_playback", DEFAULT_SECTION_PLAYBACK),
+            SECTION_PLAYBACKS,
+        )
+        min_section_duration = self.number(
+            "study.min_section_duration",
+            study.get("min_section_duration", DEFAULT_MIN_SECTION_DURATION),
+        )
+        if min_section_duration < 0:
+            raise self.fail(
+                "study.min_section_duration",
+                f"must be 0 or more seconds, got {min_section_duration:g}",
+            )
+
         blocks, object_counts, block_ids = self.blocks(raw["blocks"])
         ranking_size = self.integer(
             "study.ranking_size", study["ranking_size"], minimum=MIN_RANKING_SIZE
@@ -170,6 +202,10 @@ class _Loader:
             rank_after_sections=rank_after,
             ranking_size=ranking_size,
             block_order=block_order,
+            section_cut=section_cut,
+            section_timing=section_timing,
+            min_section_duration=min_section_duration,
+            section_playback=section_playback,
             blocks=blocks,
             practice=practice,
             viewer=self.viewer(raw["viewer"]),
@@ -251,7 +287,26 @@ class _Loader:
             camera = (
                 self.block_camera(f"{where}.viewer", item["viewer"]) if "viewer" in item else None
             )
-            blocks.append(BlockDef(name=name, layout=layout_ref, targets=targets, camera=camera))
+            section_cut = (
+                self.choice(f"{where}.section_cut", item["section_cut"], SECTION_CUTS)
+                if "section_cut" in item
+                else None
+            )
+            section_timing = (
+                self.choice(f"{where}.section_timing", item["section_timing"], SECTION_TIMINGS)
+                if "section_timing" in item
+                else None
+            )
+            blocks.append(
+                BlockDef(
+                    name=name,
+                    layout=layout_ref,
+                    targets=targets,
+                    camera=camera,
+                    section_cut=section_cut,
+                    section_timing=section_timing,
+                )
+            )
             counts[name] = len(layout.objects)
             object_ids[name] = layout.ids
         return tuple(blocks), counts, object_ids
@@ -404,6 +459,11 @@ class _Loader:
         if not value.startswith(REDIRECT_PREFIXES):
             raise self.fail(where, f"{value!r} must start with https:// or http://")
         return value
+
+    def choice(self, where: str, value: Any, choices: tuple[str, ...]) -> str:
+        if value not in choices:
+            raise self.fail(where, f"must be one of {_quoted(choices)}, got {value!r}")
+        return str(value)
 
     def boolean(self, where: str, value: Any) -> bool:
         if not isinstance(value, bool):

@@ -113,14 +113,16 @@ def request_play(
     row = trial_at(session, participant.id, trial)
     if crud.get_play(session, trial_id=row.id, section=section) is not None:
         return None  # already queued or playing: the player holds it
-    play_id = crud.create_play(session, trial_id=row.id, section=section)
+    motion = runtime.motion(row.block, row.target_id, row.planner)
+    play_id = crud.create_play(
+        session, trial_id=row.id, section=section, fractions=motion.play_fractions(section)
+    )
     crud.add_event(
         session,
         participant_id=participant.id,
         kind="playback_requested",
         detail={"trial": trial, "section": section},
     )
-    motion = runtime.motion(row.block, row.target_id, row.planner)
     return PlayOrder(
         token=participant.token,
         play_id=play_id,

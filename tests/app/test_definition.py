@@ -317,6 +317,11 @@ def test_hash_ignores_formatting_comments_and_location(tmp_path: Path) -> None:
     [
         ("study.ranking_size", 4),
         ("study.block_order", "fixed"),
+        ("study.section_cut", "time"),
+        ("study.section_timing", "continuous"),
+        ("study.section_playback", "from_start"),
+        ("study.min_section_duration", 0.5),
+        ("blocks[0].section_cut", "arc_length"),
         ("blocks[0].targets", [1, 2, 3, 4]),
         ("consent.text", "Another consent text."),
         ("demographics[0].max", 99),
@@ -384,6 +389,39 @@ def test_a_block_camera_overrides_the_viewers(study_dir: Path) -> None:
     assert plain.hash != study.hash  # a block camera is content
 
 
+def test_section_settings_default_to_the_published_study_and_blocks_override_them(
+    study_dir: Path,
+) -> None:
+    study = load_definition(write(study_dir, CUSTOM))
+    assert (study.section_cut, study.section_timing) == ("waypoints", "rest_to_rest")
+    assert (study.section_playback, study.min_section_duration) == ("continue", 0.75)
+    assert study.sections_of("row") == ("waypoints", "rest_to_rest")
+    assert not study.plays_from_start(1)
+    doc = copy.deepcopy(CUSTOM)
+    mutate(doc, "study.section_cut", "arc_length")
+    mutate(doc, "study.section_playback", "from_start")
+    mutate(doc, "study.min_section_duration", 1)
+    mutate(doc, "blocks[1].section_timing", "continuous")
+    mutate(doc, "blocks[1].section_cut", "time")
+    changed = load_definition(write(study_dir, doc, "changed.toml"))
+    assert changed.sections_of("cubes") == ("arc_length", "rest_to_rest")
+    assert changed.sections_of("row") == ("time", "continuous")
+    assert changed.min_section_duration == 1.0
+    # from_start applies to the sections a ranking follows (here 1 of 2), not to the last.
+    assert changed.plays_from_start(1) and not changed.plays_from_start(2)
+    assert changed.hash != study.hash
+    # Writing the defaults out is the same study as leaving them out.
+    explicit = copy.deepcopy(CUSTOM)
+    for key, value in (
+        ("section_cut", "waypoints"),
+        ("section_timing", "rest_to_rest"),
+        ("section_playback", "continue"),
+        ("min_section_duration", 0.75),
+    ):
+        mutate(explicit, f"study.{key}", value)
+    assert load_definition(write(study_dir, explicit, "explicit.toml")).hash == study.hash
+
+
 def test_practice_and_questions_are_optional(study_dir: Path) -> None:
     doc = copy.deepcopy(CUSTOM)
     for key in ("practice", "questions", "demographics"):
@@ -412,7 +450,32 @@ ERRORS: list[tuple[list[tuple[str, Any]], str]] = [
     ([("viewer", DELETE)], "missing keys ['viewer']"),
     # [study]
     ([("study", "x")], "study: must be a table ([study])"),
-    ([("study.sectons", 3)], "study: unknown keys ['sectons'] (allowed: block_order, name,"),
+    (
+        [("study.sectons", 3)],
+        "study: unknown keys ['sectons'] (allowed: block_order, min_section_duration, name,",
+    ),
+    (
+        [("study.section_cut", "thirds")],
+        "study.section_cut: must be one of 'waypoints', 'time', 'arc_length', got 'thirds'",
+    ),
+    (
+        [("study.section_timing", 3)],
+        "study.section_timing: must be one of 'rest_to_rest', 'continuous', got 3",
+    ),
+    (
+        [("study.section_playback", "again")],
+        "study.section_playback: must be one of 'continue', 'from_start', got 'again'",
+    ),
+    ([("study.min_section_duration", -1)], "study.min_section_duration: must be 0 or more"),
+    ([("study.min_section_duration", "1 s")], "study.min_section_duration: must be a number"),
+    (
+        [("blocks[0].section_cut", ["time"])],
+        "blocks[0].section_cut: must be one of 'waypoints', 'time', 'arc_length', got ['time']",
+    ),
+    (
+        [("blocks[1].section_timing", "smooth")],
+        "blocks[1].section_timing: must be one of 'rest_to_rest', 'continuous', got 'smooth'",
+    ),
     ([("study.title", DELETE)], "study: missing keys ['title']"),
     ([("study.name", " ")], "study.name: must not be empty"),
     ([("study.name", "my study")], "study.name: 'my study' must start with a letter or digit"),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -17,15 +16,18 @@ from planners.trajectory import (
     DEFAULT_PEAK_SPEED,
     DEFAULT_RATE_HZ,
     MIN_JERK_PEAK_RATIO,
+    SECTION_CUTS,
+    SECTION_TIMINGS,
     SectionCut,
     Trajectory,
     build_trajectory,
+    cut_arc_lengths,
     min_jerk,
     sample_path,
 )
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-N_WAYPOINTS = 100  # 99 segments: the thirds fall exactly on waypoints 33 and 66
+N_WAYPOINTS = 100  # the published rule ends sections 1 and 2 on waypoints 32 and 65
 
 finite = st.floats(-2.0, 2.0, allow_nan=False)
 points = st.lists(finite, min_size=3, max_size=3).map(np.array)
@@ -115,19 +117,71 @@ def test_min_jerk_profile() -> None:
 def test_sample_path_hand_built() -> None:
     # 0.4 m at 0.25 m/s peak: D = 1.875 * 0.4 / 0.25 = 3.0 s exactly, 91 samples at 30 Hz.
     path = plan_straight_line(np.zeros(3), np.array([0.4, 0.0, 0.0]), 4)
-    t, p, cuts = sample_path(path)
+    t, p, cuts = sample_path(path, section_cut="arc_length", section_timing="continuous")
     assert t[-1] == pytest.approx(3.0) and len(t) == 91
     np.testing.assert_allclose(t, np.arange(91) / 30.0, atol=1e-12)
     np.testing.assert_allclose(p[:, 0], 0.4 * min_jerk(t / 3.0), atol=1e-12)
     np.testing.assert_array_equal(p[:, 1:], 0.0)
-    # Waypoints 1 and 2 are at 1/3 and 2/3 of the arc; min-jerk is symmetric about t = 1.5 s.
+    # Cuts at 1/3 and 2/3 of the arc; min-jerk is symmetric about t = 1.5 s.
     assert [c.index for c in cuts] == [len(t) - 1 - cuts[1].index, len(t) - 1 - cuts[0].index]
     assert cuts[0].time + cuts[1].time == pytest.approx(3.0)
 
 
+def test_rest_to_rest_hand_built() -> None:
+    # 0.4 m in thirds, each its own 1.0 s motion at 0.25 m/s peak: 31 samples each, sharing ends.
+    path = plan_straight_line(np.zeros(3), np.array([0.4, 0.0, 0.0]), 4)
+    t, p, cuts = sample_path(path, section_cut="arc_length", section_timing="rest_to_rest")
+    assert len(t) == 91 and t[-1] == pytest.approx(3.0)
+    assert [c.index for c in cuts] == [30, 60]
+    np.testing.assert_allclose([c.time for c in cuts], [1.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(p[[30, 60], 0], [0.4 / 3, 0.8 / 3], atol=1e-15)
+    np.testing.assert_allclose(p[:31, 0], 0.4 / 3 * min_jerk(t[:31]), atol=1e-12)
+    # Each section starts and ends at rest: the sample steps beside a cut are tiny.
+    step = np.abs(np.diff(p[:, 0]))
+    assert max(step[29], step[30], step[59], step[60]) < 0.01 * step.max()
+    for c in cuts:
+        assert c.time_fraction == pytest.approx(c.arc_fraction)  # equal peak speeds
+
+
+def test_published_waypoint_rule() -> None:
+    # The script slices N waypoints at floor(N/3), floor(2N/3): sections end on the slices' last.
+    for n, ends in ((15, [4, 9]), (6, [1, 3]), (10, [2, 5]), (100, [32, 65]), (31, [9, 19])):
+        s_way = np.arange(n, dtype=float)
+        np.testing.assert_array_equal(cut_arc_lengths(s_way, n_sections=3), ends)
+    np.testing.assert_array_equal(
+        cut_arc_lengths(np.arange(10.0), n_sections=2, section_cut="waypoints"), [4]
+    )
+    s_way = np.array([0.0, 1.0, 3.0, 6.0])
+    np.testing.assert_allclose(
+        cut_arc_lengths(s_way, n_sections=3, section_cut="arc_length"), [2, 4]
+    )
+    np.testing.assert_allclose(
+        cut_arc_lengths(s_way, n_sections=3, section_cut="time"), 6 * min_jerk(np.array([1, 2]) / 3)
+    )
+    with pytest.raises(ValueError, match="section_cut must be one of"):
+        cut_arc_lengths(s_way, n_sections=3, section_cut="thirds")
+
+
+def test_waypoint_cuts_lie_on_the_waypoints() -> None:
+    path = random_polyline(7, 15)
+    t, p, cuts = sample_path(path, section_cut="waypoints", section_timing="rest_to_rest")
+    np.testing.assert_allclose(p[[c.index for c in cuts]], path[[4, 9]], atol=1e-9)
+    t2, p2, cuts2 = sample_path(path, section_cut="waypoints", section_timing="continuous")
+    for c in cuts2:  # continuous: the sample nearest the waypoint's arc length
+        assert min(np.linalg.norm(p2[c.index] - path[[4, 9]], axis=1)) <= DEFAULT_PEAK_SPEED / 30
+    assert t2[-1] == pytest.approx(t[-1])  # the same total duration either way
+
+
+def test_time_cuts_fall_at_equal_times_of_a_continuous_motion() -> None:
+    path = random_polyline(3, 20)
+    t, _, cuts = sample_path(path, section_cut="time", section_timing="continuous")
+    half_step = 0.5 / DEFAULT_RATE_HZ / t[-1]
+    np.testing.assert_allclose([c.time_fraction for c in cuts], [1 / 3, 2 / 3], atol=half_step)
+
+
 def test_last_sample_is_exactly_at_the_end() -> None:
     path = plan_straight_line(np.zeros(3), np.array([0.3, 0.1, 0.0]), 10)
-    t, p, _ = sample_path(path, rate_hz=30.0)
+    t, p, _ = sample_path(path, rate_hz=30.0, section_timing="continuous")
     length = np.linalg.norm([0.3, 0.1, 0.0])
     assert t[-1] == pytest.approx(MIN_JERK_PEAK_RATIO * length / DEFAULT_PEAK_SPEED, rel=1e-12)
     np.testing.assert_allclose(np.diff(t)[:-1], 1 / 30.0, atol=1e-12)
@@ -136,16 +190,30 @@ def test_last_sample_is_exactly_at_the_end() -> None:
     np.testing.assert_array_equal(p[0], path[0])
 
 
+def test_rest_to_rest_sections_play_at_the_sample_rate() -> None:
+    # The viewer indexes a section's samples at rate_hz from its start: steps are 1/rate_hz
+    # except each section's last, which ends exactly at the section's end.
+    path = random_polyline(11, 12)
+    t, _, cuts = sample_path(path, rate_hz=30.0, section_timing="rest_to_rest")
+    bounds = [0, *(c.index for c in cuts), len(t) - 1]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        steps = np.diff(t[a : b + 1])
+        np.testing.assert_allclose(steps[:-1], 1 / 30.0, atol=1e-9)
+        assert 0 < steps[-1] <= 1 / 30.0 + 1e-9
+
+
 @FAST
 @given(
     offset=points,
-    n=st.integers(4, 60),
+    n=st.integers(6, 60),
     seed=st.integers(0, 2**31 - 1),
+    cut=st.sampled_from(SECTION_CUTS),
+    timing=st.sampled_from(SECTION_TIMINGS),
 )
-def test_cut_fractions_are_translation_invariant(offset: np.ndarray, n: int, seed: int) -> None:
+def test_cut_fractions_are_translation_invariant(offset, n, seed, cut, timing) -> None:
     path = random_polyline(seed, n)
-    t, _, cuts = sample_path(path)
-    t2, _, cuts2 = sample_path(path + offset)
+    t, _, cuts = sample_path(path, section_cut=cut, section_timing=timing)
+    t2, _, cuts2 = sample_path(path + offset, section_cut=cut, section_timing=timing)
     np.testing.assert_allclose(t2, t, rtol=1e-9)
     assert [c.index for c in cuts2] == [c.index for c in cuts]
     for a, b in zip(cuts, cuts2, strict=True):
@@ -154,26 +222,36 @@ def test_cut_fractions_are_translation_invariant(offset: np.ndarray, n: int, see
 
 
 @FAST
-@given(n=st.integers(4, 60), seed=st.integers(0, 2**31 - 1), rate=st.sampled_from([10, 30, 60]))
-def test_sampled_path_respects_peak_speed_and_cuts_follow_waypoints(n, seed, rate) -> None:
+@given(
+    n=st.integers(6, 60),
+    seed=st.integers(0, 2**31 - 1),
+    rate=st.sampled_from([10, 30, 60]),
+    cut=st.sampled_from(SECTION_CUTS),
+    timing=st.sampled_from(SECTION_TIMINGS),
+)
+def test_sampled_path_respects_peak_speed_and_cuts(n, seed, rate, cut, timing) -> None:
     path = random_polyline(seed, n)
-    t, p, cuts = sample_path(path, rate_hz=rate)
+    t, p, cuts = sample_path(path, rate_hz=rate, section_cut=cut, section_timing=timing)
     assert np.all(np.diff(t) > 0) and t[0] == 0.0
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
     # Chords between samples are shorter than the curve, whose length is itself measured
     # on a fine polyline: the peak speed holds to a fraction of a percent.
     assert speed.max() <= DEFAULT_PEAK_SPEED * 1.005
-    for k, cut in enumerate(cuts, start=1):
-        waypoint = path[math.floor(k * (n - 1) / 3 + 0.5)]
-        # The pause sample is within one sample step of the cut waypoint.
-        assert np.linalg.norm(p[cut.index] - waypoint) <= 1.01 * DEFAULT_PEAK_SPEED / rate
-        assert cut.time == t[cut.index] and cut.time_fraction == t[cut.index] / t[-1]
+    fractions = [c.time_fraction for c in cuts]
+    assert fractions == sorted(fractions) and 0 < fractions[0] and fractions[-1] < 1
+    for k, c in enumerate(cuts, start=1):
+        assert c.time == t[c.index] and c.time_fraction == pytest.approx(t[c.index] / t[-1])
+        if cut == "waypoints":
+            waypoint = path[(k * n) // 3 - 1]
+            # Exactly on it from rest to rest; within a sample step when continuous.
+            tolerance = 1e-6 if timing == "rest_to_rest" else 1.01 * DEFAULT_PEAK_SPEED / rate
+            assert np.linalg.norm(p[c.index] - waypoint) <= tolerance
 
 
 def test_the_curve_through_keyframes_has_no_corners() -> None:
     # A right-angle polyline: the played path turns smoothly through the corner waypoint.
     path = np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.2, 0.1, 0], [0.2, 0.2, 0]], float)
-    _, p, _ = sample_path(path, rate_hz=120.0)
+    _, p, _ = sample_path(path, rate_hz=120.0, n_sections=1)
     step = np.diff(p, axis=0)
     unit = step / np.linalg.norm(step, axis=1, keepdims=True)
     turn = np.degrees(np.arccos(np.clip(np.sum(unit[1:] * unit[:-1], axis=1), -1, 1)))
@@ -199,16 +277,24 @@ def test_a_coordinate_that_only_falls_keeps_falling(n: int, seed: int) -> None:
 def test_duplicate_waypoints_are_harmless() -> None:
     x = [0.0, 0.05, 0.1, 0.1, 0.15, 0.2, 0.25]
     path = np.column_stack([x, np.zeros(7), np.zeros(7)])
-    t, p, cuts = sample_path(path)
-    assert np.all(np.isfinite(p)) and np.all(np.diff(p[:, 0]) >= 0)
-    np.testing.assert_allclose([c.arc_fraction for c in cuts], [0.4, 0.6], atol=0.05)
+    for timing in SECTION_TIMINGS:
+        t, p, cuts = sample_path(path, section_timing=timing)
+        assert np.all(np.isfinite(p)) and np.all(np.diff(p[:, 0]) >= 0)
+        # Sections end on waypoints 1 and 3 (floor(7/3) - 1, floor(14/3) - 1).
+        np.testing.assert_allclose([c.arc_fraction for c in cuts], [0.2, 0.4], atol=0.05)
 
 
 def test_a_section_without_motion_is_rejected() -> None:
-    # Waypoints 0 and 1 coincide, so the first third (waypoint 1) has zero arc length.
-    path = np.array([[0, 0, 0], [0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]], dtype=float)
+    # Waypoints 0 and 1 coincide, so the first section (ending on waypoint 1) has no length.
+    path = np.array([[0, 0, 0], [0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0], [0.4, 0, 0]])
     with pytest.raises(ValueError, match="leave an empty section"):
-        sample_path(path)
+        sample_path(path.astype(float))
+
+
+def test_too_few_samples_for_the_sections_is_rejected() -> None:
+    path = plan_straight_line(np.zeros(3), np.array([0.1, 0.0, -0.05]), 10)
+    with pytest.raises(ValueError, match="too few samples for 3 sections"):
+        sample_path(path, rate_hz=1.0, section_timing="continuous")
 
 
 def test_one_section_has_no_cuts() -> None:
@@ -229,17 +315,21 @@ def test_reaches_have_three_contiguous_sections(reaches) -> None:
         assert all(a < b for a, b in slices)
 
 
-def test_straight_line_arc_fractions_are_thirds(reaches) -> None:
-    for path, traj in reaches:
-        length = np.linalg.norm(path[-1] - path[0])
-        tolerance = DEFAULT_PEAK_SPEED / DEFAULT_RATE_HZ / 2 / length  # half a sample step
+def test_straight_line_cuts_follow_the_published_rule(reaches) -> None:
+    for _, traj in reaches:
+        # Sections 1 and 2 end on waypoints 32 and 65 of 100 evenly spaced ones; from rest to
+        # rest, time and path fractions agree.
         fractions = [c.arc_fraction for c in traj.cuts]
-        np.testing.assert_allclose(fractions, [1 / 3, 2 / 3], atol=tolerance)
+        np.testing.assert_allclose(fractions, [32 / 99, 65 / 99], atol=1e-6)
         for c in traj.cuts:
             assert c.time == traj.t[c.index]
             assert c.time_fraction == pytest.approx(c.time / traj.duration)
-            # Minimum jerk: the first third of the arc takes ~41% of the time.
-            assert 0.3 < c.time_fraction < 0.7
+            assert c.time_fraction == pytest.approx(c.arc_fraction, abs=1e-6)
+        np.testing.assert_allclose(
+            traj.section_durations(), np.diff([0, *(c.time for c in traj.cuts), traj.duration])
+        )
+        assert traj.boundary_fractions()[0] == (0.0, 0.0)
+        assert traj.boundary_fractions()[-1] == (1.0, 1.0)
 
 
 def test_reaches_timing_speed_and_joints(robot, reaches) -> None:
@@ -288,7 +378,7 @@ BAD_BUILDS = [
     ("path", np.zeros(3), r"path must have shape \(N, 3\)"),
     ("path", np.zeros((1, 3)), "at least 2 waypoints"),
     ("path", np.full((4, 3), np.nan), "path must be finite"),
-    ("path", np.zeros((4, 3)), "zero length"),
+    ("path", np.zeros((6, 3)), "zero length"),
     ("path", np.zeros((3, 3)) + np.arange(3)[:, None] * 0.1, "3 sections need at least 4"),
     ("baxter", object(), "baxter must be a Baxter"),
     ("q_start", np.zeros(6), r"q_start must have shape \(7,\)"),
@@ -306,7 +396,9 @@ BAD_BUILDS = [
     ("rate_hz", "30", "rate_hz must be a number"),
     ("peak_speed", 0.0, "peak_speed must be finite and > 0"),
     ("peak_speed", float("inf"), "peak_speed must be finite and > 0"),
-    ("rate_hz", 1.0, "too few samples for 3 sections"),
+    ("section_cut", "thirds", "section_cut must be one of waypoints, time, arc_length"),
+    ("section_timing", "smooth", "section_timing must be one of rest_to_rest, continuous"),
+    ("path", np.arange(15.0).reshape(5, 3), 'section_cut "waypoints" needs at least 6'),
 ]
 
 

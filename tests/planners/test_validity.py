@@ -112,3 +112,42 @@ def test_failures_name_the_motion(tmp_path, capsys) -> None:
     assert text.startswith("test target T (id 3) straight_line: the gripper")
     with pytest.raises(ValueError, match="on_invalid must be one of"):
         study_motions([request], cache_dir=tmp_path, progress=io.StringIO(), on_invalid="x")
+
+
+def test_a_section_shorter_than_the_minimum_fails_naming_it() -> None:
+    path = np.array([[0.3, 0.0, 0.1], [0.75, 0.0, 0.1], [0.8, 0.0, Z]])
+    check = check_motion(
+        path, scene(), 3, section_durations=[1.2, 0.6, 0.9], min_section_duration=1
+    )
+    (reason,) = check.failures
+    assert reason == "section 2 lasts 0.60 s, section 3 lasts 0.90 s (minimum 1.00 s)"
+    assert check_motion(path, scene(), 3, section_durations=[1.2, 1.0], min_section_duration=1).ok
+    assert check_motion(path, scene(), 3, min_section_duration=5.0).ok  # no durations given
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"section_durations": [1.0, np.nan]}, "section_durations must be finite and >= 0"),
+        ({"section_durations": [-1.0]}, "section_durations must be finite and >= 0"),
+        ({"min_section_duration": -0.5}, "min_section_duration must be finite and >= 0"),
+        ({"min_section_duration": float("inf")}, "min_section_duration must be finite and >= 0"),
+        ({"min_section_duration": "1"}, "min_section_duration must be a number"),
+    ],
+)
+def test_bad_section_durations_are_rejected(kwargs, message) -> None:
+    path = np.array([[0.3, 0.0, 0.1], [0.8, 0.0, Z]])
+    with pytest.raises(ValueError, match=message):
+        check_motion(path, scene(), 3, **kwargs)
+
+
+def test_study_motions_enforce_the_minimum_section_duration(tmp_path) -> None:
+    row = load_layout("uncluttered-row")
+    request = MotionRequest(row, 2, "straight_line")
+    (motion,) = study_motions([request], cache_dir=tmp_path, progress=None)
+    shortest = float(motion.trajectory.section_durations().min())
+    study_motions([request], cache_dir=tmp_path, progress=None, on_invalid="error",
+                  min_section_duration=shortest)  # fmt: skip
+    with pytest.raises(ValueError, match=r"target 2 \(id 2\) straight_line: section \d lasts"):
+        study_motions([request], cache_dir=tmp_path, progress=None, on_invalid="error",
+                      min_section_duration=shortest + 0.01)  # fmt: skip
