@@ -10,6 +10,13 @@ Public API:
 - ``plan_straight_line(start, target, n)``: the baseline. Shape: -> (n, 3).
 - ``legibility(trajectory, goals, target, ...)`` (Dragan et al., f(t) = T - t) and the
   point-position observer ``point_position_ranking`` / ``observer_rankings``.
+- Simulated participants (``planners.observers``): Dragan et al.'s goal inference (the default
+  observer) or the point-position heuristic, in 3-D or through the participant's camera
+  (``ObserverCamera``, ``project_to_image``), ``observer_evidence``, ``goal_log_probabilities``,
+  ``point_position_log_scores``; people with their own beta and lapses (``ObserverParams``,
+  ``draw_participants`` -> ``Participants``), Plackett-Luce rankings (``sample_rankings``,
+  Shape: (P, G) -> (P, size)), and a study at once: ``seen_motion(motion)`` -> ``SeenMotion``,
+  ``simulate_rankings(seen, params, n, rng)`` (Shape: -> (P, M, S, size)), ``top1_correct``.
 - Layouts as data files (``load_layout``), Baxter kinematics (``load_baxter``), timed joint
   trajectories with section cuts (``build_trajectory``), and every motion of a study planned
   once and cached on disk (``study_motions``).
@@ -52,6 +59,21 @@ from planners.motions import (
     keep_in_workspace,
     study_motions,
 )
+from planners.observers import (
+    ObserverCamera,
+    ObserverParams,
+    Participants,
+    SeenMotion,
+    draw_participants,
+    goal_log_probabilities,
+    observer_evidence,
+    point_position_log_scores,
+    project_to_image,
+    sample_rankings,
+    seen_motion,
+    simulate_rankings,
+    top1_correct,
+)
 from planners.potential_field import (
     PotentialFieldError,
     PotentialFieldParams,
@@ -87,11 +109,15 @@ __all__ = [
     "Motion",
     "MotionRequest",
     "MotionValidity",
+    "ObserverCamera",
+    "ObserverParams",
+    "Participants",
     "PotentialFieldError",
     "PotentialFieldParams",
     "PotentialFieldResult",
     "SceneObject",
     "SectionCut",
+    "SeenMotion",
     "Table",
     "Timing",
     "Trajectory",
@@ -101,18 +127,27 @@ __all__ = [
     "check_motion",
     "check_motions",
     "clutteredness",
+    "draw_participants",
     "format_failures",
+    "goal_log_probabilities",
     "goal_probabilities",
     "keep_in_workspace",
     "legibility",
     "load_baxter",
     "load_layout",
+    "observer_evidence",
     "observer_rankings",
     "plan_bodden",
     "plan_potential_field",
     "plan_potential_field_result",
     "plan_straight_line",
+    "point_position_log_scores",
     "point_position_ranking",
+    "project_to_image",
     "sample_path",
+    "sample_rankings",
+    "seen_motion",
+    "simulate_rankings",
     "study_motions",
+    "top1_correct",
 ]
