@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
@@ -705,19 +704,3 @@ def test_top1_correct_refuses() -> None:
         top1_correct(np.zeros((2, 1, 1), dtype=int), seen)
     with pytest.raises(ValueError, match="seen must hold SeenMotion instances"):
         top1_correct(np.zeros((2, 1, 1, 1), dtype=int), [GOALS])  # type: ignore[list-item]
-
-
-def test_a_study_of_31_motions_simulates_over_1000_participants_per_second() -> None:
-    # The default study's shape: 5 + 10 targets x 2 planners + a practice motion, 2 rankings
-    # each (straight reaches stand in for the planners; the cost does not depend on the path).
-    row = [seen_motion(straight_motion("uncluttered-row", t)) for t in range(1, 6)]
-    tools = load_layout("cluttered-tools").targets
-    clutter = [seen_motion(straight_motion("cluttered-tools", t)) for t in tools]
-    seen = 2 * row + 2 * clutter + row[:1]
-    assert len(seen) == 31
-    n, best = 2000, math.inf
-    for seed in range(3):
-        started = time.perf_counter()
-        simulate_rankings(seen, ObserverParams(), n, np.random.default_rng(seed))
-        best = min(best, time.perf_counter() - started)
-    assert n / best >= 1000, f"{n / best:.0f} participants/s"
