@@ -1,4 +1,4 @@
-"""Command line: `python -m app serve|backup|export|report`."""
+"""Command line: `python -m app serve|backup|export|report|power`."""
 
 from __future__ import annotations
 
@@ -174,6 +174,87 @@ def report(args: argparse.Namespace) -> int:
     return 0
 
 
+def power(args: argparse.Namespace) -> int:
+    """Simulate the study many times per sample size and print each test's power."""
+    from app.core.db import Database
+    from app.core.migrate import is_at_head
+    from app.simulate.power import format_power, power_curves, power_rows
+    from app.study.definition_loader import load_definition
+    from app.study.runtime import build_runtime
+
+    settings = Settings()
+    if args.store and not is_at_head(settings.database_url):
+        print(
+            "error: the database is not migrated to this version; start the server once "
+            "(python -m app serve applies the migrations), check STUDY_DATABASE_URL, or run "
+            "with --no-store",
+            file=sys.stderr,
+        )
+        return 2
+    if args.out is not None and args.out.exists() and any(args.out.iterdir()):
+        print(f"error: {args.out} is not empty; give a new or empty folder", file=sys.stderr)
+        return 2
+    definition = load_definition(settings.definition)
+    runtime = build_runtime(definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
+    progress_file: Path | None = args.progress_file
+
+    def progress(done: int, total: int) -> None:
+        if progress_file is not None and (done == total or done % 10 == 0):
+            progress_file.write_text(f"{done} {total}\n", encoding="utf-8")
+        if args.progress_file is None and sys.stderr.isatty():
+            print(f"  {done}/{total} simulated studies", end="\r", file=sys.stderr)
+
+    result = power_curves(
+        runtime, ns=args.n, runs=args.runs, seed=args.seed, observer=args.observer,
+        progress=progress,
+    )  # fmt: skip
+    print(format_power(result))
+    if args.out is not None:
+        import csv
+        import json
+
+        from app.experimenter.pilot import power_png
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        rows = power_rows(result)
+        with (args.out / "power.csv").open("w", encoding="utf-8", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["test"])
+            writer.writeheader()
+            writer.writerows(rows)
+        (args.out / "power.json").write_text(json.dumps(result.to_dict(), indent=1))
+        (args.out / "power.png").write_bytes(power_png(result))
+        print(f"Written: {args.out / 'power.csv'}, power.json, power.png")
+    if args.store:
+        from app import crud
+
+        db = Database(settings.database_url, pool_size=1)
+        try:
+            with db.write() as session:
+                run_id = crud.add_power_run(session, result=result.to_dict())
+        finally:
+            db.dispose()
+        print(f"Stored as power run {run_id} (the dashboard's Pilot page shows it)")
+    return 0
+
+
+def _add_power(sub: Any) -> None:
+    from app.simulate.power import DEFAULT_NS, DEFAULT_OBSERVER, DEFAULT_RUNS, OBSERVERS
+
+    p_power = sub.add_parser(
+        "power", help="power of the analysis' tests against sample size, from simulated observers"
+    )
+    p_power.add_argument("--n", nargs="+", type=int, default=list(DEFAULT_NS),
+                         help="sample sizes (participants per simulated study)")  # fmt: skip
+    p_power.add_argument("--runs", type=int, default=DEFAULT_RUNS, help="studies per sample size")
+    p_power.add_argument("--seed", type=int, default=0, help="seed of the simulation")
+    p_power.add_argument("--observer", choices=list(OBSERVERS), default=DEFAULT_OBSERVER)
+    p_power.add_argument("--out", type=Path, help="also write power.csv, power.json, power.png")
+    p_power.add_argument("--no-store", dest="store", action="store_false",
+                         help="do not store the result in the study's database")  # fmt: skip
+    p_power.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+    p_power.set_defaults(func=power)
+
+
 def _add_report(sub: Any) -> None:
     p_report = sub.add_parser("report", help="write the analysis as one self-contained HTML page")
     p_report.add_argument("--out", required=True, type=Path, help="the folder to write into")
@@ -210,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p_export.set_defaults(func=export)
     _add_report(sub)
+    _add_power(sub)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -31,6 +31,7 @@ from app.models import (
     Answer,
     Event,
     Participant,
+    PowerRun,
     Ranking,
     SectionPlay,
     StudyControl,
@@ -530,3 +531,27 @@ def count_participants(session: Session) -> tuple[int, int]:
         or 0
     )
     return enrolled, completed
+
+
+def add_power_run(session: Session, *, result: dict[str, Any]) -> int:
+    """Store a power simulation's result (``PowerResult.to_dict()``); returns its id."""
+    row = PowerRun(
+        study_hash=result["study_hash"],
+        observer=result["observer"],
+        seed=result["seed"],
+        runs=result["runs"],
+        result=result,
+    )
+    session.add(row)
+    session.flush()
+    return row.id
+
+
+def power_runs(session: Session, *, limit: int = 50) -> list[PowerRun]:
+    """The stored power simulations, newest first."""
+    return list(session.scalars(select(PowerRun).order_by(PowerRun.id.desc()).limit(limit)))
+
+
+def get_power_run(session: Session, *, run_id: int) -> PowerRun | None:
+    """One stored power simulation, or None."""
+    return session.get(PowerRun, run_id)

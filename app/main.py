@@ -8,6 +8,7 @@ import secrets
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from functools import partial
+from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
@@ -26,6 +27,7 @@ from app.api.routes import (
     dashboard_analysis,
     dashboard_auth,
     dashboard_downloads,
+    dashboard_pilot,
     dashboard_viewer,
     favicon,
     health,
@@ -41,6 +43,7 @@ from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
 from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
 from app.experimenter.analysis_cache import AnalysisCache
+from app.experimenter.pilot import PowerJobs
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
 from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
@@ -130,11 +133,21 @@ def create_app(
         )
         app.state.heartbeats = Heartbeats()
         app.state.analysis_cache = AnalysisCache()
+        app.state.power_jobs = PowerJobs(
+            work_dir=Path(settings.cache_dir) / "pilot",
+            environment={  # the power process reads the same study, motions and database
+                "STUDY_DATABASE_URL": settings.database_url,
+                "STUDY_DEFINITION": str(definition.source),
+                "STUDY_CACHE_DIR": str(settings.cache_dir),
+                "STUDY_PLAYBACK_HZ": str(settings.playback_hz),
+            },
+        )
         app.state.signer = session_signer(settings)
         app.state.login_limiter = RateLimiter(settings.login_attempts_per_minute)
         try:
             yield
         finally:
+            app.state.power_jobs.stop()
             hub.stop()
             if viewer_server is not None:
                 viewer_server.stop()
@@ -155,6 +168,7 @@ def create_app(
     app.include_router(dashboard.router)
     app.include_router(dashboard_downloads.router)
     app.include_router(dashboard_analysis.router)
+    app.include_router(dashboard_pilot.router)
     app.include_router(dashboard_viewer.router)
     app.include_router(dashboard_viewer.viewer_router)
     app.include_router(viewer.router)

@@ -206,3 +206,18 @@ class AuditEntry(Base):
     at: Mapped[datetime] = mapped_column(default=utcnow)
     action: Mapped[str] = mapped_column(String(32))
     detail: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+
+class PowerRun(Base):
+    """A stored power simulation (app.simulate.power): what was asked and what came out."""
+
+    __tablename__ = "power_runs"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
+    study_hash: Mapped[str] = mapped_column(String(64))
+    observer: Mapped[str] = mapped_column(String(64))
+    seed: Mapped[int] = mapped_column(Integer)
+    runs: Mapped[int] = mapped_column(Integer)
+    # PowerResult.to_dict(): sample sizes, observer parameters, tests, power per test and n.
+    result: Mapped[dict[str, Any]] = mapped_column(JSON)

@@ -1,8 +1,10 @@
 // Live refresh of dashboard pages: re-fetch this page and swap its #live part every few
-// seconds (no full reload: scroll position and open details stay). Paused while hidden.
+// seconds (no full reload: scroll position and open details stay). Paused while hidden. A page
+// whose fresh #live has no data-refresh-s (a finished job) stops refreshing.
 const live = document.getElementById("live");
-if (live) {
-  const seconds = Number(live.dataset.refreshS || "5");
+if (live && live.dataset.refreshS) {
+  const seconds = Number(live.dataset.refreshS);
+  let timer = null;
   const refresh = async () => {
     if (document.hidden) return;
     try {
@@ -10,12 +12,15 @@ if (live) {
       if (!response.ok || response.redirected) return;
       const page = new DOMParser().parseFromString(await response.text(), "text/html");
       const fresh = page.getElementById("live");
-      if (fresh) live.replaceChildren(...fresh.childNodes);
+      if (fresh) {
+        live.replaceChildren(...fresh.childNodes);
+        if (!fresh.dataset.refreshS) clearInterval(timer);
+      }
     } catch (error) {
       // Offline for a moment: the next tick tries again.
     }
   };
-  setInterval(refresh, seconds * 1000);
+  timer = setInterval(refresh, seconds * 1000);
 }
 // Copy buttons: <button data-copy="#id"> copies the text of that element.
 for (const button of document.querySelectorAll("button[data-copy]")) {

@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from scipy import stats
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.proportion import proportion_confint
 
 MAX_CROSSED_ROWS = 20_000  # the crossed linear fit holds rows x (participants + targets) floats
@@ -50,6 +49,7 @@ TOO_MANY = (
     f"not fitted: more than {MAX_MODEL_ROWS} rankings (statsmodels would take many minutes and "
     "gigabytes); fit it from responses.csv with a dedicated mixed-model package"
 )
+MEAN_DECIMALS = 12  # participant means are compared to this many decimals (see tidy_means)
 MIN_N = 3  # fewer observations (or pairs) than this: the test is not run, the row says why
 DEFAULT_BLOCKS = ("uncluttered", "cluttered")
 ADDED = "added, not in the paper"
@@ -290,7 +290,7 @@ def _scores(rows: pd.DataFrame) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _Where:
+class Where:
     """Which comparison a test row belongs to."""
 
     hypothesis: str
@@ -313,9 +313,9 @@ class _Where:
         )
 
 
-def shapiro(values: np.ndarray, where: _Where | None = None) -> TestResult:
+def shapiro(values: np.ndarray, where: Where | None = None) -> TestResult:
     """Shapiro-Wilk on the scores (scipy.stats.shapiro)."""
-    where = where or _Where("normality")
+    where = where or Where("normality")
     test, n = "Shapiro-Wilk", len(values)
     if n < MIN_N:
         return where.result(test, n, note=f"too few scores ({n} < {MIN_N})")
@@ -349,7 +349,7 @@ def rank_biserial_paired(differences: Sequence[float] | np.ndarray) -> float:
     return float((plus - minus) / (plus + minus))
 
 
-def mann_whitney(a: np.ndarray, b: np.ndarray, where: _Where) -> TestResult:
+def mann_whitney(a: np.ndarray, b: np.ndarray, where: Where) -> TestResult:
     """Two-sided Mann-Whitney U of a vs b (scipy.stats.mannwhitneyu, its default method)."""
     test, n = "Mann-Whitney U", len(a) + len(b)
     if min(len(a), len(b)) < MIN_N:
@@ -367,7 +367,7 @@ def mann_whitney(a: np.ndarray, b: np.ndarray, where: _Where) -> TestResult:
     )
 
 
-def wilcoxon(a: np.ndarray, b: np.ndarray, where: _Where, test: str) -> TestResult:
+def wilcoxon(a: np.ndarray, b: np.ndarray, where: Where, test: str) -> TestResult:
     """Two-sided Wilcoxon signed-rank of the pairs d = a - b (scipy.stats.wilcoxon defaults:
     zero differences dropped, exact or normal approximation as scipy chooses)."""
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
@@ -388,16 +388,28 @@ def wilcoxon(a: np.ndarray, b: np.ndarray, where: _Where, test: str) -> TestResu
     )
 
 
+def holm_adjust(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Holm's step-down adjusted p-values (NaN stays NaN), as statsmodels' multipletests(
+    method="holm") computes them: sorted ascending, p_(i) * (m - i) made non-decreasing, capped
+    at 1. Written out because that call runs a full garbage collection every time (95 ms in a
+    server's heap), and the power simulation corrects thousands of families.
+
+    Shape: (m,) -> (m,).
+    """
+    p = np.asarray(p_values, dtype=float)
+    out = np.full(p.shape, np.nan)
+    index = np.flatnonzero(~np.isnan(p))
+    if index.size:
+        order = index[np.argsort(p[index], kind="stable")]
+        scaled = p[order] * np.arange(len(order), 0, -1)
+        out[order] = np.minimum(np.maximum.accumulate(scaled), 1.0)
+    return out
+
+
 def holm(tests: Sequence[TestResult]) -> tuple[TestResult, ...]:
     """The tests with p_holm set: Holm over those with a p-value (NaN stays NaN)."""
-    ps = [t.p_value for t in tests]
-    index = [i for i, p in enumerate(ps) if not math.isnan(p)]
-    adjusted = [math.nan] * len(tests)
-    if index:
-        _, corrected, _, _ = multipletests([ps[i] for i in index], alpha=0.05, method="holm")
-        for i, value in zip(index, corrected, strict=True):
-            adjusted[i] = float(value)
-    return tuple(replace(t, p_holm=adjusted[i]) for i, t in enumerate(tests))
+    adjusted = holm_adjust([t.p_value for t in tests])
+    return tuple(replace(t, p_holm=float(adjusted[i])) for i, t in enumerate(tests))
 
 
 def _two(names: Sequence[str]) -> tuple[str, str] | None:
@@ -429,7 +441,7 @@ def compared_planners(rows: pd.DataFrame, planners: Sequence[str] | None = None)
 
 def normality_tests(rows: pd.DataFrame) -> tuple[TestResult, ...]:
     per_cell = [
-        shapiro(_scores(cell), _Where("normality", str(b), str(p), str(s)))
+        shapiro(_scores(cell), Where("normality", str(b), str(p), str(s)))
         for (b, p, s), cell in rows.groupby(["block", "planner", "section"])
     ]
     return (*per_cell, shapiro(_scores(rows)))
@@ -447,7 +459,7 @@ def clutter_tests(
     for planner in sorted(set(rows["planner"])):
         for section in sections:
             cell = rows[(rows["planner"] == planner) & (rows["section"] == section)]
-            where = _Where("H1", f"{first} vs {second}", planner, str(section))
+            where = Where("H1", f"{first} vs {second}", planner, str(section))
             a = _scores(cell[cell["block"] == first])
             out.append(mann_whitney(a, _scores(cell[cell["block"] == second]), where))
     return holm(out)
@@ -462,7 +474,17 @@ def paired_means(
         if planner not in means:
             means[planner] = np.nan
     both = means[list(planners)].dropna()
-    return both[planners[0]].to_numpy(float), both[planners[1]].to_numpy(float)
+    return (
+        tidy_means(both[planners[0]].to_numpy(float)),
+        tidy_means(both[planners[1]].to_numpy(float)),
+    )
+
+
+def tidy_means(means: np.ndarray) -> np.ndarray:
+    """Means rounded to MEAN_DECIMALS: equal means must compare equal whatever order their
+    values were summed in (a difference of 1e-17 is not a difference for the signed-rank test,
+    whose zeros and ties decide its method and p). Shape kept."""
+    return np.round(np.asarray(means, dtype=float), MEAN_DECIMALS)
 
 
 def planner_tests(
@@ -486,7 +508,7 @@ def planner_tests(
                 ("correct_share", "Wilcoxon signed-rank (top-1 accuracy)"),
             ):
                 a, b = paired_means(cell, pair, column)
-                where = _Where("H2", str(block), f"{pair[0]} vs {pair[1]}", str(section))
+                where = Where("H2", str(block), f"{pair[0]} vs {pair[1]}", str(section))
                 out.append(wilcoxon(a, b, where, test))
     return holm(out)
 

@@ -181,8 +181,20 @@ def test_h2_is_wilcoxon_on_participant_means_with_holm(
     assert [t.p_holm for t in result.h2] == pytest.approx(list(holm))
 
 
+@given(
+    st.lists(
+        st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 0.01, 0.05, 0.5, 1.0])),
+        min_size=1,
+        max_size=30,
+    )
+)
+def test_holm_adjust_is_statsmodels_holm(p_values: list[float]) -> None:
+    expected = multipletests(p_values, method="holm")[1]
+    np.testing.assert_allclose(analysis.holm_adjust(p_values), expected, rtol=1e-12, atol=0)
+
+
 def test_holm_skips_missing_p_values() -> None:
-    where = analysis._Where("H1")
+    where = analysis.Where("H1")
     tests = [where.result("t", 5, p_value=p) for p in (0.01, math.nan, 0.04, 0.03)]
     adjusted = [t.p_holm for t in analysis.holm(tests)]
     expected = multipletests([0.01, 0.04, 0.03], method="holm")[1]

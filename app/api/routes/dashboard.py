@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from datetime import UTC, date, datetime, time
 from typing import Annotated, Any
-from urllib.parse import urlencode
 
 from fastapi import APIRouter, Form, HTTPException, Query, Request, status
 from fastapi.responses import HTMLResponse, PlainTextResponse, RedirectResponse
@@ -21,6 +20,7 @@ from app.api.deps import (
     SettingsDep,
     run_write,
 )
+from app.api.templating import redirect_with_flash as _redirect
 from app.api.templating import render
 from app.core.db import Database
 from app.experimenter import actions, overview, participants, records, study_info
@@ -31,16 +31,6 @@ from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
 
 MAX_FORM_TEXT = 500
-FLASH_MAX = 300
-
-
-def _redirect(path: str, flash: str) -> RedirectResponse:
-    """Back to a page, which shows `flash` once (it travels in the URL, no personal data)."""
-    separator = "&" if "?" in path else "?"
-    return RedirectResponse(
-        f"{path}{separator}{urlencode({'flash': flash[:FLASH_MAX]})}",
-        status_code=status.HTTP_303_SEE_OTHER,
-    )
 
 
 def _common(runtime: StudyRuntime) -> dict[str, Any]:

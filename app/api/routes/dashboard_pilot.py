@@ -1,0 +1,144 @@
+"""The dashboard's Pilot page: power simulations against sample size, and the simulated crowd.
+
+A simulation starts from a form (CSRF-protected) as its own process and stores its result; the
+page lists the stored ones and shows the chosen one as a table and a figure (a PNG route).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Annotated
+
+from fastapi import APIRouter, Form, HTTPException, Request, status
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+
+from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep
+from app.api.templating import NO_STORE, redirect_with_flash, render
+from app.experimenter import pilot
+from app.experimenter.pilot import PowerJobs
+from app.simulate.power import (
+    DEFAULT_NS,
+    DEFAULT_OBSERVER,
+    DEFAULT_RUNS,
+    MAX_N,
+    MAX_RUNS,
+    OBSERVERS,
+    PowerResult,
+)
+
+router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
+
+MAX_SIZES = 12  # sample sizes per simulation
+
+
+def _jobs(request: Request) -> PowerJobs:
+    return request.app.state.power_jobs  # type: ignore[no-any-return]
+
+
+def parse_sizes(text: str) -> list[int]:
+    """Sample sizes from the form ("10 20 40" or "10, 20, 40"); ValueError saying what is
+    wrong."""
+    parts = text.replace(",", " ").split()
+    if not parts:
+        raise ValueError("give at least one sample size, e.g. 10 20 40 80")
+    if len(parts) > MAX_SIZES:
+        raise ValueError(f"give at most {MAX_SIZES} sample sizes")
+    sizes = []
+    for part in parts:
+        if not part.isdigit():
+            raise ValueError(f"{part[:20]!r} is not a whole number of participants")
+        size = int(part)
+        if not 2 <= size <= MAX_N:
+            raise ValueError(f"sample sizes must lie in 2..{MAX_N}, got {size}")
+        sizes.append(size)
+    if len(set(sizes)) != len(sizes):
+        raise ValueError("each sample size once, please")
+    return sorted(sizes)
+
+
+@router.get("/pilot", response_class=HTMLResponse)
+async def pilot_page(
+    request: Request,
+    session: AdminPageDep,
+    db: DatabaseDep,
+    runtime: RuntimeDep,
+    run: int | None = None,
+    flash: str | None = None,
+) -> HTMLResponse:
+    """Stored power simulations, the chosen (else the newest) one in full, and the form."""
+    study_hash = runtime.definition.hash
+
+    def read() -> tuple[list[pilot.StoredPower], PowerResult | None, int]:
+        with db.read() as s:
+            stored = pilot.stored_power(s, study_hash=study_hash)
+            chosen = run if run is not None else (stored[0].id if stored else None)
+            result = pilot.load_power(s, run_id=chosen) if chosen is not None else None
+            return stored, result, pilot.simulated_count(s)
+
+    stored, result, simulated = await db.run(read)
+    if run is not None and result is None:
+        raise HTTPException(404, f"there is no power simulation {run}")
+    chosen_id = run if run is not None else (stored[0].id if stored else None)
+    return render(
+        request,
+        "pilot.html",
+        session=session,
+        nav="pilot",
+        flash=flash,
+        stored=stored,
+        result=result,
+        chosen_id=chosen_id,
+        job=_jobs(request).status(),
+        simulated=simulated,
+        observers=list(OBSERVERS),
+        default_observer=DEFAULT_OBSERVER,
+        default_sizes=" ".join(str(n) for n in DEFAULT_NS),
+        default_runs=DEFAULT_RUNS,
+        max_runs=MAX_RUNS,
+        study_hash=study_hash,
+        study_title=runtime.definition.title,
+    )
+
+
+@router.post("/pilot/power", dependencies=[PageCsrfDep])
+async def start_power(
+    request: Request,
+    session: AdminPageDep,
+    sizes: Annotated[str, Form(max_length=200)] = "",
+    runs: Annotated[int, Form(ge=1, le=MAX_RUNS)] = DEFAULT_RUNS,
+    seed: Annotated[int, Form(ge=0, le=2**31 - 1)] = 0,
+    observer: Annotated[str, Form(max_length=64)] = DEFAULT_OBSERVER,
+) -> RedirectResponse:
+    """Start a power simulation (one at a time); the page shows its progress, then its result."""
+    try:
+        ns = parse_sizes(sizes)
+    except ValueError as exc:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
+    if observer not in OBSERVERS:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            f"unknown observer {observer[:40]!r}; the observers: {', '.join(OBSERVERS)}",
+        )
+    started = await asyncio.to_thread(
+        _jobs(request).start, ns=ns, runs=runs, seed=seed, observer=observer
+    )
+    if not started:
+        raise HTTPException(status.HTTP_409_CONFLICT, "a power simulation is running already")
+    return redirect_with_flash(
+        "/admin/pilot", "Power simulation started; this page shows its progress."
+    )
+
+
+@router.get("/pilot/power/{run_id}.png")
+async def power_figure(run_id: int, session: AdminPageDep, db: DatabaseDep) -> Response:
+    """The power curves of a stored simulation."""
+
+    def read() -> PowerResult | None:
+        with db.read() as s:
+            return pilot.load_power(s, run_id=run_id)
+
+    result = await db.run(read)
+    if result is None:
+        raise HTTPException(404, f"there is no power simulation {run_id}")
+    png = await asyncio.to_thread(pilot.power_png, result)
+    return Response(png, media_type="image/png", headers=NO_STORE)

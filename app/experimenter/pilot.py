@@ -1,0 +1,216 @@
+"""The Pilot page's work: power simulations run, stored and drawn, and the simulated crowd.
+
+A power simulation (``app.simulate.power``) runs as its own lowered-priority process
+(``python -m app power``, which stores its result), so hundreds of simulated studies never slow
+the participants' requests; ``PowerJobs`` starts it and reports its progress from the file the
+process writes.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # before pyplot: no display, safe in server threads
+
+from matplotlib.figure import Figure  # noqa: E402
+from sqlalchemy import func, select  # noqa: E402
+from sqlalchemy.orm import Session  # noqa: E402
+
+from app import crud  # noqa: E402
+from app.models import Participant  # noqa: E402
+from app.simulate.power import ALPHA, PowerResult  # noqa: E402
+from app.vocabulary import ParticipantKind  # noqa: E402
+
+DPI = 110
+TARGET_POWER = 0.8  # the dashed line of the figure: the usual planning goal
+REPO_ROOT = Path(__file__).resolve().parents[2]
+NICENESS = 10  # the simulation's process yields the CPU to the server's
+
+
+@dataclass(frozen=True)
+class StoredPower:
+    """A stored power simulation, as the page lists it."""
+
+    id: int
+    created_at: object
+    observer: str
+    ns: tuple[int, ...]
+    runs: int
+    seed: int
+    seconds: float
+    current_study: bool  # run on the study the server runs now
+
+
+def stored_power(session: Session, *, study_hash: str, limit: int = 20) -> list[StoredPower]:
+    """The latest stored power simulations, newest first."""
+    return [
+        StoredPower(
+            id=row.id,
+            created_at=row.created_at,
+            observer=row.observer,
+            ns=tuple(row.result.get("ns", ())),
+            runs=row.runs,
+            seed=row.seed,
+            seconds=float(row.result.get("seconds", math.nan)),
+            current_study=row.study_hash == study_hash,
+        )
+        for row in crud.power_runs(session, limit=limit)
+    ]
+
+
+def load_power(session: Session, *, run_id: int) -> PowerResult | None:
+    """One stored power simulation's result, or None if there is no such run."""
+    row = crud.get_power_run(session, run_id=run_id)
+    return None if row is None else PowerResult.from_dict(row.result)
+
+
+def simulated_count(session: Session) -> int:
+    """How many simulated participants the database holds."""
+    return int(
+        session.scalar(
+            select(func.count(Participant.id)).where(Participant.kind == ParticipantKind.SIMULATED)
+        )
+        or 0
+    )
+
+
+def power_figure(result: PowerResult) -> Figure:
+    """Power against n: a panel per hypothesis (H1, H2; normality left out), a line per test."""
+    panels = [h for h in ("H1", "H2") if any(t.hypothesis == h for t in result.tests)]
+    fig = Figure(figsize=(7.6 * max(1, len(panels)), 4.2), layout="constrained")
+    if not panels:
+        ax = fig.add_subplot()
+        ax.text(0.5, 0.5, "No H1 or H2 test ran", ha="center", va="center")
+        ax.set_axis_off()
+        return fig
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, hypothesis in zip(axes, panels, strict=True):
+        for i, test in enumerate(result.tests):
+            if test.hypothesis != hypothesis:
+                continue
+            what = "top-1" if "top-1" in test.test else "score"
+            label = f"{test.block if hypothesis == 'H2' else test.planner}, s{test.section}"
+            if hypothesis == "H2":
+                label += f" ({what})"
+            style = "--" if what == "top-1" else "-"
+            ax.plot(result.ns, result.power[i], style, marker="o", label=label)
+        ax.axhline(TARGET_POWER, color="grey", linestyle=":", linewidth=1)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xscale("log")
+        ax.set_xticks(result.ns, [str(n) for n in result.ns])
+        ax.set_xlabel("participants (n)")
+        ax.set_ylabel(f"power (share of runs with p < {ALPHA})")
+        title = "H1: clutter effect" if hypothesis == "H1" else "H2: planner effect"
+        ax.set_title(title)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(f"{result.runs} simulated studies per n · observer {result.observer}", size=9)
+    return fig
+
+
+def power_png(result: PowerResult) -> bytes:
+    """The power figure as PNG bytes."""
+    buffer = io.BytesIO()
+    power_figure(result).savefig(buffer, format="png", dpi=DPI)
+    return buffer.getvalue()
+
+
+@dataclass(frozen=True)
+class JobStatus:
+    """The running (or last) power simulation started from the page."""
+
+    running: bool
+    done: int = 0
+    total: int = 0
+    failed: str | None = None  # the process's last error line when it failed
+
+
+class PowerJobs:
+    """One power simulation at a time, each a child process ``python -m app power``."""
+
+    def __init__(self, *, work_dir: Path, environment: Mapping[str, str]) -> None:
+        self._work_dir = work_dir
+        self._environment = dict(environment)
+        self._lock = threading.Lock()
+        self._process: subprocess.Popen[bytes] | None = None
+        self._progress = work_dir / "power-progress.txt"
+        self._errors = work_dir / "power-errors.txt"
+
+    def start(self, *, ns: Sequence[int], runs: int, seed: int, observer: str) -> bool:
+        """Start a simulation; False when one is running already."""
+        with self._lock:
+            if self._process is not None and self._process.poll() is None:
+                return False
+            self._work_dir.mkdir(parents=True, exist_ok=True)
+            self._progress.write_text("0 0\n")
+            command = [
+                sys.executable, "-m", "app", "power", "--n", *(str(n) for n in ns),
+                "--runs", str(runs), "--seed", str(seed), "--observer", observer,
+                "--progress-file", str(self._progress),
+            ]  # fmt: skip
+            with self._errors.open("wb") as errors:
+                self._process = subprocess.Popen(
+                    command,
+                    cwd=REPO_ROOT,
+                    env={**os.environ, **self._environment},
+                    stdout=subprocess.DEVNULL,
+                    stderr=errors,
+                    preexec_fn=lambda: os.nice(NICENESS),  # noqa: PLW1509 (no threads yet)
+                )
+            return True
+
+    def status(self) -> JobStatus:
+        """Whether a simulation runs, how far it got, and why the last one failed (if so)."""
+        with self._lock:
+            process = self._process
+        if process is None:
+            return JobStatus(running=False)
+        code = process.poll()
+        done, total = _read_progress(self._progress)
+        if code is None:
+            return JobStatus(running=True, done=done, total=total)
+        failed = None
+        if code != 0:
+            lines = self._errors.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+            failed = lines[-1] if lines else f"exit code {code}"
+        return JobStatus(running=False, done=done, total=total, failed=failed)
+
+    def wait(self, timeout_s: float) -> int | None:
+        """Wait for the running simulation (tests); its exit code, None if still running."""
+        with self._lock:
+            process = self._process
+        if process is None:
+            return None
+        deadline = time.monotonic() + timeout_s
+        while process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return process.poll()
+
+    def stop(self) -> None:
+        """Stop a running simulation (the server shuts down)."""
+        with self._lock:
+            process = self._process
+        if process is not None and process.poll() is None:
+            process.terminate()
+            try:
+                process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+def _read_progress(path: Path) -> tuple[int, int]:
+    try:
+        done, total = path.read_text(encoding="utf-8").split()[:2]
+        return int(done), int(total)
+    except (OSError, ValueError):
+        return 0, 0

@@ -1,0 +1,269 @@
+"""Power simulations: simulated rankings scored as the export scores them, tested as the
+analysis tests them, the power of a known effect and of no effect, the command and the page."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app.core.config import Settings
+from app.core.db import Database
+from app.experimenter import analysis
+from app.experimenter.scores import score_with_table
+from app.main import create_app
+from app.models import PowerRun
+from app.simulate import power
+from app.study.definition import DEFAULT_DEFINITION_PATH
+from app.study.definition_loader import load_definition
+from app.study.runtime import StudyRuntime, build_runtime
+from planners import ObserverParams
+from planners.observers import simulate_rankings
+from tests.app.admin_session import csrf_token, sign_in
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("power-cache")
+
+
+@pytest.fixture(scope="module")
+def runtime(cache: Path) -> StudyRuntime:
+    """The default study: two blocks, two planners (the motions planned once per module)."""
+    return build_runtime(load_definition(), rate_hz=30.0, cache_dir=cache)
+
+
+@pytest.fixture(scope="module")
+def motions(runtime: StudyRuntime) -> power.StudyMotions:
+    return power.study_motions(runtime)
+
+
+def test_the_simulated_motions_are_the_studys_analysed_ones(
+    runtime: StudyRuntime, motions: power.StudyMotions
+) -> None:
+    definition = runtime.definition
+    expected = {
+        (b.name, t, p) for b in definition.blocks for t in b.targets for p in definition.planners
+    }
+    assert set(motions.keys) == expected and len(motions.keys) == 30  # no practice
+    assert motions.sections == (1, 2)
+    for key, seen in zip(motions.keys, motions.seen, strict=True):
+        trajectory = runtime.motion(*key).trajectory
+        # What is seen before the ranking after section s: the path up to the s-th cut.
+        for path, cut in zip(seen.paths, trajectory.cuts, strict=True):
+            np.testing.assert_array_equal(path[-1], trajectory.p_base_gripper[cut.index])
+
+
+def test_scores_are_the_exports_scores(runtime: StudyRuntime, motions: power.StudyMotions) -> None:
+    rankings = simulate_rankings(motions.seen, ObserverParams(), 8, np.random.default_rng(3))
+    scores, correct = power.score_rankings(rankings, motions)
+    for m, key in enumerate(motions.keys):
+        layout = runtime.layouts[key[0]]
+        table = {i: float(d) for i, d in zip(layout.ids, motions.distances[m], strict=True)}
+        for p in range(8):
+            for s in range(2):
+                ids = [layout.ids[g] for g in rankings[p, m, s]]
+                expected = score_with_table(ids, key[1], table)
+                assert scores[p, m, s] == pytest.approx(expected.score, abs=1e-12)
+                assert correct[p, m, s] == expected.correct
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 20),
+    rows=st.integers(1, 6),
+    seed=st.integers(0, 10_000),
+    values=st.sampled_from([(0.0, 0.2, 0.4, 1.0), (0.0, 1.0), (0.1, 0.35, 0.9, 2.5, 3.0)]),
+)
+def test_wilcoxon_rows_are_the_analysis_wilcoxon(n, rows, seed, values) -> None:
+    # Few distinct values: ties and zero differences, as participant means of top-1 shares.
+    rng = np.random.default_rng(seed)
+    a = rng.choice(values, size=(rows, n))
+    b = rng.choice(values, size=(rows, n))
+    if seed % 3 == 0:
+        b = b + rng.normal(0, 1e-3, size=b.shape)  # no ties: scipy's exact branch
+    where = analysis.Where("H2", "block", "p vs q", "1")
+    got = power.wilcoxon_rows(a, b, where, "Wilcoxon signed-rank (test)")
+    assert len(got) == rows
+    for r in range(rows):
+        expected = analysis.wilcoxon(a[r], b[r], where, "Wilcoxon signed-rank (test)")
+        if math.isnan(expected.p_value):
+            assert math.isnan(got[r].p_value) and got[r].note == expected.note
+        else:
+            assert got[r].p_value == pytest.approx(expected.p_value, rel=1e-9)
+            assert got[r].statistic == pytest.approx(expected.statistic)
+            assert got[r].effect_size == pytest.approx(expected.effect_size)
+
+
+@pytest.mark.parametrize("n", [4, 12, 30])
+def test_batch_tests_are_the_analysis_tests_of_the_rows(
+    motions: power.StudyMotions, n: int
+) -> None:
+    runs = 3
+    rankings = simulate_rankings(motions.seen, ObserverParams(), runs * n, np.random.default_rng(n))
+    scores, correct = power.score_rankings(rankings, motions)
+    shape = (runs, n, *scores.shape[1:])
+    batched = power.batch_tests(scores.reshape(shape), correct.reshape(shape), motions)
+    for r in range(runs):
+        people = slice(r * n, (r + 1) * n)
+        rows = power.response_frame(scores[people], correct[people], motions)
+        reference = {
+            (t.hypothesis, t.block, t.planner, t.section, t.test): t
+            for t in power.study_tests(rows, motions)
+        }
+        got = {(t.hypothesis, t.block, t.planner, t.section, t.test): t for t in batched[r]}
+        assert got.keys() == reference.keys()
+        assert {k[0] for k in got} == {"normality", "H1", "H2"}
+        for key, expected in reference.items():
+            for field in ("p_value", "p_holm", "statistic", "effect_size"):
+                value, want = getattr(got[key], field), getattr(expected, field)
+                assert (math.isnan(value) and math.isnan(want)) or value == pytest.approx(
+                    want, rel=1e-9, abs=1e-12
+                ), (key, field)
+
+
+def _power(result: power.PowerResult, hypothesis: str) -> np.ndarray:
+    return result.power[[i for i, t in enumerate(result.tests) if t.hypothesis == hypothesis]]
+
+
+def test_a_large_effect_is_found_almost_always(runtime: StudyRuntime) -> None:
+    # Clutter: 5 objects against 20 is a large effect on the score; n = 20 finds it.
+    result = power.power_curves(runtime, ns=(4, 20), runs=40, seed=5)
+    h1 = _power(result, "H1")
+    assert np.all(h1[:, 1] >= 0.95)
+    assert np.all(h1[:, 1] >= h1[:, 0])  # more people, more power
+    assert result.simulated == 40 * 24
+
+
+def test_without_an_effect_a_test_rejects_about_alpha_of_the_time(runtime: StudyRuntime) -> None:
+    # Observers who guess at random see no difference between the planners: H2's rejections
+    # are type I errors, at about ALPHA.
+    result = power.power_curves(runtime, ns=(15,), runs=120, seed=2, observer="random")
+    h2 = _power(result, "H2")[:, 0]
+    assert h2.mean() <= 0.09 and h2.max() <= 0.14, h2
+
+
+def test_power_is_reproducible_and_round_trips(runtime: StudyRuntime) -> None:
+    first = power.power_curves(runtime, ns=(6,), runs=10, seed=9)
+    again = power.power_curves(runtime, ns=(6,), runs=10, seed=9)
+    other = power.power_curves(runtime, ns=(6,), runs=10, seed=10)
+    np.testing.assert_array_equal(first.power, again.power)
+    assert not np.array_equal(first.effect, other.effect)
+    back = power.PowerResult.from_dict(json.loads(json.dumps(first.to_dict())))
+    np.testing.assert_array_equal(back.power, first.power)
+    np.testing.assert_array_equal(np.isnan(back.power_holm), np.isnan(first.power_holm))
+    assert back.tests == first.tests and back.params == first.params
+    # Normality tests are not corrected: no Holm power for them.
+    normality = [i for i, t in enumerate(first.tests) if t.hypothesis == "normality"]
+    assert np.all(np.isnan(first.power_holm[normality]))
+    assert "H2 cluttered" in power.format_power(first)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"ns": ()}, "at least one sample size"),
+        ({"ns": (1,)}, "must lie in 2.."),
+        ({"ns": (10, 10)}, "must differ"),
+        ({"ns": (10.5,)}, "must be an integer"),
+        ({"runs": 0}, "runs must lie in 1.."),
+        ({"runs": 2.0}, "runs must be an integer"),
+        ({"seed": -1}, "seed must be an integer >= 0"),
+        ({"observer": "oracle"}, "unknown observer 'oracle'; the observers are: goal_inference"),
+    ],
+)
+def test_bad_power_requests_are_refused(runtime: StudyRuntime, kwargs, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        power.power_curves(runtime, **kwargs)
+
+
+def _env(database_url: str, cache: Path) -> dict[str, str]:
+    return {
+        **os.environ,
+        "STUDY_DATABASE_URL": database_url,
+        "STUDY_DEFINITION": str(DEFAULT_DEFINITION_PATH),
+        "STUDY_CACHE_DIR": str(cache),
+    }
+
+
+def _command(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "app", "power", *args], env=env, cwd=ROOT, capture_output=True,
+        text=True, timeout=300,
+    )  # fmt: skip
+
+
+def test_the_power_command(database_url: str, cache: Path, tmp_path: Path) -> None:
+    env = _env(database_url, cache)
+    done = _command("--n", "5", "10", "--runs", "6", "--seed", "3", "--out", str(tmp_path / "o"),
+                    env=env)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "H1 uncluttered vs cluttered" in done.stdout and "Stored as power run" in done.stdout
+    assert {p.name for p in (tmp_path / "o").iterdir()} == {"power.csv", "power.json", "power.png"}
+    stored = json.loads((tmp_path / "o" / "power.json").read_text())
+    assert stored["ns"] == [5, 10] and stored["runs"] == 6 and stored["seed"] == 3
+    db = Database(database_url)
+    try:
+        with db.read() as session:
+            (row,) = session.query(PowerRun).all()
+            assert row.result["power"] == stored["power"] and row.observer == "goal_inference"
+    finally:
+        db.dispose()
+    for args, message in (
+        (("--n", "1"), "every sample size must lie in 2.."),
+        (("--runs", "0"), "runs must lie in 1.."),
+        (("--observer", "oracle"), "invalid choice: 'oracle'"),
+        (("--out", str(tmp_path / "o")), "is not empty"),
+    ):
+        bad = _command(*args, env=env)
+        assert bad.returncode == 2 and message in bad.stderr, (args, bad.stderr)
+    unmigrated = _command("--runs", "1", env=_env(f"sqlite:///{tmp_path / 'new.db'}", cache))
+    assert unmigrated.returncode == 2 and "not migrated" in unmigrated.stderr
+
+
+def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, cache: Path) -> None:
+    study = settings.model_copy(update={"definition": DEFAULT_DEFINITION_PATH, "cache_dir": cache})
+    with TestClient(create_app(study)) as client:
+        assert client.get("/admin/pilot", follow_redirects=False).status_code == 303  # sign in
+        sign_in(client)
+        empty = client.get("/admin/pilot")
+        assert empty.status_code == 200 and "No power simulation yet" in empty.text
+        token = csrf_token(client, "/admin/pilot")
+        form = {"csrf_token": token, "runs": "5", "seed": "1", "observer": "goal_inference"}
+        for sizes, message in (
+            ("", "at least one"),
+            ("10 x", "not a whole number"),
+            ("1", "must lie in 2.."),
+            ("5 5", "each sample size once"),
+        ):
+            bad = client.post("/admin/pilot/power", data={**form, "sizes": sizes})
+            assert bad.status_code == 422 and message in bad.text, sizes
+        unknown = client.post("/admin/pilot/power", data={**form, "sizes": "5", "observer": "x"})
+        assert unknown.status_code == 422 and "unknown observer" in unknown.text
+        no_csrf = client.post("/admin/pilot/power", data={**form, "csrf_token": "", "sizes": "5"})
+        assert no_csrf.status_code == 403
+        started = client.post(
+            "/admin/pilot/power", data={**form, "sizes": "4 8"}, follow_redirects=False
+        )
+        assert started.status_code == 303
+        running = client.get("/admin/pilot")
+        assert 'data-refresh-s="2"' in running.text or "Simulation 1" in running.text
+        assert client.app.state.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
+        page = client.get("/admin/pilot")
+        assert "Simulation 1: 5 studies per sample size" in page.text
+        assert "n = 4" in page.text and "n = 8" in page.text and "data-refresh-s" not in page.text
+        figure = client.get("/admin/pilot/power/1.png")
+        assert figure.status_code == 200 and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
+        assert client.get("/admin/pilot?run=99").status_code == 404
+        assert client.get("/admin/pilot/power/99.png").status_code == 404
