@@ -2,8 +2,8 @@
 
 Starts `python -m app serve` on a scratch database filled by app/simulate/population.py (their
 rankings are random draws, so the pictures show the dashboard, not results), signs in in
-Debian's Chromium and saves docs/dashboard-overview.png, docs/dashboard-participant.png and
-docs/dashboard-analysis.png.
+Debian's Chromium and saves docs/dashboard-overview.png, docs/dashboard-participant.png,
+docs/dashboard-analysis.png and docs/dashboard-pilot.png (a power simulation run from the page).
 
     .venv/bin/python docs/screenshots.py
 """
@@ -73,8 +73,13 @@ def main() -> int:
             page.wait_for_selector("h2:has-text('Figures')")
             page.wait_for_timeout(5000)  # the figures come from their own requests
             page.screenshot(path=str(ROOT / "docs" / "dashboard-analysis.png"), full_page=True)
+            page.goto(f"{server.base_url}/admin/pilot")
+            page.click("button:has-text('Simulate')")  # the default sizes, 200 studies each
+            page.wait_for_selector("h2:has-text('Simulation 1:')", timeout=600_000)
+            page.wait_for_timeout(3000)  # the figure comes from its own request
+            page.screenshot(path=str(ROOT / "docs" / "dashboard-pilot.png"), full_page=True)
             browser.close()
-    print("wrote docs/dashboard-overview.png, -participant.png and -analysis.png")
+    print("wrote docs/dashboard-overview.png, -participant.png, -analysis.png and -pilot.png")
     return 0
 
 
