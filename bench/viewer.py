@@ -34,6 +34,7 @@ import httpx  # noqa: E402
 import numpy as np  # noqa: E402
 
 from app.simulate import viewer_client  # noqa: E402
+from app.simulate.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa: E402
 from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 
 QUIET_S = 1.5  # no message for this long: the scene is complete
@@ -51,7 +52,7 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-BEFORE_THE_FIRST_MOTION = ({"agree": True}, {"webgl": True, "width": 1400, "height": 900}, {})
+BEFORE_THE_FIRST_MOTION = tuple(ANSWERS_BEFORE_PLAY.values())  # steps 0, 1 and 2, in order
 
 
 async def ready_participant(http: httpx.AsyncClient) -> str:
@@ -180,9 +181,7 @@ def _ready(base: str) -> str:
     """ready_participant for the synchronous browser part."""
     with httpx.Client(base_url=base, timeout=30) as http:
         token = http.post("/api/participants", json={}).json()["token"]
-        for step, value in enumerate(BEFORE_THE_FIRST_MOTION):
-            body = {"step": step, "value": value}
-            http.post(f"/api/participants/{token}/answers", json=body).raise_for_status()
+        advance_to_first_play(http, token)
         return token
 
 

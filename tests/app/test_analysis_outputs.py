@@ -16,9 +16,9 @@ from app.api.routes import dashboard_analysis
 from app.experimenter import figures
 from app.experimenter.analysis import CSV_COLUMNS, Selection, analyse
 from app.experimenter.report import REPORT_FILE, write_report
+from app.simulate.bot import walk
 from tests.app.admin_session import sign_in
 from tests.app.analysis_data import participant_row, random_study, ranking_row
-from tests.app.bot import walk
 from tests.conftest import ADMIN_PASSWORD
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 
 from app.core.config import Settings
 from app.main import create_app
-from tests.app.bot import walk
+from app.simulate.bot import walk
 from tests.conftest import ADMIN_PASSWORD, serve_in_thread
 
 ADMIN = ("admin", ADMIN_PASSWORD)

@@ -23,6 +23,7 @@ from app.models import (
     Trial,
     utcnow,
 )
+from app.simulate.bot import advance_to_first_play
 from app.study.runtime import StudyRuntime
 from tests.app.admin_session import csrf_token, sign_in
 from tests.conftest import ADMIN_PASSWORD
@@ -357,12 +358,7 @@ def test_completers_are_listed_without_the_parameter_name(client: TestClient) ->
 def test_a_participants_record_names_objects_by_label(client: TestClient) -> None:
     runtime = _runtime(client)
     token = client.post("/api/participants", json={}).json()["token"]
-    for step, value in enumerate(
-        ({"agree": True}, {"webgl": True, "width": 1400, "height": 900}, {})
-    ):
-        assert client.post(
-            f"/api/participants/{token}/answers", json={"step": step, "value": value}
-        ).status_code in (200, 201)
+    advance_to_first_play(client, token)
     with _db(client).read() as session:
         detail = records.participant_detail(session, runtime=runtime, token=token)
     assert detail is not None

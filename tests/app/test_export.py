@@ -23,9 +23,9 @@ from app.experimenter.csvfile import cell
 from app.experimenter.dataset import load_frames
 from app.experimenter.export import FILES, ExportRefused, write_export
 from app.experimenter.scores import score_ranking
+from app.simulate.bot import walk
 from app.study.runtime import StudyRuntime
 from tests.app.admin_session import sign_in
-from tests.app.bot import walk
 from tests.conftest import SMALL_STUDY
 
 INJECTION = '=HYPERLINK("http://example.invalid","x")'

@@ -16,7 +16,7 @@ from sqlalchemy import create_engine, text
 from app.core.config import Settings
 from app.core.migrate import alembic_config, upgrade_to_head
 from app.main import create_app
-from tests.app.bot import walk
+from app.simulate.bot import walk
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY
 
 POSTGRES_URL = os.environ.get("STUDY_TEST_POSTGRES_URL")

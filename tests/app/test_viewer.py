@@ -14,6 +14,7 @@ import websockets
 
 from app.core.config import Settings
 from app.simulate import viewer_client
+from app.simulate.bot import advance_to_first_play
 from app.viewer.relay import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
 from tests.conftest import serve_in_thread, with_viewer
@@ -50,25 +51,6 @@ def test_unknown_tokens_are_refused_at_the_handshake(viewer_server: str) -> None
 
     asyncio.run(attempt())
     assert httpx.get(f"http://{viewer_server}/viewer/not-a-token").status_code == 404
-
-
-# What the steps before the first section need (the bot in tests/app/bot.py covers them fully).
-ANSWERS_BEFORE_PLAY = {
-    "consent": {"agree": True},
-    "check": {"webgl": True, "width": 1400, "height": 900},
-    "instructions": {},
-}
-
-
-def advance_to_first_play(http: httpx.Client, token: str) -> dict:
-    """Answer consent, the screen check and the instructions; returns the play step."""
-    while (step := http.get(f"/api/participants/{token}").json()["step"])["kind"] != "play":
-        value = ANSWERS_BEFORE_PLAY[step["kind"]]
-        answer = http.post(
-            f"/api/participants/{token}/answers", json={"step": step["index"], "value": value}
-        )
-        assert answer.status_code == 201, answer.text
-    return step
 
 
 def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_server: str) -> None:

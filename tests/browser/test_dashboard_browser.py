@@ -14,8 +14,8 @@ import httpx
 import pytest
 
 from app.core.config import Settings
+from app.simulate.bot import walk
 from app.simulate.chromium import CHROMIUM
-from tests.app.bot import walk
 from tests.browser.test_participant_browser import red_pixels
 from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
 
