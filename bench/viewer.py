@@ -17,7 +17,6 @@ import argparse
 import asyncio
 import io
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -36,15 +35,10 @@ import numpy as np  # noqa: E402
 from app.simulate import viewer_client  # noqa: E402
 from app.simulate.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa: E402
 from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+from app.simulate.server import free_port  # noqa: E402
 
 QUIET_S = 1.5  # no message for this long: the scene is complete
 POLL_S = 0.5  # state polling of the scripted viewers (the page polls at 0.4 s)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def cpu_seconds(pid: int) -> float:

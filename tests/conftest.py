@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -17,6 +16,7 @@ from fastapi.testclient import TestClient
 from app.core.config import Settings
 from app.core.migrate import upgrade_to_head
 from app.main import create_app
+from app.simulate.server import free_port
 
 ADMIN_PASSWORD = "test-admin-password"
 SMALL_STUDY = Path(__file__).parent / "app" / "small_study.toml"
@@ -55,13 +55,6 @@ def settings(database_url: str, tmp_path: Path) -> Settings:
 def client(settings: Settings) -> Iterator[TestClient]:
     with TestClient(create_app(settings)) as test_client:
         yield test_client
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @contextmanager
