@@ -20,6 +20,7 @@ SEED_MAX = 2**31 - 1
 # Link parameters that identify a person across visits (first one present wins).
 EXTERNAL_ID_PARAMS = ("PROLIFIC_PID", "participant_label")
 PILOT_PARAM = "pilot"
+SIMULATED_PARAM = "simulated"  # the link of `python -m app simulate`'s participants
 TRUE_WORDS = frozenset({"1", "true", "yes"})
 
 
@@ -41,7 +42,9 @@ def external_id_of(url_params: Mapping[str, str], required: str | None = None) -
 
 
 def kind_of(url_params: Mapping[str, str]) -> ParticipantKind:
-    """ "pilot" when the link says so, else "live" ("simulated" is set by the simulator)."""
+    """ "simulated" or "pilot" when the link says so (simulated=1, pilot=1), else "live"."""
+    if url_params.get(SIMULATED_PARAM, "").lower() in TRUE_WORDS:
+        return ParticipantKind.SIMULATED
     pilot = url_params.get(PILOT_PARAM, "").lower() in TRUE_WORDS
     return ParticipantKind.PILOT if pilot else ParticipantKind.LIVE
 

@@ -310,8 +310,15 @@ def test_pause_and_close_refuse_new_live_participants_only(client: TestClient) -
         assert again.status_code == 200  # a returning participant resumes
         pilot = client.post("/api/participants", json={"url_params": {"pilot": "1"}})
         assert pilot.status_code == 201
+        simulated = client.post("/api/participants", json={"url_params": {"simulated": "1"}})
+        assert simulated.status_code == 201
+        assert client.get("/", params={"simulated": "1"}).status_code == 200
     client.put("/api/admin/study/control", json={"state": "open"}, auth=ADMIN)
     assert client.post("/api/participants", json={}).status_code == 201
+    kinds = [
+        p["kind"] for p in client.get("/api/admin/participants", auth=ADMIN).json()["participants"]
+    ]
+    assert kinds == ["live", "simulated", "pilot", "simulated", "pilot", "live"]  # newest first
 
 
 def test_the_quota_counts_completed_and_in_progress_live_participants(
