@@ -195,7 +195,7 @@ def dropouts(
     now: datetime,
     stalled_s: float,
 ) -> tuple[DropOut, ...]:
-    """Per stage, the participants (not excluded) who stalled there or declined there."""
+    """Per stage, the live participants (not excluded) who stalled there or declined there."""
     last = func.coalesce(Participant.last_seen_at, Participant.step_started_at)
     stalled = (Participant.status == ParticipantStatus.ACTIVE) & (
         last < now - timedelta(seconds=stalled_s)
@@ -203,7 +203,11 @@ def dropouts(
     declined = Participant.status == ParticipantStatus.DECLINED
     rows = session.execute(
         select(Participant.step_index, stalled, func.count())
-        .where(Participant.excluded_at.is_(None), stalled | declined)
+        .where(
+            Participant.kind == ParticipantKind.LIVE,
+            Participant.excluded_at.is_(None),
+            stalled | declined,
+        )
         .group_by(Participant.step_index, stalled)
     ).all()
     by_stage: dict[str, list[int]] = {}  # stage -> [first step, stalled, declined]

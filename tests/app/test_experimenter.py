@@ -129,6 +129,10 @@ def test_durations_and_dropouts_leave_out_excluded_and_other_kinds(client: TestC
     _add(db, step=5, seen_ago_s=7200)
     _add(db, step=5, seen_ago_s=7200)
     _add(db, status="declined")
+    _add(db, kind="simulated", step=5, seen_ago_s=7200)  # other kinds stop elsewhere too
+    _add(db, kind="pilot", step=3, seen_ago_s=7200)
+    _add(db, kind="simulated", status="declined")
+    _add(db, kind="simulated", status="completed", step=20, duration_s=5)
     with db.read() as session:
         durations = overview.durations(session)
         drops = overview.dropouts(
