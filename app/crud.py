@@ -488,13 +488,22 @@ def delete_unfinished_plays(session: Session) -> list[Row]:
 
 
 def list_participants(
-    session: Session, *, offset: int = 0, limit: int | None = None
+    session: Session,
+    *,
+    offset: int = 0,
+    limit: int | None = None,
+    tokens: Sequence[str] | None = None,
 ) -> list[Participant]:
-    """Participants with trials, rankings and plays, newest first (a page of them)."""
+    """Participants (all, or those with these tokens) with trials, rankings and plays, newest
+    first (a page of them)."""
+    query = (
+        select(Participant)
+        if tokens is None
+        else select(Participant).where(Participant.token.in_(tokens))
+    )
     return list(
         session.scalars(
-            select(Participant)
-            .order_by(Participant.id.desc())
+            query.order_by(Participant.id.desc())
             .offset(offset)
             .limit(limit)
             .options(

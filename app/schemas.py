@@ -335,6 +335,12 @@ class ErasureOut(BaseModel):
     rows: dict[str, int] = Field(description="Rows deleted, per table")
 
 
+class KindErasureOut(BaseModel):
+    kind: str = Field(description="The kind of participant deleted (simulated)")
+    deleted: int = Field(description="Participants deleted")
+    rows: dict[str, int] = Field(description="Rows deleted, per table")
+
+
 class ControlOut(BaseModel):
     state: str = Field(description="open, paused or closed")
     quota: int | None = Field(description="Live participants (completed + in progress) allowed")

@@ -7,6 +7,7 @@ the participant's events; erasures and study control in the audit log, without p
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -128,22 +129,35 @@ def find_token(session: Session, *, token_or_external_id: str) -> str:
     return str(tokens[0])
 
 
+ERASE_CHUNK = 5000  # participants per DELETE statement (SQLite binds at most 32766 values)
+ERASED_SIMULATED = "erased_simulated"  # the audit log's action of the bulk deletion
+ERASED_TABLES = ("rankings", "section_plays", "trials", "answers", "events", "participants")
+
+
+def _delete_rows(session: Session, *, participant_ids: Sequence[int]) -> dict[str, int]:
+    """Delete every row of these participants; row counts per table."""
+    rows = dict.fromkeys(ERASED_TABLES, 0)
+    for first in range(0, len(participant_ids), ERASE_CHUNK):
+        ids = list(participant_ids[first : first + ERASE_CHUNK])
+        trial_ids = select(Trial.id).where(Trial.participant_id.in_(ids))
+        # Children first, explicitly: SQLite enforces ON DELETE CASCADE only with foreign keys on.
+        for name, statement in (
+            ("rankings", delete(Ranking).where(Ranking.trial_id.in_(trial_ids))),
+            ("section_plays", delete(SectionPlay).where(SectionPlay.trial_id.in_(trial_ids))),
+            ("trials", delete(Trial).where(Trial.participant_id.in_(ids))),
+            ("answers", delete(Answer).where(Answer.participant_id.in_(ids))),
+            ("events", delete(Event).where(Event.participant_id.in_(ids))),
+            ("participants", delete(Participant).where(Participant.id.in_(ids))),
+        ):
+            result = session.execute(statement, execution_options={"synchronize_session": False})
+            rows[name] += int(result.rowcount)  # type: ignore[attr-defined]
+    return rows
+
+
 def erase(session: Session, *, token: str, at: datetime | None = None) -> Erasure:
     """Delete every row of the participant (GDPR erasure); the audit log keeps only counts."""
     participant = _participant(session, token)
-    trial_ids = select(Trial.id).where(Trial.participant_id == participant.id)
-    rows: dict[str, int] = {}
-    # Children first, explicitly: SQLite enforces ON DELETE CASCADE only with foreign keys on.
-    for name, statement in (
-        ("rankings", delete(Ranking).where(Ranking.trial_id.in_(trial_ids))),
-        ("section_plays", delete(SectionPlay).where(SectionPlay.trial_id.in_(trial_ids))),
-        ("trials", delete(Trial).where(Trial.participant_id == participant.id)),
-        ("answers", delete(Answer).where(Answer.participant_id == participant.id)),
-        ("events", delete(Event).where(Event.participant_id == participant.id)),
-        ("participants", delete(Participant).where(Participant.id == participant.id)),
-    ):
-        result = session.execute(statement, execution_options={"synchronize_session": False})
-        rows[name] = int(result.rowcount)  # type: ignore[attr-defined]
+    rows = _delete_rows(session, participant_ids=[participant.id])
     session.add(
         AuditEntry(
             at=at or utcnow(),
@@ -154,16 +168,23 @@ def erase(session: Session, *, token: str, at: datetime | None = None) -> Erasur
     return Erasure(rows=rows)
 
 
-def erase_simulated(session: Session, *, at: datetime | None = None) -> int:
-    """Delete every simulated participant's data; returns how many were deleted."""
-    tokens = list(
-        session.scalars(
-            select(Participant.token).where(Participant.kind == ParticipantKind.SIMULATED)
+def erase_simulated(session: Session, *, at: datetime | None = None) -> Erasure:
+    """Delete every simulated participant with all their rows; one audit entry with the counts.
+
+    `rows["participants"]` is how many were deleted; nothing to delete logs nothing.
+    """
+    ids = list(
+        session.scalars(  # locked first (PostgreSQL): their own requests wait, then find nothing
+            select(Participant.id)
+            .where(Participant.kind == ParticipantKind.SIMULATED)
+            .order_by(Participant.id)
+            .with_for_update()
         )
     )
-    for token in tokens:
-        erase(session, token=token, at=at)
-    return len(tokens)
+    rows = _delete_rows(session, participant_ids=ids)
+    if ids:
+        session.add(AuditEntry(at=at or utcnow(), action=ERASED_SIMULATED, detail={"rows": rows}))
+    return Erasure(rows=rows)
 
 
 def count_simulated(session: Session) -> int:

@@ -24,10 +24,12 @@ from app.schemas import (
     ControlOut,
     ControlRequest,
     ErasureOut,
+    KindErasureOut,
     OverviewOut,
     ReasonRequest,
     error_responses,
 )
+from app.vocabulary import ParticipantKind
 
 router = APIRouter(
     prefix="/api/admin",
@@ -131,6 +133,23 @@ async def list_participants(
     return await db.run(read)
 
 
+@router.get(
+    "/participants/{token}", response_model=AdminParticipantOut, responses=error_responses(404)
+)
+async def read_participant(token: str, db: DatabaseDep) -> AdminParticipantOut:
+    """One participant with schedule, playbacks, rankings and answers."""
+
+    def read() -> AdminParticipantOut:
+        with db.read() as session:
+            found = crud.list_participants(session, tokens=[token])
+            if not found:
+                raise HTTPException(status.HTTP_404_NOT_FOUND, "no participant has this token")
+            answers = crud.answers_of(session, participant_ids=[found[0].id])
+            return participant_out(found[0], answers[found[0].id])
+
+    return await db.run(read)
+
+
 @router.get("/overview", response_model=OverviewOut)
 async def study_overview(db: DatabaseDep, runtime: RuntimeDep, settings: SettingsDep) -> Any:
     """The dashboard's overview: funnel per kind, block-order balance, durations, drop-outs."""
@@ -196,6 +215,27 @@ async def erase(token: str, db: DatabaseDep) -> ErasureOut:
     """Erase every row of a participant (GDPR); the audit log keeps row counts only."""
     erasure = await _act(db, lambda s: actions.erase(s, token=token))
     return ErasureOut(rows=erasure.rows)
+
+
+@router.delete(
+    "/participants",
+    response_model=KindErasureOut,
+    dependencies=[CsrfDep],
+    responses=ACTION_ERRORS,
+)
+async def erase_kind(
+    db: DatabaseDep,
+    kind: Annotated[str, Query(max_length=16, description="simulated (the only kind offered)")],
+) -> KindErasureOut:
+    """Delete every simulated participant with all their rows, in one transaction."""
+    if kind != ParticipantKind.SIMULATED:
+        raise HTTPException(
+            422,
+            "only simulated participants are deleted all at once (kind=simulated); erase "
+            "a live or pilot participant one by one, by token",
+        )
+    erasure = await _act(db, lambda s: actions.erase_simulated(s))
+    return KindErasureOut(kind=kind, deleted=erasure.rows["participants"], rows=erasure.rows)
 
 
 @router.get("/study/control", response_model=ControlOut)

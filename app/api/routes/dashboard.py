@@ -295,10 +295,14 @@ async def erase_simulated(
     db: DatabaseDep,
     confirm: Annotated[str | None, Form(max_length=3)] = None,
 ) -> RedirectResponse:
-    """Delete every simulated participant."""
+    """Delete every simulated participant with all their rows, in one transaction."""
     _confirmed(confirm)
-    n = await _act(db, lambda s: actions.erase_simulated(s))
-    return _redirect("/admin/study", f"{n} simulated participant(s) deleted.")
+    erasure = await _act(db, lambda s: actions.erase_simulated(s))
+    rows = sum(erasure.rows.values())
+    return _redirect(
+        "/admin/study",
+        f"{erasure.rows['participants']} simulated participant(s) deleted ({rows} rows).",
+    )
 
 
 @router.get("/study", response_class=HTMLResponse)
