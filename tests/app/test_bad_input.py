@@ -187,7 +187,13 @@ def test_a_busy_database_is_503_and_stores_nothing(
 
 
 def test_healthz_checks_the_database(client: TestClient) -> None:
-    assert client.get("/healthz").json() == {"status": "ok", "database": "ok"}
+    study_hash = client.app.state.runtime.definition.hash  # type: ignore[attr-defined]
+    assert len(study_hash) >= 16
+    assert client.get("/healthz").json() == {
+        "status": "ok",
+        "database": "ok",
+        "study_hash": study_hash,
+    }
 
     @contextmanager
     def broken() -> Iterator[None]:
@@ -197,7 +203,11 @@ def test_healthz_checks_the_database(client: TestClient) -> None:
     client.app.state.db.read = broken  # type: ignore[attr-defined]
     response = client.get("/healthz")
     assert response.status_code == 503
-    assert response.json() == {"status": "unavailable", "database": "OperationalError"}
+    assert response.json() == {
+        "status": "unavailable",
+        "database": "OperationalError",
+        "study_hash": study_hash,
+    }
 
 
 def test_every_response_carries_the_security_headers(client: TestClient) -> None:
