@@ -85,25 +85,32 @@ async def run_crowd(
     think_s: float = 0.0,
     ramp_s: float = 0.0,
     deadline_s: float = 600.0,
+    concurrency: int | None = None,
+    walker: Callable[..., Walker] = Walker,
 ) -> tuple[list[ParticipantRun], CrowdReport]:
-    """Walk `n` participants through the study at once (starts spread over `ramp_s`)."""
-    connector = aiohttp.TCPConnector(limit=n + 10)
+    """Walk `n` participants through the study, at once or at most `concurrency` at a time
+    (starts spread over `ramp_s`). `walker` makes each one (a Walker subclass, say) from the
+    http session and Walker's keyword arguments; each walker's deadline starts with its walk."""
+    at_once = min(n, concurrency or n)
+    connector = aiohttp.TCPConnector(limit=at_once + 10)
     timeout = aiohttp.ClientTimeout(total=HTTP_TIMEOUT_S)
+    slots = asyncio.Semaphore(at_once)
     async with aiohttp.ClientSession(base_url, connector=connector, timeout=timeout) as http:
 
         async def one(index: int) -> ParticipantRun:
             if ramp_s > 0:
                 await asyncio.sleep(ramp_s * index / max(n, 1))
-            walker = Walker(
-                http,
-                url_params=url_params(index) if url_params else None,
-                rank=rank,
-                seed=seed * 1_000_003 + index,
-                poll_s=poll_s,
-                think_s=think_s,
-                deadline_s=deadline_s,
-            )
-            return await walker.walk()
+            async with slots:
+                participant = walker(
+                    http,
+                    url_params=url_params(index) if url_params else None,
+                    rank=rank,
+                    seed=seed * 1_000_003 + index,
+                    poll_s=poll_s,
+                    think_s=think_s,
+                    deadline_s=deadline_s,
+                )
+                return await participant.walk()
 
         started = time.perf_counter()
         runs = list(await asyncio.gather(*(one(i) for i in range(n))))

@@ -1,7 +1,10 @@
 """A scripted participant that walks a study through the HTTP API as the participant page does.
 
 It reads its state, answers the step it is on, presses Play and polls until the section has
-played, ranks, and so on to the completion code. Like the page it retries a failed request
+played, ranks, and so on to the completion code. When the server holds a section until the
+participant's 3D view is attached (STUDY_REQUIRE_VIEWER), it opens one as the page's iframe
+does (`attach_viewer`, a scripted viser client that reads everything the server sends). Like
+the page it retries a failed request
 (connection refused or dropped, a time-out, a 5xx or a 429) with the same body and the same
 idempotency key, with backoff, so a server restart in the middle loses nothing: every
 submission the server acknowledged is recorded in the run, to be checked against the database.
@@ -12,11 +15,12 @@ Shared by the load and crash tests, `bench/http.py` and the command line.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import random
 import secrets
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +34,8 @@ RETRY_FACTOR = 2.0
 RETRY_MAX_S = 2.0
 RETRY_STATUSES = frozenset({429, 500, 502, 503, 504})
 SCREEN = {"webgl": True, "width": 1400, "height": 900}
+# A section still waiting this long after Play is held for the participant's 3D view.
+VIEWER_GRACE_S = 1.5
 
 RankPolicy = Callable[[dict[str, Any], random.Random], list[int]]
 
@@ -106,6 +112,7 @@ class Walker:
         poll_s: float = PAGE_POLL_S,
         think_s: float = 0.0,
         deadline_s: float = 600.0,
+        attach_viewer: bool = False,
     ) -> None:
         self.http = http
         self.rank = rank
@@ -113,17 +120,25 @@ class Walker:
         self.poll_s = poll_s
         self.think_s = think_s
         self.deadline = time.monotonic() + deadline_s
+        self.attach_viewer = attach_viewer
+        self.viewer: asyncio.Task[None] | None = None
         self.run = ParticipantRun(url_params=dict(url_params or {}))
 
     async def request(
-        self, kind: str, method: str, path: str, body: dict[str, Any] | None = None
+        self,
+        kind: str,
+        method: str,
+        path: str,
+        body: dict[str, Any] | None = None,
+        *,
+        headers: Mapping[str, str] | None = None,
     ) -> Reply:
         """Send until the server answers with anything but a retryable failure."""
         wait = RETRY_FIRST_S
         while True:
             started = time.perf_counter()
             try:
-                async with self.http.request(method, path, json=body) as response:
+                async with self.http.request(method, path, json=body, headers=headers) as response:
                     text = await response.text()
                     status = response.status
             except (TimeoutError, aiohttp.ClientError) as exc:
@@ -142,7 +157,7 @@ class Walker:
 
     async def state(self) -> dict[str, Any]:
         response = await self.request("state", "GET", self._api())
-        _expect(response, 200)
+        expect_status(response, 200)
         return response.json()
 
     def _api(self, suffix: str = "") -> str:
@@ -154,7 +169,7 @@ class Walker:
         response = await self.request(
             "enrol", "POST", "/api/participants", {"url_params": self.run.url_params}
         )
-        _expect(response, 200, 201)
+        expect_status(response, 200, 201)
         self.run.token = response.json()["token"]
 
     async def walk(self) -> ParticipantRun:
@@ -169,6 +184,8 @@ class Walker:
             self.run.finished = state["step"]["kind"]
         except (GaveUp, AssertionError) as exc:
             self.run.error = str(exc)
+        finally:
+            await self.detach_viewer()
         return self.run
 
     async def do_step(self, state: dict[str, Any]) -> dict[str, Any]:
@@ -178,7 +195,7 @@ class Walker:
             return await self.play(state)
         if kind == "rank":
             await self.think(state)
-            ranking = self.rank(state, self.rng)
+            ranking = await self.ranking_for(state)
             body = {"trial": step["trial"], "section": step["section"], "ranking": ranking}
             stored = await self.submit("ranking", self._api("/rankings"), body)
             if stored is not None:
@@ -201,6 +218,10 @@ class Walker:
             self.run.answers[stored["step"]] = stored["value"]
         return await self.state()
 
+    async def ranking_for(self, state: dict[str, Any]) -> list[int]:
+        """The ranking to submit at this rank step (the rank policy's)."""
+        return self.rank(state, self.rng)
+
     async def submit(self, kind: str, path: str, body: dict[str, Any]) -> dict[str, Any] | None:
         """POST with a fresh idempotency key (kept across retries); the stored row, or None.
 
@@ -211,23 +232,59 @@ class Walker:
         response = await self.request(kind, "POST", path, body)
         if response.status == 409:
             return None
-        _expect(response, 200, 201)
+        expect_status(response, 200, 201)
         return response.json()
 
     async def play(self, state: dict[str, Any]) -> dict[str, Any]:
         step = state["step"]
         body = {"trial": step["trial"], "section": step["section"]}
+        pressed = time.monotonic()
         while state["step"] == step:
             if state["playback"] == "idle":  # not queued (or cleared by a restart): press Play
                 response = await self.request("play", "POST", self._api("/play"), body)
                 if response.status != 409:
-                    _expect(response, 202)
+                    expect_status(response, 202)
                     self.run.plays += 1
+                pressed = time.monotonic()
+            elif (
+                self.attach_viewer
+                and self.viewer is None
+                and state["playback"] == "waiting_for_viewer"
+                and state["viewers"] == 0
+                and time.monotonic() - pressed > VIEWER_GRACE_S
+            ):  # held for a view (a section that starts anyway is "waiting" only briefly)
+                self.viewer = asyncio.create_task(self._watch())
             await asyncio.sleep(self.poll_s)
             state = await self.state()
             if time.monotonic() > self.deadline:
                 raise GaveUp(f"section {step} never finished playing")
         return state
+
+    async def _watch(self) -> None:
+        """Be the participant's 3D view: connect as viser's client does and read every frame."""
+        from app.simulate.viewer_client import SUBPROTOCOL, camera_message  # imports viser
+
+        wait = RETRY_FIRST_S
+        while True:
+            try:
+                async with self.http.ws_connect(
+                    f"/viewer/{self.run.token}", protocols=(SUBPROTOCOL,), max_msg_size=0
+                ) as ws:
+                    await ws.send_bytes(camera_message())  # the first one attaches the view
+                    async for _message in ws:
+                        pass
+            except (TimeoutError, aiohttp.ClientError):
+                pass
+            await asyncio.sleep(wait * (0.5 + self.rng.random()))  # reconnect, as the page does
+            wait = min(wait * RETRY_FACTOR, RETRY_MAX_S)
+
+    async def detach_viewer(self) -> None:
+        """Close the 3D view, if one was opened."""
+        if self.viewer is not None:
+            self.viewer.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self.viewer
+            self.viewer = None
 
     async def think(self, state: dict[str, Any]) -> None:
         """Take about `think_s` (0.5 to 1.5 times it: people differ) before answering, polling
@@ -246,7 +303,8 @@ def _json_or_none(text: str) -> Any:
         return None
 
 
-def _expect(response: Reply, *statuses: int) -> None:
+def expect_status(response: Reply, *statuses: int) -> None:
+    """AssertionError naming the request unless the response has one of these statuses."""
     if response.status not in statuses:
         raise AssertionError(
             f"{response.method} {response.path}: expected "
