@@ -1,4 +1,4 @@
-"""Command line: `python -m app serve|backup|export|report|power`."""
+"""Command line: `python -m app serve|simulate|backup|export|report|power`."""
 
 from __future__ import annotations
 
@@ -80,6 +80,72 @@ def serve(args: argparse.Namespace) -> int:
         forwarded_allow_ips=settings.forwarded_allow_ips,
     )
     return 0
+
+
+def simulate(args: argparse.Namespace) -> int:
+    """Walk simulated participants through the study over HTTP; print what they ranked."""
+    from app.simulate.command import Refused, plan, run
+
+    try:
+        the_plan = plan(
+            participants=args.participants,
+            base_url=args.base_url,
+            seed=args.seed,
+            concurrency=args.concurrency,
+            observer=args.observer,
+            keep_database=args.keep_database,
+            playback_speed=args.playback_speed,
+        )
+        settings = Settings()
+        password = settings.admin_password.get_secret_value() if settings.admin_password else None
+        if password is None and GENERATED_PASSWORD_FILE.exists():  # the one `serve` generated
+            password = GENERATED_PASSWORD_FILE.read_text().strip()
+        return run(the_plan, settings=settings, admin_password=password)
+    except Refused as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted: the simulation stopped", file=sys.stderr)
+        return 130
+
+
+def _add_simulate(sub: Any) -> None:
+    from app.simulate.observers import OBSERVERS
+
+    p_sim = sub.add_parser(
+        "simulate",
+        help="walk simulated participants through the study over HTTP and summarise their rankings",
+        description=(
+            "Simulated participants (kind simulated) take the whole study through the HTTP API "
+            "as the participant page does. Without --base-url the study is served by a child "
+            "process on a new, temporary SQLite database."
+        ),
+    )
+    p_sim.add_argument("--participants", "-n", type=int, required=True, help="how many")
+    p_sim.add_argument(
+        "--base-url",
+        help="a running server (e.g. http://127.0.0.1:8000; its admin password from "
+        "STUDY_ADMIN_PASSWORD); default: start one",
+    )
+    p_sim.add_argument("--seed", type=int, help="seed of the rankings (default: drawn, printed)")
+    p_sim.add_argument("--concurrency", type=int, help="participants at a time (default: up to 20)")
+    p_sim.add_argument(
+        "--observer",
+        default="random",
+        help=f"how they rank: {', '.join(sorted(OBSERVERS))} (default random)",
+    )
+    p_sim.add_argument(
+        "--keep-database",
+        type=Path,
+        metavar="PATH",
+        help="own server: keep its SQLite database at PATH (a new file)",
+    )
+    p_sim.add_argument(
+        "--playback-speed",
+        type=float,
+        help="own server: playback time scale (default 50)",
+    )
+    p_sim.set_defaults(func=simulate)
 
 
 def backup(args: argparse.Namespace) -> int:
@@ -277,6 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     p_serve.add_argument("--host", help="bind address (default STUDY_HOST or 127.0.0.1)")
     p_serve.add_argument("--port", type=int, help="port (default STUDY_PORT or 8000)")
     p_serve.set_defaults(func=serve)
+    _add_simulate(sub)
     p_backup = sub.add_parser(
         "backup", help="copy the SQLite database to a file while the study runs"
     )

@@ -1,0 +1,322 @@
+"""`python -m app simulate`: simulated participants through the HTTP API, and its summary."""
+
+from __future__ import annotations
+
+import asyncio
+import http.server
+import os
+import random
+import re
+import subprocess
+import sys
+import threading
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sqlalchemy import create_engine, select
+from sqlalchemy.orm import Session
+
+from app.__main__ import main
+from app.core.config import Settings
+from app.models import Event, Participant, Ranking, Trial
+from app.simulate import observers
+from app.simulate.crowd import run_crowd
+from app.simulate.observers import Observer, Seen
+from app.simulate.server import REPO_ROOT, free_port
+from app.simulate.walker import ParticipantRun, Walker
+from app.study.definition_loader import load_definition
+from app.study.runtime import build_runtime
+from planners import point_position_ranking
+from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY, serve_in_thread, with_viewer
+
+LOAD_STUDY = REPO_ROOT / "tests" / "load" / "load_study.toml"
+TABLE_ROW = re.compile(r"^(\S+)\s+(\S+)\s+(\d+)\s+(\d+)\s+(\d\.\d{3})$", re.MULTILINE)
+
+
+def _stored(database_url: str) -> tuple[list[Participant], Counter, Counter]:
+    """Participants, and per (block, planner, section) of non-practice trials the rankings and
+    the rankings with the target first, read from the database itself."""
+    engine = create_engine(database_url)
+    try:
+        with Session(engine) as session:
+            people = list(session.scalars(select(Participant)))
+            rows = session.execute(
+                select(
+                    Trial.block, Trial.planner, Ranking.section, Ranking.ranking, Trial.target_id
+                )
+                .join(Ranking, Ranking.trial_id == Trial.id)
+                .where(Trial.is_practice.is_(False))
+            ).all()
+    finally:
+        engine.dispose()
+    rankings = Counter((b, p, s) for b, p, s, _r, _t in rows)
+    correct = Counter((b, p, s) for b, p, s, r, t in rows if r[0] == t)
+    return people, rankings, correct
+
+
+def _printed(stdout: str) -> dict[tuple[str, str, int], tuple[int, float]]:
+    return {(b, p, int(s)): (int(n), float(top1)) for b, p, s, n, top1 in TABLE_ROW.findall(stdout)}
+
+
+def _agrees(stdout: str, rankings: Counter, correct: Counter) -> None:
+    printed = _printed(stdout)
+    assert printed.keys() == rankings.keys()
+    for key, (n, top1) in printed.items():
+        assert n == rankings[key]
+        assert top1 == pytest.approx(correct[key] / n, abs=5e-4)
+
+
+def test_the_command_serves_the_study_walks_participants_and_summarises(tmp_path: Path) -> None:
+    kept = tmp_path / "simulated.db"
+    env = {
+        **os.environ,
+        "STUDY_DEFINITION": str(SMALL_STUDY),
+        "STUDY_CACHE_DIR": str(tmp_path / "cache"),
+        "STUDY_DATABASE_URL": f"sqlite:///{tmp_path / 'not-this-one.db'}",
+    }
+    args = ["-n", "4", "--seed", "7", "--concurrency", "2", "--playback-speed", "100"]
+    done = subprocess.run(
+        [sys.executable, "-m", "app", "simulate", *args, "--keep-database", str(kept)],
+        env=env,
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "4 completed, 0 failed" in done.stdout and "0 5xx" in done.stdout
+    assert "(observer random, seed 7, 2 at a time)" in done.stdout
+    assert f"The database is kept at {kept}." in done.stdout
+    assert "simulating [" in done.stderr and "4/4 done, 0 failed" in done.stderr
+    assert not (tmp_path / "not-this-one.db").exists()  # the own server has its own database
+    people, rankings, correct = _stored(f"sqlite:///{kept}")
+    assert [(p.kind, p.status) for p in people] == [("simulated", "completed")] * 4
+    assert all(p.url_params == {"simulated": "1"} for p in people)
+    assert sum(rankings.values()) == 4 * 2  # one trial ranked after sections 1 and 2
+    _agrees(done.stdout, rankings, correct)
+    assert "Top-1 accuracy of the 8 stored rankings of the 4 who completed" in done.stdout
+
+
+def test_without_keep_the_temporary_database_goes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("STUDY_DEFINITION", str(SMALL_STUDY))
+    monkeypatch.setenv("STUDY_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # where the temporary folder is made
+    monkeypatch.setattr("tempfile.tempdir", None)
+    assert main(["simulate", "-n", "1", "--playback-speed", "100"]) == 0
+    out = capsys.readouterr().out
+    assert "1 completed, 0 failed" in out and "database was removed" in out
+    assert not list(tmp_path.glob("study-simulate-*"))
+
+
+@pytest.fixture
+def served(settings: Settings) -> Iterator[str]:
+    with serve_in_thread(settings) as address:
+        yield f"http://{address}"
+
+
+def test_against_a_running_server_with_its_admin_password(
+    served: str,
+    settings: Settings,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
+    assert main(["simulate", "-n", "3", "--base-url", served + "/", "--seed", "1"]) == 0
+    captured = capsys.readouterr()
+    assert f"Simulated 3 participants at {served} " in captured.out
+    assert "Delete simulated removes them all" in captured.out
+    people, rankings, correct = _stored(settings.database_url)
+    assert [p.kind for p in people] == ["simulated"] * 3
+    _agrees(captured.out, rankings, correct)
+
+
+def test_a_wrong_admin_password_enrols_nobody(
+    served: str,
+    settings: Settings,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.chdir(settings.cache_dir.parent)  # no data/admin-password here
+    for password in ("not-it", None):
+        if password is None:
+            monkeypatch.delenv("STUDY_ADMIN_PASSWORD", raising=False)
+            expected = "set STUDY_ADMIN_PASSWORD to the server's dashboard password"
+        else:
+            monkeypatch.setenv("STUDY_ADMIN_PASSWORD", password)
+            expected = "refused the admin password"
+        assert main(["simulate", "-n", "2", "--base-url", served]) == 2
+        assert expected in capsys.readouterr().err
+    assert _stored(settings.database_url)[0] == []
+
+
+def test_a_section_held_for_the_3d_view_gets_a_scripted_viewer(
+    settings: Settings,
+    mesh_cache: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
+    with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=50.0)) as address:
+        assert main(["simulate", "-n", "1", "--base-url", f"http://{address}"]) == 0
+    assert "1 completed, 0 failed" in capsys.readouterr().out
+    engine = create_engine(settings.database_url)
+    with Session(engine) as session:
+        kinds = set(session.scalars(select(Event.kind)))
+    engine.dispose()
+    assert {"viewer_attached", "playback_started", "playback_ended"} <= kinds
+
+
+def _nearest_at_the_cut(seen: Seen, rng: random.Random) -> list[int]:
+    """A test observer that watches: objects by x-y distance from the gripper at the cut."""
+    motion = seen.watched()
+    assert motion.path.shape[1] == 3 and len(motion.path) == len(motion.times)
+    assert motion.times[0] == 0 and len(motion.object_ids) == len(motion.object_positions)
+    order = point_position_ranking(motion.path[-1], motion.object_positions)
+    return [motion.object_ids[i] for i in order[: seen.ranking_size]]
+
+
+@pytest.fixture
+def watching_observer(monkeypatch: pytest.MonkeyPatch) -> str:
+    test_observer = Observer(
+        "nearest-at-cut", "test: nearest at the cut", True, _nearest_at_the_cut
+    )
+    monkeypatch.setitem(observers.OBSERVERS, test_observer.name, test_observer)
+    return test_observer.name
+
+
+def test_an_observer_that_watches_gets_the_motion_up_to_the_cut(
+    served: str,
+    settings: Settings,
+    watching_observer: str,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    for key, value in {
+        "STUDY_ADMIN_PASSWORD": ADMIN_PASSWORD,
+        "STUDY_DEFINITION": str(SMALL_STUDY),
+        "STUDY_CACHE_DIR": str(settings.cache_dir),
+    }.items():
+        monkeypatch.setenv(key, value)
+    args = ["simulate", "-n", "2", "--base-url", served, "--observer", watching_observer]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    _people, rankings, correct = _stored(settings.database_url)
+    _agrees(out, rankings, correct)
+    # Every stored ranking is the one of the trial's own motion at the end of its section.
+    runtime = build_runtime(
+        load_definition(SMALL_STUDY), rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
+    )
+    engine = create_engine(settings.database_url)
+    with Session(engine) as session:
+        stored = session.execute(
+            select(
+                Trial.block, Trial.target_id, Trial.planner, Ranking.section, Ranking.ranking
+            ).join(Ranking, Ranking.trial_id == Trial.id)
+        ).all()
+    engine.dispose()
+    assert len(stored) == 2 * 2 * 2  # two participants, practice and trial, sections 1 and 2
+    for block, target, planner, section, ranking in stored:
+        trajectory = runtime.motion(block, target, planner).trajectory
+        at_cut = trajectory.p_base_gripper[trajectory.section_slice(section)[1]]
+        layout = runtime.layouts[block]
+        order = point_position_ranking(at_cut, layout.positions)
+        assert ranking == [layout.ids[i] for i in order[:5]], (target, section)
+
+
+def test_an_observer_that_watches_refuses_a_server_with_another_study(
+    served: str,
+    settings: Settings,
+    watching_observer: str,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
+    monkeypatch.setenv("STUDY_DEFINITION", str(LOAD_STUDY))
+    monkeypatch.setenv("STUDY_CACHE_DIR", str(settings.cache_dir))
+    args = ["simulate", "-n", "2", "--base-url", served, "--observer", watching_observer]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "runs another study" in err and "point STUDY_DEFINITION at the server's" in err
+    assert _stored(settings.database_url)[0] == []
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["-n", "0"], "--participants must be from 1 to 100000, got 0"),
+        (["-n", "-3"], "--participants must be from 1 to 100000, got -3"),
+        (["-n", "2", "--concurrency", "0"], "--concurrency must be from 1"),
+        (["-n", "2", "--observer", "psychic"], "unknown observer 'psychic'; the observers are:"),
+        (["-n", "2", "--base-url", "ftp://example.org"], "--base-url must be an http(s) URL"),
+        (["-n", "2", "--base-url", "localhost:8000"], "--base-url must be an http(s) URL"),
+        (["-n", "2", "--base-url", "http://:8000"], "--base-url must be an http(s) URL"),
+        (["-n", "2", "--base-url", "http://h:99999"], "--base-url has an invalid port"),
+        (["-n", "2", "--base-url", "http://h/study"], "the server's root"),
+        (["-n", "2", "--base-url", "http://h", "--keep-database", "x.db"], "own server"),
+        (["-n", "2", "--base-url", "http://h", "--playback-speed", "9"], "own server"),
+        (["-n", "2", "--playback-speed", "0"], "--playback-speed must be above 0"),
+        (["-n", "2", "--playback-speed", "500"], "at most 100"),
+        (["-n", "2", "--keep-database", "/nowhere/at/all.db"], "does not exist"),
+    ],
+)
+def test_bad_arguments_exit_2_with_a_message(
+    args: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["simulate", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err
+
+
+def test_a_kept_database_must_be_a_new_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    existing = tmp_path / "study.db"
+    existing.write_bytes(b"")
+    assert main(["simulate", "-n", "1", "--keep-database", str(existing)]) == 2
+    assert "exists; name a new file" in capsys.readouterr().err
+
+
+def test_an_unreachable_or_foreign_server_is_refused(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
+    nobody = f"http://127.0.0.1:{free_port()}"
+    assert main(["simulate", "-n", "2", "--base-url", nobody]) == 2
+    assert f"error: no study server answers at {nobody}" in capsys.readouterr().err
+    other = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=other.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{other.server_address[1]}"
+        assert main(["simulate", "-n", "2", "--base-url", url]) == 2
+    finally:
+        other.shutdown()
+        other.server_close()
+    assert f"error: {url} is not a study server (GET /healthz answered 404)" in (
+        capsys.readouterr().err
+    )
+    with pytest.raises(SystemExit) as exit_info:  # argparse: not a number
+        main(["simulate", "--participants", "many"])
+    assert exit_info.value.code == 2
+    assert "invalid int value: 'many'" in capsys.readouterr().err
+
+
+def test_a_crowd_walks_at_most_concurrency_participants_at_a_time() -> None:
+    in_flight: list[int] = [0, 0]  # now, most
+
+    class Counting(Walker):
+        async def walk(self) -> ParticipantRun:
+            in_flight[0] += 1
+            in_flight[1] = max(in_flight[1], in_flight[0])
+            await asyncio.sleep(0.01)
+            in_flight[0] -= 1
+            self.run.finished = "done"
+            return self.run
+
+    runs, report = asyncio.run(
+        run_crowd(f"http://127.0.0.1:{free_port()}", 7, concurrency=3, walker=Counting)
+    )
+    assert len(runs) == 7 and report.finished == 7 and in_flight == [0, 3]
