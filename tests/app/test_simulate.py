@@ -12,6 +12,7 @@ import sys
 import threading
 from collections import Counter
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -35,22 +36,27 @@ LOAD_STUDY = REPO_ROOT / "tests" / "load" / "load_study.toml"
 TABLE_ROW = re.compile(r"^(\S+)\s+(\S+)\s+(\d+)\s+(\d+)\s+(\d\.\d{3})$", re.MULTILINE)
 
 
-def _stored(database_url: str) -> tuple[list[Participant], Counter, Counter]:
-    """Participants, and per (block, planner, section) of non-practice trials the rankings and
-    the rankings with the target first, read from the database itself."""
+@contextmanager
+def _session(database_url: str) -> Iterator[Session]:
+    """The database itself, read directly (not through the server)."""
     engine = create_engine(database_url)
     try:
         with Session(engine) as session:
-            people = list(session.scalars(select(Participant)))
-            rows = session.execute(
-                select(
-                    Trial.block, Trial.planner, Ranking.section, Ranking.ranking, Trial.target_id
-                )
-                .join(Ranking, Ranking.trial_id == Trial.id)
-                .where(Trial.is_practice.is_(False))
-            ).all()
+            yield session
     finally:
         engine.dispose()
+
+
+def _stored(database_url: str) -> tuple[list[Participant], Counter, Counter]:
+    """Participants, and per (block, planner, section) of non-practice trials the rankings and
+    the rankings with the target first."""
+    with _session(database_url) as session:
+        people = list(session.scalars(select(Participant)))
+        rows = session.execute(
+            select(Trial.block, Trial.planner, Ranking.section, Ranking.ranking, Trial.target_id)
+            .join(Ranking, Ranking.trial_id == Trial.id)
+            .where(Trial.is_practice.is_(False))
+        ).all()
     rankings = Counter((b, p, s) for b, p, s, _r, _t in rows)
     correct = Counter((b, p, s) for b, p, s, r, t in rows if r[0] == t)
     return people, rankings, correct
@@ -163,10 +169,8 @@ def test_a_section_held_for_the_3d_view_gets_a_scripted_viewer(
     with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=50.0)) as address:
         assert main(["simulate", "-n", "1", "--base-url", f"http://{address}"]) == 0
     assert "1 completed, 0 failed" in capsys.readouterr().out
-    engine = create_engine(settings.database_url)
-    with Session(engine) as session:
+    with _session(settings.database_url) as session:
         kinds = set(session.scalars(select(Event.kind)))
-    engine.dispose()
     assert {"viewer_attached", "playback_started", "playback_ended"} <= kinds
 
 
@@ -180,29 +184,25 @@ def _nearest_at_the_cut(seen: Seen, rng: random.Random) -> list[int]:
 
 
 @pytest.fixture
-def watching_observer(monkeypatch: pytest.MonkeyPatch) -> str:
+def watching(served: str, settings: Settings, monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The command with a test observer that watches, against the served small study."""
     test_observer = Observer(
         "nearest-at-cut", "test: nearest at the cut", True, _nearest_at_the_cut
     )
     monkeypatch.setitem(observers.OBSERVERS, test_observer.name, test_observer)
-    return test_observer.name
+    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
+    monkeypatch.setenv("STUDY_CACHE_DIR", str(settings.cache_dir))
+    return ["simulate", "-n", "2", "--base-url", served, "--observer", test_observer.name]
 
 
 def test_an_observer_that_watches_gets_the_motion_up_to_the_cut(
-    served: str,
+    watching: list[str],
     settings: Settings,
-    watching_observer: str,
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    for key, value in {
-        "STUDY_ADMIN_PASSWORD": ADMIN_PASSWORD,
-        "STUDY_DEFINITION": str(SMALL_STUDY),
-        "STUDY_CACHE_DIR": str(settings.cache_dir),
-    }.items():
-        monkeypatch.setenv(key, value)
-    args = ["simulate", "-n", "2", "--base-url", served, "--observer", watching_observer]
-    assert main(args) == 0
+    monkeypatch.setenv("STUDY_DEFINITION", str(SMALL_STUDY))
+    assert main(watching) == 0
     out = capsys.readouterr().out
     _people, rankings, correct = _stored(settings.database_url)
     _agrees(out, rankings, correct)
@@ -210,14 +210,12 @@ def test_an_observer_that_watches_gets_the_motion_up_to_the_cut(
     runtime = build_runtime(
         load_definition(SMALL_STUDY), rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
     )
-    engine = create_engine(settings.database_url)
-    with Session(engine) as session:
+    with _session(settings.database_url) as session:
         stored = session.execute(
             select(
                 Trial.block, Trial.target_id, Trial.planner, Ranking.section, Ranking.ranking
             ).join(Ranking, Ranking.trial_id == Trial.id)
         ).all()
-    engine.dispose()
     assert len(stored) == 2 * 2 * 2  # two participants, practice and trial, sections 1 and 2
     for block, target, planner, section, ranking in stored:
         trajectory = runtime.motion(block, target, planner).trajectory
@@ -228,17 +226,13 @@ def test_an_observer_that_watches_gets_the_motion_up_to_the_cut(
 
 
 def test_an_observer_that_watches_refuses_a_server_with_another_study(
-    served: str,
+    watching: list[str],
     settings: Settings,
-    watching_observer: str,
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
     monkeypatch.setenv("STUDY_DEFINITION", str(LOAD_STUDY))
-    monkeypatch.setenv("STUDY_CACHE_DIR", str(settings.cache_dir))
-    args = ["simulate", "-n", "2", "--base-url", served, "--observer", watching_observer]
-    assert main(args) == 2
+    assert main(watching) == 2
     err = capsys.readouterr().err
     assert "runs another study" in err and "point STUDY_DEFINITION at the server's" in err
     assert _stored(settings.database_url)[0] == []
