@@ -28,14 +28,12 @@ class AccuracyRow:
 
 def accuracy_rows(records: Iterable[Mapping[str, Any]]) -> list[AccuracyRow]:
     """Top-1 accuracy per (block, planner, section) over the records' non-practice rankings,
-    blocks in the order they first appear, planners and sections sorted."""
+    sorted by block, planner and section."""
     counts: dict[tuple[str, str, int], list[int]] = {}
-    blocks: dict[str, int] = {}
     for record in records:
         for trial in record["trials"]:
             if trial["is_practice"]:
                 continue
-            blocks.setdefault(trial["block"], len(blocks))
             for ranking in trial["rankings"]:
                 key = (trial["block"], trial["planner"], int(ranking["section"]))
                 tally = counts.setdefault(key, [0, 0])
@@ -43,9 +41,7 @@ def accuracy_rows(records: Iterable[Mapping[str, Any]]) -> list[AccuracyRow]:
                 tally[1] += int(ranking["ranking"][0] == trial["target_id"])
     return [
         AccuracyRow(block, planner, section, rankings=n, correct=correct)
-        for (block, planner, section), (n, correct) in sorted(
-            counts.items(), key=lambda item: (blocks[item[0][0]], item[0][1], item[0][2])
-        )
+        for (block, planner, section), (n, correct) in sorted(counts.items())
     ]
 
 
