@@ -105,7 +105,8 @@ def simulate(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("\ninterrupted: the simulation stopped", file=sys.stderr)
+        kept = "; those enrolled so far stay, as simulated" if args.base_url else ""
+        print(f"\ninterrupted: the simulation stopped{kept}", file=sys.stderr)
         return 130
 
 

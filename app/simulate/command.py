@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import secrets
+import signal
 import sys
 import tempfile
 import time
@@ -390,6 +391,37 @@ def run(
     says why); Refused before anyone is enrolled. Prints to stdout, the progress to stderr."""
     out = out or sys.stdout
     progress = progress or sys.stderr
+    with _terminate_as_interrupt():  # so a killed command still stops its server
+        return _run(the_plan, settings=settings, admin_password=admin_password, out=out,
+                    progress=progress)  # fmt: skip
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt (as Ctrl-C does) while the command runs."""
+
+    def interrupt(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(
+    the_plan: Plan,
+    *,
+    settings: Settings,
+    admin_password: str | None,
+    out: TextIO,
+    progress: TextIO,
+) -> int:
     runtime = None
     if the_plan.observer.sees_motion:
         from app.study.definition_loader import load_definition
