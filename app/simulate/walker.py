@@ -4,10 +4,10 @@ It reads its state, answers the step it is on, presses Play and polls until the 
 played, ranks, and so on to the completion code. When the server holds a section until the
 participant's 3D view is attached (STUDY_REQUIRE_VIEWER), it opens one as the page's iframe
 does (`attach_viewer`, a scripted viser client that reads everything the server sends). Like
-the page it retries a failed request
-(connection refused or dropped, a time-out, a 5xx or a 429) with the same body and the same
-idempotency key, with backoff, so a server restart in the middle loses nothing: every
-submission the server acknowledged is recorded in the run, to be checked against the database.
+the page it retries a failed request (connection refused or dropped, a time-out, a 5xx or a
+429) with the same body and the same idempotency key, with backoff or as long as the server's
+Retry-After asks, so a server restart in the middle loses nothing: every submission the server
+acknowledged is recorded in the run, to be checked against the database.
 
 Shared by the load and crash tests, `bench/http.py` and the command line.
 """
@@ -133,14 +133,17 @@ class Walker:
         *,
         headers: Mapping[str, str] | None = None,
     ) -> Reply:
-        """Send until the server answers with anything but a retryable failure."""
+        """Send until the server answers with anything but a retryable failure (waiting as the
+        server's Retry-After asks, when it does)."""
         wait = RETRY_FIRST_S
         while True:
             started = time.perf_counter()
+            asked = 0.0
             try:
                 async with self.http.request(method, path, json=body, headers=headers) as response:
                     text = await response.text()
                     status = response.status
+                    asked = _seconds(response.headers.get("Retry-After"))
             except (TimeoutError, aiohttp.ClientError) as exc:
                 self.run.requests.append(RequestRecord(kind, 0, time.perf_counter() - started))
                 reason = f"{type(exc).__name__}"
@@ -150,9 +153,10 @@ class Walker:
                 if status not in RETRY_STATUSES:
                     return Reply(method, path, status, _json_or_none(text), text)
                 reason = f"HTTP {status}"
-            if time.monotonic() + wait > self.deadline:
+            pause = max(wait * (0.5 + self.rng.random()), asked)
+            if time.monotonic() + pause > self.deadline:
                 raise GaveUp(f"{method} {path}: {reason}, still failing at the deadline")
-            await asyncio.sleep(wait * (0.5 + self.rng.random()))
+            await asyncio.sleep(pause)
             wait = min(wait * RETRY_FACTOR, RETRY_MAX_S)
 
     async def state(self) -> dict[str, Any]:
@@ -294,6 +298,14 @@ class Walker:
             await asyncio.sleep(min(self.poll_s, max(0.0, end - time.monotonic())))
             if state["step"]["kind"] == "rank":
                 await self.state()
+
+
+def _seconds(retry_after: str | None) -> float:
+    """Retry-After in seconds (0 when absent or a date, which the server never sends)."""
+    try:
+        return max(0.0, float(retry_after)) if retry_after else 0.0
+    except ValueError:
+        return 0.0
 
 
 def _json_or_none(text: str) -> Any:

@@ -10,12 +10,15 @@ import re
 import subprocess
 import sys
 import threading
+import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import aiohttp
 import pytest
+from aiohttp import web
 from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
@@ -314,3 +317,31 @@ def test_a_crowd_walks_at_most_concurrency_participants_at_a_time() -> None:
         run_crowd(f"http://127.0.0.1:{free_port()}", 7, concurrency=3, walker=Counting)
     )
     assert len(runs) == 7 and report.finished == 7 and in_flight == [0, 3]
+
+
+def test_a_walker_waits_as_long_as_retry_after_asks() -> None:
+    calls: list[float] = []
+
+    async def busy_once(_request: web.Request) -> web.Response:
+        calls.append(time.monotonic())
+        if len(calls) == 1:
+            return web.json_response({"detail": "busy"}, status=429, headers={"Retry-After": "1"})
+        return web.json_response({"token": "t"}, status=201)
+
+    async def scenario() -> int:
+        app = web.Application()
+        app.router.add_post("/api/participants", busy_once)
+        runner = web.AppRunner(app)
+        await runner.setup()
+        port = free_port()
+        await web.TCPSite(runner, "127.0.0.1", port).start()
+        try:
+            async with aiohttp.ClientSession(f"http://127.0.0.1:{port}") as http:
+                walker = Walker(http, seed=1)
+                await walker.enrol()
+                return len(walker.run.requests)
+        finally:
+            await runner.cleanup()
+
+    assert asyncio.run(scenario()) == 2
+    assert calls[1] - calls[0] >= 1.0  # not the walker's own first backoff (0.05-0.15 s)
