@@ -369,10 +369,12 @@ def own_server(
         try:
             server.start()
         except RuntimeError as exc:
+            code = server.process.poll() if server.process else None
             server.kill()
+            why = f"it exited with {code} while starting" if code is not None else str(exc)
             lines = log.read_text(errors="replace").splitlines()[-SERVER_LOG_LINES:]
             tail = "".join(f"\n  | {line}" for line in lines)
-            raise Refused(f"the study server did not start: {exc}{tail}") from None
+            raise Refused(f"the study server did not start ({why}):{tail}") from None
         try:
             yield server.base_url, password, database
         finally:

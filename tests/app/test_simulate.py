@@ -268,6 +268,18 @@ def test_bad_arguments_exit_2_with_a_message(
     assert err.startswith("error: ") and message in err
 
 
+def test_a_server_that_cannot_start_is_reported_with_its_words(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("STUDY_DEFINITION", str(tmp_path / "missing.toml"))
+    kept = tmp_path / "kept.db"
+    assert main(["simulate", "-n", "1", "--keep-database", str(kept)]) == 2
+    err = capsys.readouterr().err
+    assert "error: the study server did not start (it exited with 2 while starting):" in err
+    assert "missing.toml: no study definition file there" in err
+    assert not kept.exists()  # it failed before migrating anything
+
+
 def test_a_kept_database_must_be_a_new_file(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
