@@ -133,7 +133,7 @@ def _add_simulate(sub: Any) -> None:
     p_sim.add_argument(
         "--observer",
         default="random",
-        help=f"how they rank: {', '.join(sorted(OBSERVERS))} (default random)",
+        help=f"how they rank: {', '.join(OBSERVERS)} (default random; the models as in power)",
     )
     p_sim.add_argument(
         "--keep-database",

@@ -209,6 +209,7 @@ class SimulatedParticipant(Walker):
     ) -> None:
         super().__init__(http, attach_viewer=True, **options)
         self.observer = observer
+        self.ranker = observer.participant(self.rng)  # this person's own parameters
         self.admin = admin
         self.runtime = runtime
         self.tally = tally
@@ -244,7 +245,7 @@ class SimulatedParticipant(Walker):
                 planner=trial["planner"],
                 section=state["step"]["section"],
             )
-        return self.observer.rank(Seen(state, motion), self.rng)
+        return self.ranker(Seen(state, motion), self.rng)
 
     async def walk(self) -> ParticipantRun:
         run = await super().walk()

@@ -1,22 +1,24 @@
 """How a simulated participant ranks the objects: the observers of `python -m app simulate`.
 
-An observer gets what the participant has seen when a ranking is due (`Seen`) and the
-participant's random generator, and returns object ids, rank 1 first, `ranking_size` of them
-(the server refuses anything else). `random` guesses. An observer that watches the motion
-(`sees_motion=True`) also gets the gripper's path from the start of the trial to the end of the
-section just played, and every object's position (`ShownMotion`): the command plans them with
-the same study runtime the server plays, after checking that the server's study hash is the
-local definition's.
+The observers are the ones `python -m app power` simulates, by the same names and with the same
+parameters (`OBSERVER_PARAMS`, models and defaults in `planners.observers`): Dragan et al.'s goal
+inference and the point-position heuristic, each in 3-D or through the participant's camera
+(`block_camera`), and `random` (every ranking a uniform guess). Where `power` draws whole studies at
+once, here each participant walking the HTTP API is one person of the model: their own beta and
+lapse rate, drawn once from their seed, and at every ranking a Plackett-Luce draw from their
+belief after what they have seen (`ModelParticipant`).
 
-Adding an observer: write its model in the planners library (`planners/observers.py`: no app
-imports there), then register it in `OBSERVERS` with a function from `Seen` to the ranking:
+An observer gets what the participant has seen when a ranking is due (`Seen`) and returns
+object ids, rank 1 first, `ranking_size` of them (the server refuses anything else). One that
+watches the motion (`sees_motion`) also gets the gripper's path from the start of the trial to
+the end of the section just played, the objects' positions and the participant's camera
+(`ShownMotion`), taken from the same study runtime the server plays (the command checks the
+server's study hash first). `random` needs none of that.
 
-    def _goal_inference(seen: Seen, rng: random.Random) -> list[int]:
-        motion = seen.watched()
-        order = <the model>(motion.path, motion.times, motion.object_positions)  # indices
-        return [motion.object_ids[i] for i in order[: seen.ranking_size]]
-
-    OBSERVERS["goal-inference"] = Observer("goal-inference", "...", True, _goal_inference)
+Adding an observer: its model goes in the planners library (no app imports there); a model of
+`planners.observers` with other parameters is one more entry of `OBSERVER_PARAMS` (power offers
+it too); anything else is an `Observer` in `OBSERVERS` whose `participant` makes one person's
+ranking function.
 """
 
 from __future__ import annotations
@@ -28,10 +30,30 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from app.simulate.walker import random_ranking
+from planners import (
+    BASE_HEIGHT_IN_WORLD,
+    ObserverCamera,
+    ObserverParams,
+    draw_participants,
+    observer_evidence,
+    sample_rankings,
+)
 
-if TYPE_CHECKING:  # the runtime imports the planners (kinematics): only observers that watch
+if TYPE_CHECKING:
+    from app.study.definition import StudyDefinition
     from app.study.runtime import StudyRuntime
+
+# The observers by name, as `python -m app power` and the dashboard's Pilot page offer them.
+OBSERVER_PARAMS: dict[str, ObserverParams] = {
+    "goal_inference": ObserverParams(),
+    "goal_inference_camera": ObserverParams(view="camera"),
+    "point_position": ObserverParams(model="point_position"),
+    "point_position_camera": ObserverParams(model="point_position", view="camera"),
+    "random": ObserverParams(lapse_rate=1.0),  # every ranking a uniform guess: no effect
+}
+# goal_inference is power's default: the point-position heuristic is what Bodden's planner
+# optimises, so it would favour that planner by construction.
+DEFAULT_MODEL_OBSERVER = "goal_inference"
 
 
 @dataclass(frozen=True)
@@ -40,13 +62,15 @@ class ShownMotion:
 
     Shapes: path (S, 3) gripper positions from the start of the trial to the end of the
     section just played, times (S,) seconds from the start (real time, whatever the server's
-    playback speed); object_positions (G, 3) in the order of object_ids.
+    playback speed); object_positions (G, 3) in the order of object_ids. `camera`: where the
+    participant looks from (the block's camera).
     """
 
     path: np.ndarray
     times: np.ndarray
     object_ids: tuple[int, ...]
     object_positions: np.ndarray
+    camera: ObserverCamera
 
 
 @dataclass(frozen=True)
@@ -63,11 +87,11 @@ class Seen:
         return int(self.state["ranking_size"])
 
     @property
-    def section(self) -> int:
-        return int(self.state["step"]["section"])
+    def object_ids(self) -> list[int]:
+        return [int(obj["id"]) for obj in self.state["trial"]["objects"]]
 
     def watched(self) -> ShownMotion:
-        """The motion seen so far (an observer registered with sees_motion=True always has it)."""
+        """The motion seen so far (an observer registered with sees_motion always has it)."""
         if self.motion is None:
             raise RuntimeError("this observer watches the motion: register it with sees_motion")
         return self.motion
@@ -78,24 +102,71 @@ RankFunction = Callable[[Seen, random.Random], list[int]]
 
 @dataclass(frozen=True)
 class Observer:
-    """A way of ranking, by the name `--observer` takes."""
+    """A way of ranking, by the name `--observer` takes. `participant` makes one simulated
+    person's ranking function from their random generator (drawing their own parameters)."""
 
     name: str
     description: str
     sees_motion: bool
-    rank: RankFunction
+    participant: Callable[[random.Random], RankFunction]
 
 
-def _random(seen: Seen, rng: random.Random) -> list[int]:
-    return random_ranking(seen.state, rng)
+def _guess(seen: Seen, rng: random.Random) -> list[int]:
+    """A uniformly random ranking of the trial's objects."""
+    return rng.sample(seen.object_ids, seen.ranking_size)
+
+
+class ModelParticipant:
+    """One person of a `planners.observers` model: beta and lapse rate drawn once (as `power`
+    draws its people), then per ranking a lapse (a uniform guess) or a Plackett-Luce draw from
+    beta times the model's evidence at the participant's temperature."""
+
+    def __init__(self, params: ObserverParams, rng: random.Random) -> None:
+        self.params = params
+        self.generator = np.random.default_rng(rng.getrandbits(64))
+        person = draw_participants(1, params, self.generator)
+        self.beta = float(person.beta[0])
+        self.lapse = float(person.lapse[0])
+
+    def __call__(self, seen: Seen, rng: random.Random) -> list[int]:
+        motion = seen.watched()
+        if self.generator.random() < self.lapse:
+            scores = np.zeros(len(motion.object_ids))  # ranks by the noise alone: uniform
+        else:
+            scores = self.beta * observer_evidence(
+                motion.path,
+                motion.object_positions,
+                model=self.params.model,
+                view=self.params.view,
+                camera=motion.camera,
+            )
+        (order,) = sample_rankings(
+            scores[None, :],
+            size=seen.ranking_size,
+            temperature=self.params.temperature,
+            rng=self.generator,
+        )
+        return [motion.object_ids[int(i)] for i in order]
+
+
+def model_observer(name: str, params: ObserverParams) -> Observer:
+    """An observer of a `planners.observers` model with these parameters."""
+    view = "through the participant's camera" if params.view == "camera" else "in 3-D"
+    return Observer(
+        name,
+        f"{params.model} {view} (median beta {params.beta_median:g}, lapses {params.lapse_rate:g})",
+        True,
+        lambda rng: ModelParticipant(params, rng),
+    )
 
 
 OBSERVERS: dict[str, Observer] = {
-    observer.name: observer
-    for observer in (
-        Observer("random", "guesses: a uniformly random ranking of the objects", False, _random),
-        # Observers of planners/observers.py (goal inference, point position) go here.
-    )
+    "random": Observer("random", "guesses: a uniformly random ranking", False, lambda _: _guess),
+    **{
+        name: model_observer(name, params)
+        for name, params in OBSERVER_PARAMS.items()
+        if name != "random"  # the same uniform guesses, without watching
+    },
 }
 
 
@@ -104,8 +175,15 @@ def observer_named(name: str) -> Observer:
     try:
         return OBSERVERS[name]
     except KeyError:
-        known = ", ".join(sorted(OBSERVERS))
+        known = ", ".join(OBSERVERS)
         raise ValueError(f"unknown observer {name!r}; the observers are: {known}") from None
+
+
+def block_camera(definition: StudyDefinition, block: str) -> ObserverCamera:
+    """The block's camera (world frame in the definition) in the base frame of the motions."""
+    position, look_at = definition.camera_of(block)
+    lift = np.array([0.0, 0.0, BASE_HEIGHT_IN_WORLD])
+    return ObserverCamera(np.array(position) - lift, np.array(look_at) - lift)
 
 
 def shown_motion(
@@ -120,4 +198,5 @@ def shown_motion(
         times=trajectory.t[: stop + 1],
         object_ids=layout.ids,
         object_positions=layout.positions,
+        camera=block_camera(runtime.definition, block),
     )

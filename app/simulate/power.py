@@ -26,8 +26,9 @@ from scipy import stats
 
 from app.experimenter import analysis
 from app.experimenter.scores import balanced_distance_table
+from app.simulate.observers import DEFAULT_MODEL_OBSERVER, OBSERVER_PARAMS, block_camera
 from app.study.runtime import MotionKey, StudyRuntime
-from planners import BASE_HEIGHT_IN_WORLD, ObserverCamera, ObserverParams, SeenMotion
+from planners import ObserverParams, SeenMotion
 from planners.observers import simulate_rankings
 
 ALPHA = 0.05
@@ -39,16 +40,9 @@ MAX_N = 2_000
 MAX_PEOPLE_PER_BATCH = 20_000
 POWER_FORMAT = "power/1"
 # The observers a power simulation can assume (planners.observers; defaults are named choices
-# there). goal_inference is the default: the point-position heuristic is what Bodden's planner
-# optimises, so it would favour that planner by construction.
-OBSERVERS: dict[str, ObserverParams] = {
-    "goal_inference": ObserverParams(),
-    "goal_inference_camera": ObserverParams(view="camera"),
-    "point_position": ObserverParams(model="point_position"),
-    "point_position_camera": ObserverParams(model="point_position", view="camera"),
-    "random": ObserverParams(lapse_rate=1.0),  # every ranking a uniform guess: no effect
-}
-DEFAULT_OBSERVER = "goal_inference"
+# there), the same as `python -m app simulate`'s.
+OBSERVERS: dict[str, ObserverParams] = OBSERVER_PARAMS
+DEFAULT_OBSERVER = DEFAULT_MODEL_OBSERVER
 # scipy's wilcoxon (method "auto") tests up to this many pairs with ties or zeros exhaustively.
 PERMUTATION_MAX_PAIRS = 13
 
@@ -186,11 +180,7 @@ def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
     distances: list[np.ndarray] = []
     for block in definition.blocks:
         layout = runtime.layouts[block.name]
-        camera = None
-        if view == "camera":
-            position, look_at = definition.camera_of(block.name)
-            lift = np.array([0.0, 0.0, BASE_HEIGHT_IN_WORLD])
-            camera = ObserverCamera(np.array(position) - lift, np.array(look_at) - lift)
+        camera = block_camera(definition, block.name) if view == "camera" else None
         for target in block.targets:
             table = balanced_distance_table(target, {o.id: o.position for o in layout.objects})
             for planner in definition.planners:

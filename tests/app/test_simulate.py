@@ -17,6 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import aiohttp
+import numpy as np
 import pytest
 from aiohttp import web
 from sqlalchemy import create_engine, select
@@ -27,12 +28,12 @@ from app.core.config import Settings
 from app.models import Event, Participant, Ranking, Trial
 from app.simulate import observers
 from app.simulate.crowd import run_crowd
-from app.simulate.observers import Observer, Seen
+from app.simulate.observers import ModelParticipant, Observer, Seen, shown_motion
 from app.simulate.server import REPO_ROOT, free_port
 from app.simulate.walker import ParticipantRun, Walker
 from app.study.definition_loader import load_definition
 from app.study.runtime import build_runtime
-from planners import point_position_ranking
+from planners import ObserverParams, observer_evidence, point_position_ranking
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY, serve_in_thread, with_viewer
 
 LOAD_STUDY = REPO_ROOT / "tests" / "load" / "load_study.toml"
@@ -190,7 +191,7 @@ def _nearest_at_the_cut(seen: Seen, rng: random.Random) -> list[int]:
 def watching(served: str, settings: Settings, monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """The command with a test observer that watches, against the served small study."""
     test_observer = Observer(
-        "nearest-at-cut", "test: nearest at the cut", True, _nearest_at_the_cut
+        "nearest-at-cut", "test: nearest at the cut", True, lambda _rng: _nearest_at_the_cut
     )
     monkeypatch.setitem(observers.OBSERVERS, test_observer.name, test_observer)
     monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
@@ -357,3 +358,62 @@ def test_a_walker_waits_as_long_as_retry_after_asks() -> None:
 
     assert asyncio.run(scenario()) == 2
     assert calls[1] - calls[0] >= 1.0  # not the walker's own first backoff (0.05-0.15 s)
+
+
+def _shown(settings: Settings, block: str, target: int, section: int) -> Seen:
+    runtime = build_runtime(
+        load_definition(SMALL_STUDY), rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
+    )
+    motion = shown_motion(
+        runtime, block=block, target_id=target, planner="straight_line", section=section
+    )
+    objects = [{"id": i} for i in motion.object_ids]
+    state = {"ranking_size": 5, "step": {"section": section}, "trial": {"objects": objects}}
+    return Seen(state, motion)
+
+
+@pytest.mark.parametrize("name", [n for n in observers.OBSERVER_PARAMS if n != "random"])
+def test_each_model_observer_ranks_from_what_was_seen(settings: Settings, name: str) -> None:
+    seen = _shown(settings, "uncluttered", 2, 2)
+    observer = observers.observer_named(name)
+    assert observer.sees_motion
+    ranker = observer.participant(random.Random(1))
+    for _ in range(20):
+        ranking = ranker(seen, random.Random(0))
+        assert len(ranking) == 5 and len(set(ranking)) == 5
+        assert set(ranking) <= set(seen.object_ids)
+    with pytest.raises(RuntimeError, match="watches the motion"):
+        ranker(Seen(seen.state), random.Random(0))
+
+
+def test_a_model_participant_ranks_by_their_belief_and_guesses_on_a_lapse(
+    settings: Settings,
+) -> None:
+    seen = _shown(settings, "uncluttered", 2, 2)
+    motion = seen.watched()
+    evidence = observer_evidence(motion.path, motion.object_positions, model="point_position")
+    believed = [motion.object_ids[i] for i in np.argsort(-evidence)]
+    sure = ObserverParams(model="point_position", lapse_rate=0.0, temperature=1e-9)
+    assert ModelParticipant(sure, random.Random(3))(seen, random.Random(0)) == believed
+    people = [ModelParticipant(ObserverParams(), random.Random(seed)) for seed in (1, 1, 2)]
+    assert people[0].beta == people[1].beta != people[2].beta  # each their own, from the seed
+    guessing = ModelParticipant(ObserverParams(lapse_rate=1.0), random.Random(4))
+    firsts = Counter(guessing(seen, random.Random(0))[0] for _ in range(400))
+    assert set(firsts) == set(motion.object_ids) and max(firsts.values()) < 130  # ~80 each
+
+
+def test_a_camera_observer_walks_the_study_over_http(
+    served: str,
+    settings: Settings,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.setenv("STUDY_ADMIN_PASSWORD", ADMIN_PASSWORD)
+    monkeypatch.setenv("STUDY_DEFINITION", str(SMALL_STUDY))
+    monkeypatch.setenv("STUDY_CACHE_DIR", str(settings.cache_dir))
+    args = ["-n", "2", "--base-url", served, "--observer", "goal_inference_camera"]
+    assert main(["simulate", *args]) == 0
+    out = capsys.readouterr().out
+    assert "(observer goal_inference_camera, seed" in out
+    _people, rankings, correct = _stored(settings.database_url)
+    _agrees(out, rankings, correct)
