@@ -24,13 +24,10 @@ import matplotlib
 matplotlib.use("Agg")  # before pyplot: no display, safe in server threads
 
 from matplotlib.figure import Figure  # noqa: E402
-from sqlalchemy import func, select  # noqa: E402
 from sqlalchemy.orm import Session  # noqa: E402
 
 from app import crud  # noqa: E402
-from app.models import Participant  # noqa: E402
 from app.simulate.power import ALPHA, PowerResult  # noqa: E402
-from app.vocabulary import ParticipantKind  # noqa: E402
 
 DPI = 110
 TARGET_POWER = 0.8  # the dashed line of the figure: the usual planning goal
@@ -73,16 +70,6 @@ def load_power(session: Session, *, run_id: int) -> PowerResult | None:
     """One stored power simulation's result, or None if there is no such run."""
     row = crud.get_power_run(session, run_id=run_id)
     return None if row is None else PowerResult.from_dict(row.result)
-
-
-def simulated_count(session: Session) -> int:
-    """How many simulated participants the database holds."""
-    return int(
-        session.scalar(
-            select(func.count(Participant.id)).where(Participant.kind == ParticipantKind.SIMULATED)
-        )
-        or 0
-    )
 
 
 def power_figure(result: PowerResult) -> Figure:

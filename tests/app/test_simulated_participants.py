@@ -73,6 +73,8 @@ def test_the_dashboard_deletes_every_simulated_participant_and_nobody_else(
     before = _study_with_every_kind(client)
     sign_in(client)
     assert "2 simulated participant(s)" in client.get("/admin/study").text
+    pilot_page = client.get("/admin/pilot").text
+    assert "holds 2 simulated participants" in pilot_page and "Delete simulated" in pilot_page
     response = client.post(
         "/admin/erase-simulated",
         data={"csrf_token": csrf_token(client), "confirm": "yes"},
@@ -83,6 +85,7 @@ def test_the_dashboard_deletes_every_simulated_participant_and_nobody_else(
     page = client.get(response.headers["location"]).text
     assert f"2 simulated participant(s) deleted ({rows} rows)." in page
     assert "Delete simulated" not in page  # none left to delete
+    assert "holds 0 simulated participants" in client.get("/admin/pilot").text
     after = _rows_by_kind(_db(client))
     assert "simulated" not in after
     assert after == {kind: before[kind] for kind in ("live", "pilot")}

@@ -14,7 +14,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep
 from app.api.templating import NO_STORE, redirect_with_flash, render
-from app.experimenter import pilot
+from app.experimenter import actions, pilot
 from app.experimenter.pilot import PowerJobs
 from app.simulate.power import (
     DEFAULT_NS,
@@ -73,7 +73,7 @@ async def pilot_page(
             stored = pilot.stored_power(s, study_hash=study_hash)
             chosen = run if run is not None else (stored[0].id if stored else None)
             result = pilot.load_power(s, run_id=chosen) if chosen is not None else None
-            return stored, result, pilot.simulated_count(s)
+            return stored, result, actions.count_simulated(s)
 
     stored, result, simulated = await db.run(read)
     if run is not None and result is None:
