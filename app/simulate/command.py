@@ -40,6 +40,7 @@ from app.simulate.observers import Observer, Seen, observer_named, shown_motion
 from app.simulate.server import ServerProcess
 from app.simulate.summary import accuracy_rows, accuracy_table
 from app.simulate.walker import PAGE_POLL_S, GaveUp, ParticipantRun, Walker, expect_status
+from app.study.enrolment import SIMULATED_PARAM
 
 if TYPE_CHECKING:
     from app.study.runtime import StudyRuntime
@@ -132,6 +133,9 @@ def _checked_base_url(url: str) -> str:
         parts.port  # noqa: B018 (parsing the port raises for a bad one)
     except ValueError:
         raise Refused(f"--base-url has an invalid port: {url!r}") from None
+    if parts.username is not None or parts.password is not None:
+        raise Refused("--base-url carries no user or password (the admin password comes from "
+                      "STUDY_ADMIN_PASSWORD)")  # fmt: skip
     if parts.path not in ("", "/") or parts.query or parts.fragment:
         raise Refused(f"--base-url is the server's root (scheme, host and port only), got {url!r}")
     return f"{parts.scheme}://{parts.netloc}"
@@ -322,8 +326,6 @@ async def simulate(
         return SimulatedParticipant(
             http, observer=the_plan.observer, admin=admin, runtime=runtime, tally=tally, **options
         )
-
-    from app.study.enrolment import SIMULATED_PARAM  # (imports the planners)
 
     try:
         runs, report = await run_crowd(

@@ -254,6 +254,7 @@ def test_an_observer_that_watches_refuses_a_server_with_another_study(
         (["-n", "2", "--base-url", "http://:8000"], "--base-url must be an http(s) URL"),
         (["-n", "2", "--base-url", "http://h:99999"], "--base-url has an invalid port"),
         (["-n", "2", "--base-url", "http://h/study"], "the server's root"),
+        (["-n", "2", "--base-url", "http://admin:pw@h"], "carries no user or password"),
         (["-n", "2", "--base-url", "http://h", "--keep-database", "x.db"], "own server"),
         (["-n", "2", "--base-url", "http://h", "--playback-speed", "9"], "own server"),
         (["-n", "2", "--playback-speed", "0"], "--playback-speed must be above 0"),
