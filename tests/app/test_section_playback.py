@@ -15,9 +15,9 @@ from app.core.config import Settings
 from app.experimenter.export import write_export
 from app.main import create_app
 from app.models import SectionPlay
+from app.simulate.bot import walk
 from app.study.definition_loader import load_definition
 from app.study.runtime import build_runtime
-from tests.app.bot import walk
 from tests.conftest import SMALL_STUDY
 
 
