@@ -37,6 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python bench/viewer.py
 	$(BIN)/python bench/http.py
 	$(BIN)/python bench/dashboard.py
+	$(BIN)/python bench/power.py
+	$(BIN)/python bench/observers.py
 	$(BIN)/python bench/export.py
 
 clean:
