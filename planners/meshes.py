@@ -3,12 +3,18 @@
 Every visual geometry of the Baxter URDF (example-robot-data) becomes one `VisualMesh`: the joint
 it hangs on, its placement in that joint's frame, and GLB bytes ready for `scene.add_glb`.
 
-Why 25 % by default: the shipped meshes are about 541k vertices / 413k faces (a 4.9 MB GLB,
-3.5-4.9 s to the first frame in the prototype). A quarter of the faces, with crease-aware
-normals, looks like the original from the study camera and cuts what one viewer receives from
-7.1 MB to 2.8 MB on the wire (viser 1.1.1, headless Chromium). Lower ratios gain little: open
-edges are kept (see DECIMATION_PRESERVE_BORDER), so 10 % still keeps a quarter of the faces,
-and it looks faceted up close.
+The shipped meshes are about 541k vertices / 413k faces (a 4.9 MB GLB, 3.5-4.9 s to the first
+frame in the prototype). What a participant gets is smaller in three ways:
+
+- Fewer faces where it shows least (PART_DETAIL): `ratio` (25 % by default) of the faces on the
+  right arm, which moves and is seen close up from the study cameras across the table, and a
+  fraction of that on the torso, the head, the left arm and the pedestal, which is mostly
+  behind the table. Open edges are kept (see DECIMATION_PRESERVE_BORDER), so border-heavy
+  parts keep more than their share.
+- Quantized GLBs (planners/glb.py): 16-bit positions on a 0.1 mm grid, 16-bit indices and no
+  normals (viser's loader recomputes them; vertices are split at creases, CREASE_ANGLE_DEG, so
+  edges stay sharp), 8 bytes a vertex and 6 a face instead of 24 and 12.
+- The viewer serves the geometry once over HTTP, cached by the browser (app/viewer/assets.py).
 
 Decimating takes seconds, so the result is built once, stored on disk (keyed by the source file
 hashes, the ratio, the library versions and this module's tuning constants) and then kept in
@@ -25,10 +31,9 @@ import logging
 import math
 import numbers
 import os
-import struct
 import tempfile
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -37,12 +42,25 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
+from planners import glb
 from planners.baxter import URDF_SUFFIX, find_baxter_urdf
 
 log = logging.getLogger(__name__)
 
 # --- tuning ---------------------------------------------------------------------------------
 DEFAULT_RATIO = 0.25
+# Fraction of `ratio` each part of the robot keeps, by visual name prefix (first match; parts
+# not listed keep `ratio`). The study cameras stand across the table looking at the right arm,
+# which moves and passes close to them; the torso and head are behind it and the pedestal is
+# mostly hidden by the table. The left arm keeps the right arm's detail: its links are the same
+# mesh files, so the viewer's asset holds their data once (a coarser left arm saved 5k of its
+# 47k faces, the open edges kept the rest, and cost 0.3 MB of data of its own).
+PART_DETAIL: tuple[tuple[str, float], ...] = (
+    ("torso", 0.6),
+    ("head", 0.4),
+    ("screen", 0.4),
+    ("pedestal", 0.2),
+)
 # Submeshes below this face count (logos, screw heads, the screen quad) are kept as they are:
 # decimating them saves almost nothing and is where quadric decimation visibly breaks shapes.
 MIN_FACES_TO_DECIMATE = 300
@@ -64,11 +82,11 @@ DEFAULT_ROUGHNESS = 0.5
 PRIMITIVE_RGBA = (40, 40, 40, 255)
 # Colour of a DAE submesh without any material when the URDF gives none either.
 FALLBACK_RGBA = (128, 128, 128, 255)
-# Without normals in the GLB three.js shades flat, and the decimated arm looked visibly faceted;
-# smooth normals everywhere blurred the machined edges. Smooth within CREASE_ANGLE_DEG, sharp
-# beyond, looks like the full meshes for about 1.9x the bytes of flat shading (normals, plus
-# vertices split at creases). SMOOTH_NORMALS = False gives the smaller, faceted variant.
-SMOOTH_NORMALS = True
+# viser's GLB loader recomputes smooth vertex normals for every mesh, averaging over the faces
+# that share a vertex: vertices shared everywhere blurred the machined edges, one vertex per face
+# corner looked faceted. Vertices are split where faces meet at more than CREASE_ANGLE_DEG, so
+# the recomputed normals are smooth within a surface and sharp across its edges (about 1.3x the
+# vertices of a fully shared mesh).
 CREASE_ANGLE_DEG = 45.0
 CYLINDER_SECTIONS = 24
 SPHERE_SUBDIVISIONS = 2
@@ -79,7 +97,7 @@ SKIPPED_NAME_PREFIX = "collision_"
 CACHE_DIR_ENV = "STUDY_CACHE_DIR"
 DEFAULT_CACHE_DIR = Path("data") / "cache"
 # Bump when the pipeline changes in a way the constants above do not capture.
-CACHE_FORMAT_VERSION = 1
+CACHE_FORMAT_VERSION = 2
 CACHE_FILE_MODE = 0o644
 _CACHE_LIBRARIES = ("trimesh", "fast-simplification", "pycollada", "numpy")
 _BUILD_LOCK = threading.Lock()
@@ -87,13 +105,17 @@ _BUILD_LOCK = threading.Lock()
 
 @dataclass(frozen=True, eq=False)
 class VisualMesh:
-    """One visual geometry: GLB bytes placed in the frame of `joint` (None = robot base)."""
+    """One visual geometry: GLB bytes placed in the frame of `joint` (None = robot base).
+
+    `parts` names the visuals a merged mesh holds (`merge_rigid`); empty for a single visual.
+    """
 
     name: str
     joint: str | None
     wxyz: np.ndarray  # (4,) unit quaternion, w first
     xyz: np.ndarray  # (3,) metres
     glb: bytes
+    parts: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -109,20 +131,102 @@ class MeshSummary:
 
 # --- public API ---------------------------------------------------------------------------------
 def robot_visuals(
-    *, ratio: float = DEFAULT_RATIO, cache_dir: str | os.PathLike[str] | None = None
+    *,
+    ratio: float = DEFAULT_RATIO,
+    detail: Iterable[tuple[str, float]] = PART_DETAIL,
+    cache_dir: str | os.PathLike[str] | None = None,
 ) -> tuple[VisualMesh, ...]:
-    """Baxter's visual meshes decimated to `ratio` of their faces (1.0 = untouched).
+    """Baxter's visual meshes decimated to `ratio` of their faces, less where `detail` says.
 
-    Built once per (sources, ratio, library versions) and cached in `cache_dir` (default: the
-    STUDY_CACHE_DIR environment variable, else ./data/cache), then kept in memory per process.
+    A visual whose name starts with a prefix of `detail` keeps `ratio * fraction` of its faces
+    (the first matching prefix; `ratio` when none matches). `ratio=1.0, detail=()` gives the
+    untouched meshes. Built once per (sources, ratio, detail, library versions) and cached in
+    `cache_dir` (default: the STUDY_CACHE_DIR environment variable, else ./data/cache), then
+    kept in memory per process.
     """
-    if isinstance(ratio, bool) or not isinstance(ratio, numbers.Real):
-        raise ValueError(f"ratio must be a number in (0, 1], got {ratio!r}")
-    if not (0.0 < ratio <= 1.0):  # also rejects NaN
-        raise ValueError(f"ratio must be in (0, 1] (fraction of faces kept), got {ratio!r}")
+    _check_fraction("ratio", ratio)
+    detail = tuple(detail)
+    for entry in detail:
+        if not (isinstance(entry, tuple) and len(entry) == 2 and isinstance(entry[0], str)):
+            raise ValueError(f"detail entries must be (name prefix, fraction), got {entry!r}")
+        _check_fraction(f"detail fraction of {entry[0]!r}", entry[1])
+    detail = tuple((prefix, float(fraction)) for prefix, fraction in detail)
     # One build even when several viewer threads ask at once on the first connections.
     with _BUILD_LOCK:
-        return _cached_visuals(float(ratio), str(_resolve_cache_dir(cache_dir)))
+        return _cached_visuals(float(ratio), detail, str(_resolve_cache_dir(cache_dir)))
+
+
+def merge_rigid(
+    visuals: Iterable[VisualMesh],
+    *,
+    joint_names: Sequence[str],
+    joint_parents: Sequence[int],
+    rest_wxyz: np.ndarray,
+    rest_xyz: np.ndarray,
+    moving: Iterable[str],
+) -> tuple[VisualMesh, ...]:
+    """One mesh per moving joint, and one for the robot base, of the visuals that move with it.
+
+    A visual belongs to the nearest moving joint up its chain (the base when there is none) and
+    is placed there by the rest pose of the joints in between, which never move. Equal
+    materials merge, so a viewer loads and draws a handful of meshes instead of one per link.
+    `joint_parents[j]` is the index of joint j's parent joint (-1: the base); `rest_wxyz`
+    (J, 4) and `rest_xyz` (J, 3) place every joint in its parent's frame. The merged meshes are
+    named `<joint>_links` (`base_links`), in the order of the joints.
+    """
+    visuals = tuple(visuals)
+    names = list(joint_names)
+    moving = set(moving)
+    rest_wxyz, rest_xyz = np.asarray(rest_wxyz, np.float64), np.asarray(rest_xyz, np.float64)
+    if len(joint_parents) != len(names) or rest_wxyz.shape != (len(names), 4):
+        raise ValueError("joint_parents and rest_wxyz need one entry per joint")
+    if rest_xyz.shape != (len(names), 3):
+        raise ValueError(f"rest_xyz must have shape ({len(names)}, 3), got {rest_xyz.shape}")
+    if unknown := sorted(moving - set(names)):
+        raise ValueError(f"moving joints that are not joints: {unknown}")
+    index = {name: i for i, name in enumerate(names)}
+    groups: dict[str | None, list[tuple[VisualMesh, np.ndarray]]] = {}
+    for visual in visuals:
+        if visual.joint is not None and visual.joint not in index:
+            raise ValueError(f"visual {visual.name!r} hangs on unknown joint {visual.joint!r}")
+        transform = _matrix(visual.wxyz, visual.xyz)
+        at = index[visual.joint] if visual.joint is not None else -1
+        while at >= 0 and names[at] not in moving:
+            transform = _matrix(rest_wxyz[at], rest_xyz[at]) @ transform
+            at = joint_parents[at]
+        groups.setdefault(names[at] if at >= 0 else None, []).append((visual, transform))
+    order: list[str | None] = [None, *names]
+    merged = []
+    for group in (j for j in order if j in groups):
+        members = groups[group]
+        merged.append(
+            VisualMesh(
+                name=f"{group or 'base'}_links",
+                joint=group,
+                wxyz=_frozen([1.0, 0.0, 0.0, 0.0]),
+                xyz=_frozen([0.0, 0.0, 0.0]),
+                glb=glb.merged_glb([(v.glb, t) for v, t in members]),
+                parts=tuple(v.name for v, _ in members),
+            )
+        )
+    return tuple(merged)
+
+
+def _matrix(wxyz: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """4x4 transform of a rotation (unit quaternion, w first) and a translation."""
+    w, x, y, z = (float(c) for c in wxyz)
+    transform = np.eye(4)
+    transform[:3, :3] = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+    transform[:3, 3] = np.asarray(xyz, np.float64)
+    return transform
+
+
+def part_ratio(name: str, ratio: float, detail: Iterable[tuple[str, float]]) -> float:
+    """Fraction of faces the visual `name` keeps: `ratio` times its part's detail fraction."""
+    for prefix, fraction in detail:
+        if name.startswith(prefix):
+            return ratio * fraction
+    return ratio
 
 
 def total_glb_bytes(visuals: Iterable[VisualMesh]) -> int:
@@ -135,13 +239,20 @@ def summary(visuals: Iterable[VisualMesh]) -> MeshSummary:
     visuals = tuple(visuals)
     vertices = faces = 0
     for visual in visuals:
-        n_vertices, n_faces = _glb_counts(visual.glb)
+        n_vertices, n_faces = glb.counts(visual.glb)
         vertices += n_vertices
         faces += n_faces
     unique = {id(v.glb): len(v.glb) for v in visuals}
     return MeshSummary(
         len(visuals), vertices, faces, total_glb_bytes(visuals), sum(unique.values())
     )
+
+
+def _check_fraction(what: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{what} must be a number in (0, 1], got {value!r}")
+    if not (0.0 < float(value) <= 1.0):  # also rejects NaN
+        raise ValueError(f"{what} must be in (0, 1] (fraction of faces kept), got {value!r}")
 
 
 # --- caching ------------------------------------------------------------------------------------
@@ -152,13 +263,15 @@ def _resolve_cache_dir(cache_dir: str | os.PathLike[str] | None) -> Path:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_visuals(ratio: float, cache_dir: str) -> tuple[VisualMesh, ...]:
+def _cached_visuals(
+    ratio: float, detail: tuple[tuple[str, float], ...], cache_dir: str
+) -> tuple[VisualMesh, ...]:
     urdf = _urdf_path()
-    key = _cache_key(ratio, _source_digest(urdf))
+    key = _cache_key(ratio, detail, _source_digest(urdf))
     path = Path(cache_dir) / f"baxter_visuals_r{ratio:g}_{key[:16]}.npz"
     visuals = _read_cache(path, key)
     if visuals is None:
-        visuals = _build_visuals(urdf, ratio)
+        visuals = _build_visuals(urdf, ratio, detail)
         _write_cache(path, key, visuals)
     return visuals
 
@@ -189,11 +302,12 @@ def _source_digest(urdf: Path) -> str:
     return digest.hexdigest()
 
 
-def _cache_key(ratio: float, source_digest: str) -> str:
+def _cache_key(ratio: float, detail: tuple[tuple[str, float], ...], source_digest: str) -> str:
     fields = {
         "format": CACHE_FORMAT_VERSION,
         "sources": source_digest,
         "ratio": ratio,
+        "detail": [list(entry) for entry in detail],
         "libraries": {name: importlib.metadata.version(name) for name in _CACHE_LIBRARIES},
         "tuning": [
             MIN_FACES_TO_DECIMATE,
@@ -201,8 +315,8 @@ def _cache_key(ratio: float, source_digest: str) -> str:
             DECIMATION_PRESERVE_BORDER,
             METALLIC_FACTOR,
             DEFAULT_ROUGHNESS,
-            SMOOTH_NORMALS,
             CREASE_ANGLE_DEG,
+            glb.POSITION_STEP_M,
             PRIMITIVE_RGBA,
             FALLBACK_RGBA,
             CYLINDER_SECTIONS,
@@ -280,7 +394,9 @@ def _write_cache(path: Path, key: str, visuals: tuple[VisualMesh, ...]) -> None:
 
 
 # --- building -----------------------------------------------------------------------------------
-def _build_visuals(urdf: Path, ratio: float) -> tuple[VisualMesh, ...]:
+def _build_visuals(
+    urdf: Path, ratio: float, detail: tuple[tuple[str, float], ...]
+) -> tuple[VisualMesh, ...]:
     model = pin.buildModelFromUrdf(str(urdf))
     geometry = pin.buildGeomFromUrdf(
         model, str(urdf), pin.GeometryType.VISUAL, package_dirs=[str(_share_dir(urdf))]
@@ -291,14 +407,16 @@ def _build_visuals(urdf: Path, ratio: float) -> tuple[VisualMesh, ...]:
         if obj.name.startswith(SKIPPED_NAME_PREFIX):
             continue
         fallback = _urdf_rgba(obj)
+        kept = part_ratio(obj.name, ratio, detail)
         blob_key = (
+            kept,
             obj.meshPath,
             tuple(np.asarray(obj.meshScale).tolist()),
             fallback,
             _primitive_key(obj.geometry),
         )
         if blob_key not in blobs:
-            blobs[blob_key] = _geometry_glb(obj, ratio, fallback)
+            blobs[blob_key] = _geometry_glb(obj, kept, fallback)
         placement = obj.placement
         xyzw = pin.Quaternion(placement.rotation).normalized().coeffs()
         visuals.append(
@@ -336,7 +454,9 @@ def _primitive_key(geometry: object) -> tuple:
     )
 
 
-def _geometry_glb(obj: pin.GeometryObject, ratio: float, fallback: tuple[int, ...]) -> bytes:
+def _geometry_glb(
+    obj: pin.GeometryObject, ratio: float, fallback: tuple[int, int, int, int]
+) -> bytes:
     shape = obj.geometry
     if isinstance(shape, pin.coal.Box):
         meshes = [trimesh.creation.box(extents=2.0 * np.asarray(shape.halfSide))]
@@ -349,15 +469,17 @@ def _geometry_glb(obj: pin.GeometryObject, ratio: float, fallback: tuple[int, ..
     elif isinstance(shape, pin.coal.Sphere):
         meshes = [trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=shape.radius)]
     else:
-        return _export(_dae_meshes(Path(obj.meshPath), np.asarray(obj.meshScale), ratio, fallback))
-    return _export(
+        return glb.quantized_glb(
+            _dae_meshes(Path(obj.meshPath), np.asarray(obj.meshScale), ratio, fallback)
+        )
+    return glb.quantized_glb(
         [_shaded_mesh(m.vertices, m.faces, PRIMITIVE_RGBA, DEFAULT_ROUGHNESS) for m in meshes]
     )
 
 
 def _dae_meshes(
-    path: Path, scale: np.ndarray, ratio: float, fallback: tuple[int, ...]
-) -> list[trimesh.Trimesh]:
+    path: Path, scale: np.ndarray, ratio: float, fallback: tuple[int, int, int, int]
+) -> list[glb.Primitive]:
     """One coloured, merged and decimated mesh per DAE submesh, in the mesh file's frame."""
     scene = trimesh.load_scene(path)
     meshes = []
@@ -402,8 +524,8 @@ def _decimate(
 
 
 def _source_colour(
-    mesh: trimesh.Trimesh, fallback: tuple[int, ...]
-) -> tuple[tuple[int, ...], float]:
+    mesh: trimesh.Trimesh, fallback: tuple[int, int, int, int]
+) -> tuple[tuple[int, int, int, int], float]:
     """Base colour (RGBA 0-255) and roughness of a loaded DAE submesh; textures are ignored."""
     visual = mesh.visual
     material = getattr(visual, "material", None)
@@ -425,25 +547,12 @@ def _rgba(colour: Iterable[float]) -> tuple[int, int, int, int]:
     return (r, g, b, a)
 
 
-def _material_visual(rgba: tuple[int, ...], roughness: float) -> trimesh.visual.TextureVisuals:
-    material = trimesh.visual.material.PBRMaterial(
-        baseColorFactor=np.asarray(rgba, np.uint8),
-        metallicFactor=METALLIC_FACTOR,
-        roughnessFactor=roughness,
-    )
-    return trimesh.visual.TextureVisuals(material=material)
-
-
 def _shaded_mesh(
-    vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, ...], roughness: float
-) -> trimesh.Trimesh:
-    if SMOOTH_NORMALS:
-        vertices, faces, normals = _crease_normals(vertices, faces, CREASE_ANGLE_DEG)
-        mesh = trimesh.Trimesh(vertices, faces, vertex_normals=normals, process=False)
-    else:
-        mesh = trimesh.Trimesh(vertices, faces, process=False)
-    mesh.visual = _material_visual(rgba, roughness)
-    return mesh
+    vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, int, int, int], roughness: float
+) -> glb.Primitive:
+    """A primitive whose vertices are split at creases (the viewer recomputes the normals)."""
+    vertices, faces, _normals = _crease_normals(vertices, faces, CREASE_ANGLE_DEG)
+    return glb.Primitive(vertices, faces, rgba, roughness, METALLIC_FACTOR)
 
 
 def _crease_normals(
@@ -498,34 +607,13 @@ def _crease_normals(
     )
 
 
-def _export(meshes: list[trimesh.Trimesh]) -> bytes:
-    return trimesh.Scene(meshes).export(file_type="glb", include_normals=SMOOTH_NORMALS)
-
-
-def _glb_counts(glb: bytes) -> tuple[int, int]:
-    """(vertices, faces) from a GLB's JSON chunk: POSITION accessor counts and indices / 3."""
-    magic, _version, _length = struct.unpack_from("<4sII", glb, 0)
-    chunk_length, chunk_type = struct.unpack_from("<I4s", glb, 12)
-    if magic != b"glTF" or chunk_type != b"JSON":
-        raise ValueError("not a GLB blob")
-    gltf = json.loads(glb[20 : 20 + chunk_length])
-    accessors = gltf.get("accessors", [])
-    vertices = faces = 0
-    for mesh in gltf.get("meshes", []):
-        for primitive in mesh["primitives"]:
-            n_vertices = accessors[primitive["attributes"]["POSITION"]]["count"]
-            vertices += n_vertices
-            if "indices" in primitive:
-                faces += accessors[primitive["indices"]]["count"] // 3
-            else:
-                faces += n_vertices // 3
-    return vertices, faces
-
-
 __all__ = [
     "DEFAULT_RATIO",
+    "PART_DETAIL",
     "MeshSummary",
     "VisualMesh",
+    "merge_rigid",
+    "part_ratio",
     "robot_visuals",
     "summary",
     "total_glb_bytes",

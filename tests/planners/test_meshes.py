@@ -13,7 +13,8 @@ import pinocchio as pin
 import pytest
 import trimesh
 
-from planners import meshes
+from planners import Q_HOME_RIGHT, glb, load_baxter, meshes
+from planners.baxter import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS
 
 ARM_LINKS = (
     "upper_shoulder",
@@ -72,7 +73,7 @@ def counting_builder(monkeypatch, visuals) -> list[float]:
     """Replace the (slow) builder by one that records its ratio and reuses the session meshes."""
     calls: list[float] = []
 
-    def build(urdf, ratio):
+    def build(urdf, ratio, detail):
         calls.append(ratio)
         return visuals
 
@@ -146,11 +147,37 @@ def test_glb_bytes_reload_with_baxter_red_on_the_arms(visuals):
             assert any(c[0] > 100 and c[1] < 40 and c[2] < 40 for c in rgba), (link, rgba)
 
 
-def test_glbs_carry_normals_for_smooth_shading(visuals):
-    mesh = next(iter(_reload(_by_name(visuals)["right_upper_elbow_0"].glb).geometry.values()))
-    normals = mesh.vertex_normals
-    assert normals.shape == mesh.vertices.shape
-    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-3)
+def _corner_angles(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Angle (degrees) between each face and the normals a viewer recomputes at its corners.
+
+    three.js (viser's GLB loader) averages the area-weighted normals of the faces sharing a
+    vertex, as trimesh's vertex_normals does.
+    """
+    vertex_normals = mesh.vertex_normals[mesh.faces]  # (M, 3, 3)
+    cosine = np.einsum("mkj,mj->mk", vertex_normals, mesh.face_normals)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def test_glbs_are_quantized_without_normals(visuals):
+    gltf, _ = glb.read_glb(_by_name(visuals)["right_upper_elbow_0"].glb)
+    assert gltf["extensionsRequired"] == ["KHR_mesh_quantization"]
+    for mesh in gltf["meshes"]:
+        for primitive in mesh["primitives"]:
+            assert set(primitive["attributes"]) == {"POSITION"}  # the viewer recomputes normals
+            assert (
+                gltf["accessors"][primitive["attributes"]["POSITION"]]["componentType"] == glb.SHORT
+            )
+
+
+def test_vertices_are_split_at_creases_so_recomputed_normals_keep_edges_sharp(visuals):
+    box = next(iter(_reload(_by_name(visuals)["display_0"].glb).geometry.values()))
+    np.testing.assert_allclose(_corner_angles(box), 0.0, atol=1e-3)  # flat sides, sharp edges
+    elbow = next(iter(_reload(_by_name(visuals)["right_upper_elbow_0"].glb).geometry.values()))
+    np.testing.assert_allclose(np.linalg.norm(elbow.vertex_normals, axis=1), 1.0, atol=1e-3)
+    angles = _corner_angles(elbow)
+    assert np.quantile(angles, 0.99) < meshes.CREASE_ANGLE_DEG  # smooth within a surface
+    # Never shaded from across an edge (but for slivers the 0.1 mm grid turned over).
+    assert np.mean(angles > 90.0) < 0.002
 
 
 def test_neutral_pose_bounding_box(visuals, model):
@@ -173,14 +200,24 @@ def test_neutral_pose_bounding_box(visuals, model):
 
 def test_decimation_keeps_about_ratio_of_faces(visuals, decimation_log):
     assert decimation_log, "the session build did not decimate"
+    fractions = {1.0, *(fraction for _, fraction in meshes.PART_DETAIL)}
     faces_in = sum(n for n, _, _ in decimation_log)
     faces_out = sum(n for _, _, n in decimation_log)
     for n_in, target, n_out in decimation_log:
         assert n_in >= meshes.MIN_FACES_TO_DECIMATE
-        assert target == round(meshes.DEFAULT_RATIO * n_in)
+        assert target in {round(meshes.DEFAULT_RATIO * f * n_in) for f in fractions}
         assert n_out <= n_in
-    # Kept borders make some submeshes stop above target (about 28 % overall at 25 %).
+    # Kept borders make some submeshes stop above target (about 26 % overall at 25 %).
     assert 0.2 < faces_out / faces_in < 0.35
+
+
+def test_parts_out_of_the_way_keep_fewer_faces(visuals):
+    assert meshes.part_ratio("right_upper_elbow_0", 0.25, meshes.PART_DETAIL) == 0.25
+    assert meshes.part_ratio("left_upper_elbow_0", 0.25, meshes.PART_DETAIL) == 0.25
+    assert meshes.part_ratio("pedestal_0", 0.25, meshes.PART_DETAIL) < 0.25
+    by_name = _by_name(visuals)
+    # The left arm keeps the right arm's detail, so the two share their GLBs.
+    assert by_name["left_upper_elbow_0"].glb is by_name["right_upper_elbow_0"].glb
 
 
 def test_summary_matches_the_glb_contents(visuals):
@@ -260,4 +297,91 @@ def test_unreadable_cache_file_is_rebuilt(tmp_path, counting_builder, fresh_memo
 def test_ratio_outside_zero_one_is_rejected(ratio, tmp_path):
     with pytest.raises(ValueError, match="ratio"):
         meshes.robot_visuals(ratio=ratio, cache_dir=tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- merged per moving joint ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def rest():
+    baxter = load_baxter()
+    wxyz, xyz = baxter.local_joint_poses(Q_HOME_RIGHT[None, :])
+    return baxter, wxyz[0], xyz[0]
+
+
+@pytest.fixture(scope="module")
+def merged(visuals, rest):
+    baxter, wxyz, xyz = rest
+    return meshes.merge_rigid(
+        visuals,
+        joint_names=baxter.joint_names,
+        joint_parents=baxter.joint_parents,
+        rest_wxyz=wxyz,
+        rest_xyz=xyz,
+        moving=RIGHT_ARM_JOINTS + LEFT_ARM_JOINTS,
+    )
+
+
+def _in_base(joint: str | None, rest) -> np.ndarray:
+    """4x4 pose of a joint's frame in the base frame at the rest pose."""
+    baxter, wxyz, xyz = rest
+    transform = np.eye(4)
+    index = baxter.joint_names.index(joint) if joint is not None else -1
+    while index >= 0:
+        transform = meshes._matrix(wxyz[index], xyz[index]) @ transform
+        index = baxter.joint_parents[index]
+    return transform
+
+
+def test_every_moving_joint_keeps_its_links_under_its_own_frame_name(visuals, merged):
+    moving = RIGHT_ARM_JOINTS + LEFT_ARM_JOINTS
+    by_joint = {m.joint: m for m in merged}
+    assert set(by_joint) == {None, *moving}
+    assert [m.name for m in merged] == [f"{m.joint or 'base'}_links" for m in merged]
+    held = [part for m in merged for part in m.parts]
+    assert sorted(held) == sorted(v.name for v in visuals)  # every visual, once
+    for visual in visuals:
+        if visual.joint in moving:
+            assert visual.name in by_joint[visual.joint].parts
+    # Links on joints that never move ride with the nearest moving joint above them.
+    assert "r_gripper_l_finger_tip_0" in by_joint["right_w2"].parts
+    assert {"head_0", "screen_0", "torso_0", "pedestal_0"} <= set(by_joint[None].parts)
+    for mesh in merged:
+        np.testing.assert_array_equal(mesh.wxyz, [1, 0, 0, 0])
+        np.testing.assert_array_equal(mesh.xyz, [0, 0, 0])
+
+
+def test_merged_meshes_stand_where_their_parts_stood(visuals, merged, rest):
+    def points(data: bytes, joint: str | None, placement: np.ndarray) -> np.ndarray:
+        local = _reload(data).to_geometry().vertices  # node transforms applied
+        return trimesh.transform_points(local, _in_base(joint, rest) @ placement)
+
+    for mesh in merged:
+        parts = [v for v in visuals if v.name in mesh.parts]
+        want = np.vstack([points(v.glb, v.joint, meshes._matrix(v.wxyz, v.xyz)) for v in parts])
+        got = points(mesh.glb, mesh.joint, np.eye(4))
+        np.testing.assert_allclose(got.min(axis=0), want.min(axis=0), atol=1e-3)
+        np.testing.assert_allclose(got.max(axis=0), want.max(axis=0), atol=1e-3)
+        assert meshes.summary([mesh]).faces <= meshes.summary(parts).faces
+        assert meshes.summary([mesh]).faces > 0.99 * meshes.summary(parts).faces
+
+
+def test_merge_refuses_joints_it_does_not_know(visuals, rest):
+    baxter, wxyz, xyz = rest
+    with pytest.raises(ValueError, match="not joints"):
+        meshes.merge_rigid(
+            visuals,
+            joint_names=baxter.joint_names,
+            joint_parents=baxter.joint_parents,
+            rest_wxyz=wxyz,
+            rest_xyz=xyz,
+            moving=["elbow_of_nobody"],
+        )
+
+
+@pytest.mark.parametrize(
+    "detail", [[("right_", 0.0)], [("right_", 1.5)], [("right_",)], [(3, 0.5)], [("x", "0.5")]]
+)
+def test_detail_outside_zero_one_is_rejected(detail, tmp_path):
+    with pytest.raises(ValueError, match="detail"):
+        meshes.robot_visuals(detail=detail, cache_dir=tmp_path)
     assert list(tmp_path.iterdir()) == []
