@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import re
 from functools import lru_cache
 from pathlib import Path
 
@@ -30,6 +31,7 @@ HEAD_PATCH = (
     " { display: none !important; }</style>"
 )
 CLOSE_UNKNOWN_TOKEN = 4404
+PRELOAD_URL = re.compile(r"/[A-Za-z0-9._/-]+")  # goes into an attribute: nothing to escape
 # A locked camera: viser's camera controls act on pointer drags (any button, one or two touch
 # points), the wheel and WASDQE/arrow keys, so those never reach the page's own listeners. viser
 # detects a click on an object as pointerdown + pointerup without movement in between, so
@@ -73,16 +75,26 @@ LOCK_CAMERA_PATCH = """<script>(() => {
 })();</script>"""
 
 
-def viewer_html(lock_camera: bool = False) -> bytes:
-    """viser's single-file client with HEAD_PATCH (and LOCK_CAMERA_PATCH) first in <head>."""
-    return _patched_client(bool(lock_camera))
+def viewer_html(lock_camera: bool = False, preload: str | None = None) -> bytes:
+    """viser's single-file client with HEAD_PATCH (and LOCK_CAMERA_PATCH) first in <head>.
+
+    `preload` is the URL of the robot's mesh data: the browser fetches it while viser's client
+    unpacks and connects (about a second), so the meshes draw as soon as their GLBs arrive.
+    """
+    if preload is not None and not PRELOAD_URL.fullmatch(preload):
+        raise ValueError(f"preload must be a same-origin path, got {preload!r}")
+    return _patched_client(bool(lock_camera), preload)
 
 
-@lru_cache(maxsize=2)
-def _patched_client(lock_camera: bool) -> bytes:
+@lru_cache(maxsize=8)
+def _patched_client(lock_camera: bool, preload: str | None) -> bytes:
     html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
     head = html.index("<head>") + len("<head>")
     patch = HEAD_PATCH + (LOCK_CAMERA_PATCH if lock_camera else "")
+    if preload is not None:
+        # three.js's FileLoader fetches in cors mode with same-origin credentials: a preload
+        # with crossorigin="anonymous" is the one its request matches.
+        patch += f'<link rel="preload" href="{preload}" as="fetch" crossorigin="anonymous">'
     return (html[:head] + patch + html[head:]).encode("utf-8")
 
 

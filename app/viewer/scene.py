@@ -17,6 +17,7 @@ import numpy as np
 import viser
 from viser.transforms import SO3
 
+from app.viewer.assets import MeshAsset, mesh_asset
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     OBJECT_SIZE,
@@ -26,7 +27,8 @@ from planners import (
     SceneObject,
     load_baxter,
 )
-from planners.meshes import VisualMesh, robot_visuals
+from planners.baxter import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS
+from planners.meshes import VisualMesh, merge_rigid, robot_visuals
 
 ROBOT_ROOT = "/baxter"
 TABLE_COLOR = (176, 132, 84)
@@ -75,17 +77,22 @@ DEFAULT_CAMERA = CameraSpec()
 
 @dataclass(frozen=True)
 class RobotAssets:
-    """Per-process robot data shared by every client: joint tree, rest pose, GLB bytes."""
+    """Per-process robot data shared by every client: joint tree, rest pose, meshes.
+
+    Each visual's GLB is JSON only; its geometry is `mesh_asset`, which the browser fetches
+    over HTTP once and caches (app/viewer/assets.py).
+    """
 
     joint_paths: tuple[str, ...]  # scene path of every joint frame, model order
     rest_wxyz: np.ndarray  # Shape: (J, 4)
     rest_xyz: np.ndarray  # Shape: (J, 3)
     arm_joint_indices: tuple[int, ...]
     visuals: tuple[VisualMesh, ...]
+    mesh_asset: MeshAsset | None = None
 
     @property
     def glb_bytes(self) -> int:
-        """Bytes of robot meshes each client downloads."""
+        """Bytes of robot GLBs each client gets in its scene messages (JSON only)."""
         return sum(len(v.glb) for v in self.visuals)
 
 
@@ -102,12 +109,27 @@ def robot_assets(mesh_ratio: float, cache_dir: str, *, meshes: bool = True) -> R
         paths.append(f"{prefix}/{name}")
 
     wxyz, xyz = baxter.local_joint_poses(Q_HOME_RIGHT[None, :])
+    visuals: tuple[VisualMesh, ...] = ()
+    asset = None
+    if meshes:
+        # One mesh per arm joint and one for the rest (the base, the head, which never move): a
+        # client loads and draws 15 meshes instead of 36, and the arms share their data.
+        rigid = merge_rigid(
+            robot_visuals(ratio=mesh_ratio, cache_dir=cache_dir),
+            joint_names=baxter.joint_names,
+            joint_parents=baxter.joint_parents,
+            rest_wxyz=wxyz[0],
+            rest_xyz=xyz[0],
+            moving=RIGHT_ARM_JOINTS + LEFT_ARM_JOINTS,
+        )
+        visuals, asset = mesh_asset(rigid)
     return RobotAssets(
         joint_paths=tuple(paths),
         rest_wxyz=wxyz[0],
         rest_xyz=xyz[0],
         arm_joint_indices=tuple(baxter.arm_joint_indices),
-        visuals=robot_visuals(ratio=mesh_ratio, cache_dir=cache_dir) if meshes else (),
+        visuals=visuals,
+        mesh_asset=asset,
     )
 
 

@@ -203,6 +203,11 @@ class ViewerServer:
         return self.server.get_port()
 
     @property
+    def assets(self) -> RobotAssets:
+        """The robot every client gets (its mesh data is served by /viewer/assets)."""
+        return self._assets
+
+    @property
     def camera(self) -> CameraSpec:
         """The study viewpoint; `allow_control` decides which viewer page to serve."""
         return self._camera

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +17,7 @@ from app.core.config import Settings
 from app.simulate import viewer_client
 from app.viewer.relay import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
+from planners import RIGHT_ARM_JOINTS, glb
 from tests.conftest import serve_in_thread, with_viewer
 
 
@@ -79,17 +81,29 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
         assert page.status_code == 200
         assert page.text.index("hasFocus") < page.text.index("<script data-p")
         assert LOCK_CAMERA_PATCH in page.text  # the test study does not allow camera control
+        preload = re.search(r'<link rel="preload" href="(/viewer/assets/[^"]+)"', page.text)
+        assert preload, "the viewer page does not preload the robot's mesh data"
         first = advance_to_first_play(http, token)
 
-        async def watch() -> int:
+        async def watch() -> list[dict]:
             ws = await viewer_client.connect(f"ws://{viewer_server}/viewer/{token}")
-            received = 0
+            messages: list[dict] = []
+
+            async def read(timeout_s: float) -> None:
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), timeout_s)
+                except TimeoutError:
+                    return
+                messages.extend(viewer_client.decode_frame(frame))
+
             try:
                 deadline = time.monotonic() + 60
                 while http.get(f"/api/participants/{token}").json()["viewers"] == 0:
                     assert time.monotonic() < deadline, "viewer never attached"
                     try:
-                        received += len(await asyncio.wait_for(ws.recv(), 0.5))
+                        messages += viewer_client.decode_frame(
+                            await asyncio.wait_for(ws.recv(), 0.5)
+                        )
                     except TimeoutError:
                         pass
                 body = {"trial": first["trial"], "section": first["section"]}
@@ -98,14 +112,37 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
                 while http.get(f"/api/participants/{token}").json()["step"] == first:
                     assert time.monotonic() < deadline, "section never ended"
                     try:
-                        received += len(await asyncio.wait_for(ws.recv(), 0.2))
+                        messages += viewer_client.decode_frame(
+                            await asyncio.wait_for(ws.recv(), 0.2)
+                        )
                     except TimeoutError:
                         pass
             finally:
                 await ws.close()
-            return received
+            return messages
 
-        received = asyncio.run(watch())
-        assert received > 200_000  # the robot meshes arrived through the relay
+        messages = asyncio.run(watch())
         step = http.get(f"/api/participants/{token}").json()["step"]
         assert step != first and step["kind"] in ("rank", "play")  # the section was seen to its end
+
+        # The robot arrived through the relay as GLBs whose data is the preloaded asset.
+        glbs = [
+            m for m in messages if m["type"] == "GlbMessage" and m["name"].startswith("/baxter/")
+        ]
+        assert {m["name"].rsplit("/", 2)[-2] for m in glbs} >= set(RIGHT_ARM_JOINTS)
+        uris = {glb.read_glb(m["props"]["glb_data"])[0]["buffers"][0]["uri"] for m in glbs}
+        assert uris == {preload.group(1)}
+
+        # The asset: the same bytes for every viewer, 304 once the browser has them.
+        asset = http.get(preload.group(1), headers={"Accept-Encoding": "identity"})
+        assert asset.status_code == 200 and asset.headers["cache-control"].endswith("immutable")
+        length = glb.read_glb(glbs[0]["props"]["glb_data"])[0]["buffers"][0]["byteLength"]
+        assert len(asset.content) == length
+        again = http.get(preload.group(1), headers={"If-None-Match": asset.headers["etag"]})
+        assert again.status_code == 304 and again.content == b""
+        assert (
+            http.get(preload.group(1), headers={"If-None-Match": '"old"'}).content == asset.content
+        )
+        packed = http.get(preload.group(1), headers={"Accept-Encoding": "gzip"})
+        assert packed.headers["content-encoding"] == "gzip" and packed.content == asset.content
+        assert http.get("/viewer/assets/baxter-0000.bin").status_code == 404

@@ -179,8 +179,9 @@ def preview_viewer_page(request: Request, preview_id: str) -> Response:
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, "the 3D server is disabled")
     if not is_preview_token(preview_id) or _previews(request).get(preview_id) is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such preview (it may have expired)")
+    asset = request.app.state.viewer.assets.mesh_asset
     return Response(
-        viewer_html(lock_camera=False),
+        viewer_html(lock_camera=False, preload=asset.url if asset is not None else None),
         media_type="text/html; charset=utf-8",
         headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, status
 
 from app import crud
+from app.viewer import assets
 from app.viewer.hub import is_preview_token
 from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
 
@@ -18,6 +19,21 @@ def _known(app_state, token: str) -> bool:  # type: ignore[no-untyped-def]
         return crud.get_participant_row(session, token=token) is not None
 
 
+@router.get("/assets/{name}")
+def robot_mesh_data(name: str, request: Request) -> Response:
+    """The robot's mesh data that the viewer's GLBs reference (the same for every viewer)."""
+    viewer = request.app.state.viewer
+    asset = viewer.assets.mesh_asset if viewer is not None else None
+    if asset is None or name != asset.name:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such asset")
+    answer = assets.reply(
+        asset,
+        if_none_match=request.headers.get("if-none-match"),
+        accept_encoding=request.headers.get("accept-encoding"),
+    )
+    return Response(answer.body, status_code=answer.status, headers=answer.headers)
+
+
 @router.get("/{token}")
 def viewer_page(token: str, request: Request) -> Response:
     """viser's single-file client; it connects back to this same path by websocket."""
@@ -25,9 +41,11 @@ def viewer_page(token: str, request: Request) -> Response:
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, "the 3D server is disabled")
     if not _known(request.app.state, token):
         raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
+    asset = request.app.state.viewer.assets.mesh_asset
     return Response(
         viewer_html(
-            lock_camera=not request.app.state.runtime.definition.viewer.allow_camera_control
+            lock_camera=not request.app.state.runtime.definition.viewer.allow_camera_control,
+            preload=asset.url if asset is not None else None,
         ),
         media_type="text/html; charset=utf-8",
         headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
