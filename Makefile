@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/meshes.py
 	$(BIN)/python bench/planners.py
 	$(BIN)/python bench/viewer.py
+	$(BIN)/python bench/first_frame.py
 	$(BIN)/python bench/http.py
 	$(BIN)/python bench/dashboard.py
 	$(BIN)/python bench/export.py

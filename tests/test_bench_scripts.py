@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
-WITH_OPTIONS = ("dashboard.py", "export.py", "http.py", "meshes.py", "viewer.py")
+WITH_OPTIONS = ("dashboard.py", "export.py", "first_frame.py", "http.py", "meshes.py", "viewer.py")
 
 
 @pytest.mark.parametrize("script", WITH_OPTIONS)
