@@ -51,6 +51,7 @@ VIEWPORT = {"width": 1280, "height": 800}
 ROBOT_SEEN = 0.05  # fraction of the settled frame's triangles: some robot mesh is drawn
 ROBOT_COMPLETE = 0.97  # ... every robot mesh is drawn
 SETTLE_S = 2.0  # no new scene batch and no new triangle count for this long: the scene is done
+MIN_ROBOT_TRIANGLES = 10_000  # the robot has tens of thousands; the table and objects a few
 RUN_TIMEOUT_S = 90.0
 POLL_S = 0.25
 BEFORE_THE_FIRST_MOTION = ({"agree": True}, {"webgl": True, "width": 1400, "height": 900}, {})
@@ -239,7 +240,7 @@ def settled(record: dict) -> bool:
             last_change = max(last_change, frame["end"])
             break
     newest = max(frames[-1]["end"], ff["batches"][-1]["t"])
-    return final > 0 and newest - last_change > SETTLE_S * 1000
+    return final >= MIN_ROBOT_TRIANGLES and newest - last_change > SETTLE_S * 1000
 
 
 def open_viewer(context, base: str) -> tuple[dict, float]:  # type: ignore[no-untyped-def]
@@ -266,8 +267,9 @@ def timeline(record: dict, origin: float) -> dict[str, float]:
     """Milestones in seconds from the page's navigation start, and durations in seconds."""
     ff = record["ff"]
     frames = ff["frames"]
-    # A frame can hold two renders (a camera message re-renders at once): take the smallest.
-    final = min(f["triangles"] for f in frames[-10:] if f["triangles"] > 0)
+    # The settled scene's triangles: the most common count of the last frames (viser renders on
+    # demand; now and then a frame holds two renders, or a helper pass of a few triangles).
+    final = statistics.mode(f["triangles"] for f in frames[-5:])
     first_seen = next(f for f in frames if f["triangles"] > ROBOT_SEEN * final)
     complete = next(f for f in frames if f["triangles"] >= ROBOT_COMPLETE * final)
     glb_batches = [b for b in ff["batches"] if "GlbMessage" in b["types"]]

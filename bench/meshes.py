@@ -46,7 +46,7 @@ from app.viewer.scene import CameraSpec, RobotAssets, ViserClientView, robot_ass
 from planners import Q_HOME_RIGHT, load_baxter, load_layout, meshes  # noqa: E402
 from planners.baxter import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS  # noqa: E402
 
-VIEWPORT = {"width": 800, "height": 600}
+VIEWPORT = {"width": 960, "height": 720}
 CAPTION_PX = 34
 STABLE_SHOTS = 2  # this many equal screenshots in a row: the frame is final
 SHOT_INTERVAL_S = 0.3
@@ -55,6 +55,7 @@ WIRE_ZSTD_LEVEL = 1  # viser's scene messages
 # Extra viewpoints (world frame: position, look-at), besides the study's own cameras.
 EXTRA_VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "right-arm-close": ((1.15, -1.15, 1.45), (0.35, -0.45, 1.05)),
+    "torso-close": ((1.25, -0.25, 1.4), (0.15, -0.05, 1.1)),
     "left-side": ((1.25, 1.35, 1.45), (0.15, 0.3, 0.95)),
     "whole-robot": ((2.7, 0.9, 1.75), (0.15, 0.0, 0.85)),
 }

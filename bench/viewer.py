@@ -1,4 +1,4 @@
-"""Viewer benchmark: robot bytes per client, server CPU with N live viewers, time to first frame.
+"""Viewer benchmark: scene bytes per client, server CPU with N live viewers, time to first frame.
 
 Starts `python -m app serve` on a scratch database, then
 1. one scripted viser client (app/simulate/viewer_client.py) counts the bytes it receives until its
@@ -219,7 +219,8 @@ def first_frame_seconds(base: str, runs: int) -> list[float]:
 async def protocol_figures(base: str, pid: int, viewers: int) -> None:
     async with httpx.AsyncClient(base_url=base, timeout=30) as http:
         total, seconds = await scene_bytes(base, http)
-        print(f"scene bytes per client (robot + table + objects): {total / 1e6:.2f} MB")
+        # The robot's mesh data is not among them: one HTTP asset per browser (bench/meshes.py).
+        print(f"scene bytes per client (robot GLB headers, table, objects): {total / 1e6:.3f} MB")
         print(f"  received in {seconds:.2f} s over loopback")
         figures = await watch_all(base, http, viewers, pid)
         print(

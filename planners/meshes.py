@@ -1,20 +1,20 @@
 """Baxter's visual meshes as small, coloured GLB blobs for the 3D viewer.
 
 Every visual geometry of the Baxter URDF (example-robot-data) becomes one `VisualMesh`: the joint
-it hangs on, its placement in that joint's frame, and GLB bytes ready for `scene.add_glb`.
+it hangs on, its placement in that joint's frame, and GLB bytes ready for `scene.add_glb`;
+`merge_rigid` joins the visuals that move together into one mesh per moving joint.
 
 The shipped meshes are about 541k vertices / 413k faces (a 4.9 MB GLB, 3.5-4.9 s to the first
-frame in the prototype). What a participant gets is smaller in three ways:
+frame in the prototype). What a viewer gets is smaller in two ways (bench/meshes.py compares):
 
-- Fewer faces where it shows least (PART_DETAIL): `ratio` (25 % by default) of the faces on the
-  right arm, which moves and is seen close up from the study cameras across the table, and a
-  fraction of that on the torso, the head, the left arm and the pedestal, which is mostly
-  behind the table. Open edges are kept (see DECIMATION_PRESERVE_BORDER), so border-heavy
-  parts keep more than their share.
+- Fewer faces (`ratio`, 25 % by default), and fewer still where the study cameras see least
+  (PART_DETAIL): they stand across the table looking at the right arm, which moves and passes
+  close to them; the head is behind it, the pedestal mostly behind the table. Open edges are
+  kept (see DECIMATION_PRESERVE_BORDER), so border-heavy parts keep more than their share:
+  about 108k faces in all.
 - Quantized GLBs (planners/glb.py): 16-bit positions on a 0.1 mm grid, 16-bit indices and no
   normals (viser's loader recomputes them; vertices are split at creases, CREASE_ANGLE_DEG, so
   edges stay sharp), 8 bytes a vertex and 6 a face instead of 24 and 12.
-- The viewer serves the geometry once over HTTP, cached by the browser (app/viewer/assets.py).
 
 Decimating takes seconds, so the result is built once, stored on disk (keyed by the source file
 hashes, the ratio, the library versions and this module's tuning constants) and then kept in
@@ -40,6 +40,8 @@ from pathlib import Path, PurePosixPath
 import fast_simplification
 import numpy as np
 import pinocchio as pin
+import scipy.sparse
+import scipy.sparse.csgraph
 import trimesh
 
 from planners import glb
@@ -51,12 +53,12 @@ log = logging.getLogger(__name__)
 DEFAULT_RATIO = 0.25
 # Fraction of `ratio` each part of the robot keeps, by visual name prefix (first match; parts
 # not listed keep `ratio`). The study cameras stand across the table looking at the right arm,
-# which moves and passes close to them; the torso and head are behind it and the pedestal is
-# mostly hidden by the table. The left arm keeps the right arm's detail: its links are the same
-# mesh files, so the viewer's asset holds their data once (a coarser left arm saved 5k of its
-# 47k faces, the open edges kept the rest, and cost 0.3 MB of data of its own).
+# which moves and passes close to them; the head is above and behind it, the pedestal mostly
+# hidden by the table. Not listed: the torso, whose open edges already stop it at 10k faces at
+# 25 % (asking for fewer only moved its facets about); and the left arm, which keeps the right
+# arm's detail because its links are the same mesh files, so the viewer's asset holds their
+# data once (a coarser left arm saved 5k of its 47k faces and cost 0.3 MB of data of its own).
 PART_DETAIL: tuple[tuple[str, float], ...] = (
-    ("torso", 0.6),
     ("head", 0.4),
     ("screen", 0.4),
     ("pedestal", 0.2),
@@ -84,9 +86,9 @@ PRIMITIVE_RGBA = (40, 40, 40, 255)
 FALLBACK_RGBA = (128, 128, 128, 255)
 # viser's GLB loader recomputes smooth vertex normals for every mesh, averaging over the faces
 # that share a vertex: vertices shared everywhere blurred the machined edges, one vertex per face
-# corner looked faceted. Vertices are split where faces meet at more than CREASE_ANGLE_DEG, so
-# the recomputed normals are smooth within a surface and sharp across its edges (about 1.3x the
-# vertices of a fully shared mesh).
+# corner looked faceted. Vertices are split along edges where faces meet at more than
+# CREASE_ANGLE_DEG, so the recomputed normals are smooth within a surface and sharp across its
+# edges.
 CREASE_ANGLE_DEG = 45.0
 CYLINDER_SECTIONS = 24
 SPHERE_SUBDIVISIONS = 2
@@ -97,9 +99,9 @@ SKIPPED_NAME_PREFIX = "collision_"
 CACHE_DIR_ENV = "STUDY_CACHE_DIR"
 DEFAULT_CACHE_DIR = Path("data") / "cache"
 # Bump when the pipeline changes in a way the constants above do not capture.
-CACHE_FORMAT_VERSION = 2
+CACHE_FORMAT_VERSION = 3
 CACHE_FILE_MODE = 0o644
-_CACHE_LIBRARIES = ("trimesh", "fast-simplification", "pycollada", "numpy")
+_CACHE_LIBRARIES = ("trimesh", "fast-simplification", "pycollada", "numpy", "scipy")
 _BUILD_LOCK = threading.Lock()
 
 
@@ -551,60 +553,41 @@ def _shaded_mesh(
     vertices: np.ndarray, faces: np.ndarray, rgba: tuple[int, int, int, int], roughness: float
 ) -> glb.Primitive:
     """A primitive whose vertices are split at creases (the viewer recomputes the normals)."""
-    vertices, faces, _normals = _crease_normals(vertices, faces, CREASE_ANGLE_DEG)
+    vertices, faces = _split_at_creases(vertices, faces, CREASE_ANGLE_DEG)
     return glb.Primitive(vertices, faces, rgba, roughness, METALLIC_FACTOR)
 
 
-def _crease_normals(
+def _split_at_creases(
     vertices: np.ndarray, faces: np.ndarray, crease_deg: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smooth vertex normals that stay sharp across edges bent more than `crease_deg`.
+) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh with its vertices split along edges bent more than `crease_deg`.
 
-    Each face corner averages (area-weighted) the normals of the faces around its vertex that
-    lie within `crease_deg` of its own face; vertices are then split once per distinct corner
-    normal. Returns (vertices, faces, unit normals) of the split mesh.
+    A vertex is kept once per fan of the faces around it that reach one another across edges
+    bent less than `crease_deg`. A viewer that averages the normals of the faces sharing a
+    vertex (three.js's computeVertexNormals, which viser runs on every GLB mesh) then shades
+    smoothly within a surface and sharply across its edges. Returns (vertices, faces) of the
+    split mesh. Shapes: (N, 3), (M, 3) -> (N', 3), (M, 3).
     """
     vertices = np.asarray(vertices, np.float64)
     faces = np.asarray(faces, np.int64)
-    triangles = vertices[faces]
-    cross = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
-    length = np.linalg.norm(cross, axis=1)
-    unit = cross / np.where(length > 0.0, length, 1.0)[:, None]  # |cross| = 2 * area
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    smooth = mesh.face_adjacency_angles < math.radians(crease_deg)  # NaN (no area): a crease
+    pairs, edges = mesh.face_adjacency[smooth], mesh.face_adjacency_edges[smooth]
 
-    # Every ordered pair of corners sharing a vertex: group corners by vertex, then expand
-    # each group of size k into its k * k pairs.
-    corner_vertex = faces.ravel()
-    corner_face = np.repeat(np.arange(len(faces)), 3)
-    order = np.argsort(corner_vertex, kind="stable")
-    sorted_vertex = corner_vertex[order]
-    starts = np.flatnonzero(np.r_[True, sorted_vertex[1:] != sorted_vertex[:-1]])
-    sizes = np.diff(np.r_[starts, len(sorted_vertex)])
-    group = np.repeat(np.arange(len(starts)), sizes)
-    pairs = sizes[group]
-    first = np.repeat(np.arange(len(sorted_vertex)), pairs)
-    rank = np.arange(len(first)) - np.repeat(np.cumsum(pairs) - pairs, pairs)
-    second = starts[group[first]] + rank
-    corner, other = order[first], order[second]
+    def corner(face: np.ndarray, vertex: np.ndarray) -> np.ndarray:
+        """Index (3 * face + slot) of the corner of `face` at `vertex`."""
+        return 3 * face + np.argmax(faces[face] == vertex[:, None], axis=1)
 
-    face, other_face = corner_face[corner], corner_face[other]
-    smooth = np.einsum("ij,ij->i", unit[face], unit[other_face]) >= math.cos(
-        math.radians(crease_deg)
+    # Across a smooth edge, the two faces' corners at each end of the edge are one vertex.
+    first = np.concatenate([corner(pairs[:, 0], edges[:, 0]), corner(pairs[:, 0], edges[:, 1])])
+    second = np.concatenate([corner(pairs[:, 1], edges[:, 0]), corner(pairs[:, 1], edges[:, 1])])
+    corners = 3 * len(faces)
+    links = scipy.sparse.coo_matrix(
+        (np.ones(len(first), np.int8), (first, second)), shape=(corners, corners)
     )
-    normals = np.zeros((len(corner_vertex), 3))
-    np.add.at(normals, corner[smooth], cross[other_face[smooth]])
-    norm = np.linalg.norm(normals, axis=1)
-    normals = np.where(
-        norm[:, None] > 0.0, normals / np.where(norm > 0.0, norm, 1.0)[:, None], unit[corner_face]
-    )
-
-    # Corners of one vertex with equal normals share one output vertex.
-    key = np.column_stack([corner_vertex, np.round(normals * 1e4).astype(np.int64)])
-    _, first_corner, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return (
-        vertices[corner_vertex[first_corner]],
-        inverse.reshape(faces.shape),
-        normals[first_corner],
-    )
+    _, label = scipy.sparse.csgraph.connected_components(links, directed=False)
+    _, first_corner = np.unique(label, return_index=True)
+    return vertices[faces.ravel()[first_corner]], label.reshape(faces.shape)
 
 
 __all__ = [
