@@ -13,7 +13,7 @@ per browser) and the GLB headers that still travel in every viewer's scene messa
 With --pictures DIR it renders both in headless Chromium (viser's own client page as the study
 serves it, the viewer's lights, the default study's table and objects) from the study's
 cameras and from closer and wider viewpoints, and writes DIR/<view>.png: the full robot on the
-left, the served one on the right.
+left, the served one on the right, and prints the share of pixels that differ.
 """
 
 from __future__ import annotations
@@ -43,11 +43,12 @@ from app.core.config import Settings  # noqa: E402
 from app.viewer.assets import mesh_asset  # noqa: E402
 from app.viewer.relay import HEAD_PATCH  # noqa: E402
 from app.viewer.scene import CameraSpec, RobotAssets, ViserClientView, robot_assets  # noqa: E402
-from planners import Q_HOME_RIGHT, load_baxter, load_layout, meshes  # noqa: E402
+from planners import Q_HOME_RIGHT, glb, load_baxter, load_layout, meshes  # noqa: E402
 from planners.baxter import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS  # noqa: E402
 
 VIEWPORT = {"width": 960, "height": 720}
 CAPTION_PX = 34
+PIXEL_TOLERANCE = 20  # grey levels: smaller differences are shading noise
 STABLE_SHOTS = 2  # this many equal screenshots in a row: the frame is final
 SHOT_INTERVAL_S = 0.3
 SHOT_TIMEOUT_S = 30.0
@@ -64,7 +65,7 @@ EXTRA_VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, flo
 @dataclasses.dataclass(frozen=True)
 class Variant:
     label: str
-    merged: tuple[meshes.VisualMesh, ...]  # self-contained GLBs, one per moving joint + base
+    merged: tuple[meshes.VisualMesh, ...]  # one GLB per moving joint + base, as viewers get them
     asset_raw: int
     asset_gzip: int
     headers_zstd: int
@@ -102,7 +103,10 @@ def build(label: str, ratio: float, detail: tuple, cache_dir: str) -> Variant:
     warm = time.perf_counter() - start
     if [v.glb for v in warm_visuals] != [v.glb for v in visuals]:
         raise RuntimeError("warm start returned different bytes")
-    merged = _merge(visuals)
+    # As viewers get them: without the normals' data, which viser computes.
+    merged = tuple(
+        dataclasses.replace(v, glb=glb.without_normal_data(v.glb)) for v in _merge(visuals)
+    )
     served, asset = mesh_asset(merged)
     headers = zstandard.ZstdCompressor(level=WIRE_ZSTD_LEVEL).compress(
         b"".join(v.glb for v in served)
@@ -123,9 +127,9 @@ def print_table(variants: list[Variant]) -> None:
             f"{v.headers_zstd / 1e3:>10.1f} {v.cold_s:>7.2f} {v.warm_s:>7.3f}"
         )
     print(
-        "GLB: the merged GLBs with their data; asset: the shared data the viewer serves; wire:\n"
-        "the asset gzip-compressed (once per browser); headers: the GLBs' JSON in the scene\n"
-        "messages (zstd). Vertices are split at creases, the viewer computes the normals."
+        "GLB: the merged GLBs with their data, as viewers get them (no normals' data: viser\n"
+        "computes the normals); asset: that data as the viewer serves it; wire: the asset\n"
+        "gzip-compressed (once per browser); headers: the GLBs' JSON in the scene messages (zstd)."
     )
 
 
@@ -215,16 +219,18 @@ def pictures(variants: list[Variant], folder: Path) -> list[Path]:
     bare = robot_assets(Settings().mesh_ratio, "unused", meshes=False)
     shots: dict[str, dict[str, bytes]] = {}
     with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
-        )
-        try:
-            for variant in variants:
+        for variant in variants:
+            # A browser of its own: a second page in the same browser rendered the same meshes
+            # lighter (its lights differ), which would read as a difference in the meshes.
+            browser = p.chromium.launch(
+                executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
+            )
+            try:
                 shots[variant.label] = {}
                 assets = dataclasses.replace(bare, visuals=variant.merged)
                 render(assets, layout, views, shots[variant.label], browser)
-        finally:
-            browser.close()
+            finally:
+                browser.close()
     folder.mkdir(parents=True, exist_ok=True)
     left, right = variants
     captions = tuple(
@@ -235,8 +241,19 @@ def pictures(variants: list[Variant], folder: Path) -> list[Path]:
     for name in views:
         path = folder / f"{name}.png"
         side_by_side(shots[left.label][name], shots[right.label][name], captions).save(path)  # type: ignore[arg-type]
+        share = differing_pixels(shots[left.label][name], shots[right.label][name])
+        print(f"{path}: {100 * share:.2f} % of pixels differ by more than {PIXEL_TOLERANCE}/255")
         written.append(path)
     return written
+
+
+def differing_pixels(left: bytes, right: bytes) -> float:
+    """Fraction of pixels whose grey level differs by more than PIXEL_TOLERANCE."""
+    import numpy as np
+    from PIL import Image
+
+    a, b = (np.asarray(Image.open(io.BytesIO(x)).convert("L"), float) for x in (left, right))
+    return float((np.abs(a - b) > PIXEL_TOLERANCE).mean())
 
 
 def main() -> None:
@@ -253,8 +270,7 @@ def main() -> None:
         ]
     print_table(variants)
     if args.pictures:
-        for path in pictures(variants, args.pictures):
-            print(f"wrote {path}")
+        pictures(variants, args.pictures)
 
 
 if __name__ == "__main__":

@@ -1,13 +1,16 @@
 """Small GLB files for a browser viewer: quantized positions, 16-bit indices, one shared buffer.
 
 `quantized_glb` writes coloured triangle meshes as a GLB whose positions are 16-bit integers on
-a POSITION_STEP_M grid (the KHR_mesh_quantization extension; one node scale and translation turn
-them back into metres), with 16-bit indices where they fit and no normals: 8 bytes a vertex and
-6 a face, against 24 and 12 for trimesh's float32 export with normals. three.js's GLTFLoader
-reads the extension without any decoder to download (Draco and meshopt need one), and viser's
-GLB loader recomputes every mesh's vertex normals itself, so normals in the file would be
-discarded; vertices are split where the surface should look sharp instead (see
-planners/meshes.py), which is what keeps machined edges crisp under recomputed normals.
+a POSITION_STEP_M grid and whose normals are 8-bit (the KHR_mesh_quantization extension; one
+node scale and translation turn positions back into metres), with 16-bit indices where they
+fit: 12 bytes a vertex and 6 a face, against 24 and 12 for trimesh's float32 export. three.js's
+GLTFLoader reads the extension without any decoder to download (Draco and meshopt need one).
+
+The normals are the area-weighted average of the faces sharing each vertex, which is what
+viser's GLB loader computes again for every mesh it loads; they cannot be left out to save
+their 4 bytes, though: GLTFLoader gives a mesh without normals a flat-shaded material, and it
+stays faceted after viser adds the normals. Where the surface should look sharp, the vertices
+are split instead (planners/meshes.py).
 
 `external_buffer` moves the binary data of several GLBs into one buffer that the GLBs then
 reference by URI: the small JSON-only GLBs can travel inside scene messages while the browser
@@ -43,12 +46,16 @@ MAX_UINT16_VERTICES = 65535  # 65535 itself is the primitive-restart value, kept
 
 # glTF enums
 SHORT = 5122
+FLOAT = 5126
 UNSIGNED_SHORT = 5123
 UNSIGNED_INT = 5125
 TRIANGLES = 4
 ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
 POSITION_STRIDE = 8  # VEC3 of int16 (6 bytes) padded to 4-byte alignment, as glTF requires
+NORMAL_STRIDE = 4  # VEC3 of int8 (3 bytes), padded likewise
+BYTE = 5120
+NORMAL_SCALE = 127  # normalized int8: -127..127 is -1..1
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +111,18 @@ def quantized_glb(primitives: Sequence[Primitive], *, step: float = POSITION_STE
                 "max": quantized.max(axis=0).astype(int).tolist(),
             }
         )
+        packed = np.zeros((len(quantized), 4), np.int8)
+        packed[:, :3] = np.round(vertex_normals(quantized, faces) * NORMAL_SCALE)
+        normal = _add_view(body, views, packed.tobytes(), ARRAY_BUFFER, NORMAL_STRIDE)
+        accessors.append(
+            {
+                "bufferView": normal,
+                "componentType": BYTE,
+                "normalized": True,
+                "count": len(quantized),
+                "type": "VEC3",
+            }
+        )
         wide = len(quantized) >= MAX_UINT16_VERTICES
         indices = faces.astype(np.uint32 if wide else np.uint16).ravel()
         index_view = _add_view(body, views, indices.tobytes(), ELEMENT_ARRAY_BUFFER, None)
@@ -123,7 +142,7 @@ def quantized_glb(primitives: Sequence[Primitive], *, step: float = POSITION_STE
             materials.append(_material(*key))
         gltf_primitives.append(
             {
-                "attributes": {"POSITION": len(accessors) - 2},
+                "attributes": {"POSITION": len(accessors) - 3, "NORMAL": len(accessors) - 2},
                 "indices": len(accessors) - 1,
                 "material": material_index[key],
                 "mode": TRIANGLES,
@@ -145,6 +164,22 @@ def quantized_glb(primitives: Sequence[Primitive], *, step: float = POSITION_STE
         "buffers": [{"byteLength": len(body)}],
     }
     return _glb(gltf, bytes(body))
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit normals: the area-weighted sum of the faces sharing each vertex, as three.js's
+    computeVertexNormals has it ((0, 0, 1) for a vertex of no face). Shapes: (N, 3), (M, 3) ->
+    (N, 3)."""
+    vertices = np.asarray(vertices, np.float64)
+    corners = vertices[np.asarray(faces)]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    sums = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(sums, np.asarray(faces)[:, k], cross)
+    length = np.linalg.norm(sums, axis=1)
+    normals = np.tile([0.0, 0.0, 1.0], (len(vertices), 1))
+    np.divide(sums, length[:, None], out=normals, where=length[:, None] > 0)
+    return normals
 
 
 def read_primitives(glb: bytes) -> list[Primitive]:
@@ -260,6 +295,54 @@ def read_glb(glb: bytes) -> tuple[dict, bytes | None]:
     return gltf, glb[offset + 8 : offset + 8 + bin_length]
 
 
+def without_normal_data(glb: bytes) -> bytes:
+    """The GLB with its NORMAL attributes kept but their data left out (zeros, 32-bit floats).
+
+    For a viewer that computes every mesh's normals itself, as viser does: three.js's
+    GLTFLoader shades a mesh without a NORMAL attribute flat, so the attribute must be there,
+    and in floats, which three.js's computeVertexNormals accumulates into (8-bit normals
+    saturate); its values would be overwritten. An accessor without a bufferView is zeros
+    (glTF 2.0, 3.6.2.3), so this costs no bytes. Not for other viewers: they would shade with
+    zero normals.
+    """
+    gltf, data = read_glb(glb)
+    if data is None:
+        raise ValueError("the GLB keeps its data elsewhere")
+    normals = {
+        primitive["attributes"]["NORMAL"]
+        for mesh in gltf.get("meshes", [])
+        for primitive in mesh["primitives"]
+        if "NORMAL" in primitive["attributes"]
+    }
+    for index in normals:
+        accessor = gltf["accessors"][index]
+        if "sparse" in accessor:
+            raise ValueError("sparse NORMAL accessors are not supported")
+        accessor.pop("bufferView", None)
+        accessor.pop("byteOffset", None)
+        accessor.pop("normalized", None)
+        accessor["componentType"] = FLOAT
+    used = sorted({a["bufferView"] for a in gltf["accessors"] if "bufferView" in a})
+    body = bytearray()
+    renumber: dict[int, int] = {}
+    views: list[dict] = []
+    for old_index in used:
+        view = dict(gltf["bufferViews"][old_index])
+        start = view.get("byteOffset", 0)
+        chunk = data[start : start + view["byteLength"]]
+        body.extend(b"\0" * (-len(body) % 4))
+        view["byteOffset"] = len(body)
+        body.extend(chunk)
+        renumber[old_index] = len(views)
+        views.append(view)
+    for accessor in gltf["accessors"]:
+        if "bufferView" in accessor:
+            accessor["bufferView"] = renumber[accessor["bufferView"]]
+    gltf["bufferViews"] = views
+    gltf["buffers"] = [{"byteLength": len(body)}]
+    return _glb(gltf, bytes(body))
+
+
 def external_buffer(glbs: Sequence[bytes], uri: str) -> tuple[tuple[bytes, ...], bytes]:
     """Move the binary chunks of `glbs` into one buffer that every GLB references at `uri`.
 
@@ -369,4 +452,6 @@ __all__ = [
     "quantized_glb",
     "read_glb",
     "read_primitives",
+    "vertex_normals",
+    "without_normal_data",
 ]

@@ -12,9 +12,9 @@ frame in the prototype). What a viewer gets is smaller in two ways (bench/meshes
   close to them; the head is behind it, the pedestal mostly behind the table. Open edges are
   kept (see DECIMATION_PRESERVE_BORDER), so border-heavy parts keep more than their share:
   about 108k faces in all.
-- Quantized GLBs (planners/glb.py): 16-bit positions on a 0.1 mm grid, 16-bit indices and no
-  normals (viser's loader recomputes them; vertices are split at creases, CREASE_ANGLE_DEG, so
-  edges stay sharp), 8 bytes a vertex and 6 a face instead of 24 and 12.
+- Quantized GLBs (planners/glb.py): 16-bit positions on a 0.1 mm grid, 8-bit normals and
+  16-bit indices, 12 bytes a vertex and 6 a face instead of 24 and 12; vertices are split at
+  creases (CREASE_ANGLE_DEG), so the normals viser's loader recomputes keep edges sharp.
 
 Decimating takes seconds, so the result is built once, stored on disk (keyed by the source file
 hashes, the ratio, the library versions and this module's tuning constants) and then kept in
@@ -99,7 +99,7 @@ SKIPPED_NAME_PREFIX = "collision_"
 CACHE_DIR_ENV = "STUDY_CACHE_DIR"
 DEFAULT_CACHE_DIR = Path("data") / "cache"
 # Bump when the pipeline changes in a way the constants above do not capture.
-CACHE_FORMAT_VERSION = 3
+CACHE_FORMAT_VERSION = 4
 CACHE_FILE_MODE = 0o644
 _CACHE_LIBRARIES = ("trimesh", "fast-simplification", "pycollada", "numpy", "scipy")
 _BUILD_LOCK = threading.Lock()

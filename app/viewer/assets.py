@@ -3,9 +3,10 @@
 viser sends a GLB inside its scene messages, over the websocket, so no browser could cache it:
 every viewer, every reload and every reconnect downloaded the whole robot again. Here each GLB
 keeps only its JSON and points at one shared buffer, `/viewer/assets/baxter-<digest>.bin`
-(planners.glb.external_buffer). The viewer's GLTFLoader fetches that URL when the meshes arrive
-(its loads of one URL in flight at once are one request) and the browser keeps it: the name
-changes with the content, so it is served `immutable` for a year, with an ETag for the
+(planners.glb.external_buffer), without the normals, which viser computes itself
+(planners.glb.without_normal_data). The viewer's GLTFLoader fetches that URL when the meshes
+arrive (its loads of one URL in flight at once are one request) and the browser keeps it: the
+name changes with the content, so it is served `immutable` for a year, with an ETag for the
 revalidations browsers still make (304 on a matching If-None-Match), compressed once per
 process when the browser accepts gzip.
 """
@@ -18,7 +19,7 @@ import hashlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from planners.glb import external_buffer
+from planners.glb import external_buffer, without_normal_data
 from planners.meshes import VisualMesh
 
 ASSET_PATH = "/viewer/assets"
@@ -73,7 +74,9 @@ def mesh_asset(visuals: Iterable[VisualMesh]) -> tuple[tuple[VisualMesh, ...], M
         digest.update(len(visual.glb).to_bytes(8, "little") + visual.glb)
     short = digest.hexdigest()[:DIGEST_CHARS]
     name = f"{ASSET_PREFIX}{short}{ASSET_SUFFIX}"
-    stubs, body = external_buffer([v.glb for v in visuals], f"{ASSET_PATH}/{name}")
+    # viser recomputes every mesh's normals: their data need not travel (see without_normal_data).
+    glbs = [without_normal_data(v.glb) for v in visuals]
+    stubs, body = external_buffer(glbs, f"{ASSET_PATH}/{name}")
     asset = MeshAsset(
         name=name, body=body, gzip_body=gzip.compress(body, GZIP_LEVEL, mtime=0), digest=short
     )

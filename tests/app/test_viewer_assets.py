@@ -39,6 +39,8 @@ def test_the_glbs_keep_their_json_and_point_at_the_asset(served):
         gltf, binary = glb.read_glb(visual.glb)
         assert binary is None
         assert gltf["buffers"] == [{"uri": asset.url, "byteLength": len(asset.body)}]
+        (primitive,) = gltf["meshes"][0]["primitives"]
+        assert "bufferView" not in gltf["accessors"][primitive["attributes"]["NORMAL"]]
     assert visuals[0].glb == visuals[2].glb  # equal meshes, one copy of their data
     assert gzip.decompress(asset.gzip_body) == asset.body
 
@@ -111,12 +113,18 @@ def _viser_bundle() -> str:
     return zstandard.ZstdDecompressor().decompressobj().decompress(bytes(out)).decode()
 
 
-def test_viser_recomputes_the_normals_of_every_glb_mesh_and_reads_quantized_positions():
-    # planners/glb.py leaves normals out because viser's GLB loader computes them anyway; if a
-    # new viser stopped doing so, the robot would render unlit: this test would say why.
+def test_viser_recomputes_glb_normals_and_shades_meshes_without_normals_flat():
+    # What planners/glb.py relies on: viser recomputes every GLB mesh's normals from the faces
+    # sharing each vertex (so vertices split at creases keep edges sharp), three.js's
+    # GLTFLoader reads quantized positions, and it gives a mesh that has no normals a
+    # flat-shaded material (so the GLBs keep theirs, although viser overwrites them).
     bundle = _viser_bundle()
     assert re.search(
         r"scene\.traverse\(\w+=>\{\w+ instanceof \w+&&\(\w+\.geometry\.computeVertexNormals\(\)",
         bundle,
     )
     assert "KHR_mesh_quantization" in bundle
+    assert re.search(
+        r"assignFinalMaterial\(\w+\)\{[^}]*?(\w+)=\w+\.attributes\.normal===void 0", bundle
+    )
+    assert re.search(r"\w+&&\(\w+\.flatShading=!0\)", bundle)

@@ -35,14 +35,30 @@ def test_a_quantized_glb_reloads_within_half_a_step():
     np.testing.assert_allclose(_reload(data).bounds, [[0.25, -0.25, 0.85], [0.35, -0.15, 0.95]])
 
 
-def test_positions_are_16_bit_and_indices_16_bit_without_normals():
+def test_positions_16_bit_normals_8_bit_indices_16_bit():
     data = glb.quantized_glb([_box()])
     gltf, binary = glb.read_glb(data)
     (primitive,) = gltf["meshes"][0]["primitives"]
-    assert set(primitive["attributes"]) == {"POSITION"}
-    assert gltf["accessors"][primitive["attributes"]["POSITION"]]["componentType"] == glb.SHORT
-    assert gltf["accessors"][primitive["indices"]]["componentType"] == glb.UNSIGNED_SHORT
-    assert binary is not None and len(binary) == 8 * 8 + 12 * 3 * 2  # 8 B a vertex, 6 a face
+    accessors = gltf["accessors"]
+    assert accessors[primitive["attributes"]["POSITION"]]["componentType"] == glb.SHORT
+    assert accessors[primitive["attributes"]["NORMAL"]]["componentType"] == glb.BYTE
+    assert accessors[primitive["attributes"]["NORMAL"]]["normalized"] is True
+    assert accessors[primitive["indices"]]["componentType"] == glb.UNSIGNED_SHORT
+    assert binary is not None and len(binary) == 8 * 12 + 12 * 3 * 2  # 12 B a vertex, 6 a face
+
+
+def test_normals_are_the_area_weighted_average_of_the_faces_at_each_vertex():
+    # A vertex shared by a large face in the xy plane and a small one in the xz plane.
+    vertices = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0, 0, 0.1]], float)
+    faces = np.array([[0, 1, 2], [0, 3, 1]])
+    normals = glb.vertex_normals(vertices, faces)
+    np.testing.assert_allclose(normals[2], [0, 0, 1])
+    np.testing.assert_allclose(normals[3], [0, 1, 0])
+    expected = np.array([0, 0.2, 4.0]) / np.linalg.norm([0, 0.2, 4.0])
+    np.testing.assert_allclose(normals[0], expected)
+    np.testing.assert_allclose(
+        glb.vertex_normals(np.eye(3), np.zeros((0, 3), int)), np.tile([0, 0, 1], (3, 1))
+    )
 
 
 def test_faces_the_grid_flattens_are_dropped():
@@ -122,3 +138,16 @@ def test_external_buffer_refuses_glbs_that_already_point_elsewhere():
 def test_read_glb_refuses_what_is_not_a_glb():
     with pytest.raises(ValueError):
         glb.read_glb(b"not a glb at all, just bytes")
+
+
+def test_normal_data_can_be_left_to_a_viewer_that_computes_normals():
+    box = glb.quantized_glb([_box(), _box(0.05, rgba=GREY)])
+    lean = glb.without_normal_data(box)
+    gltf, binary = glb.read_glb(lean)
+    for primitive in gltf["meshes"][0]["primitives"]:
+        normal = gltf["accessors"][primitive["attributes"]["NORMAL"]]
+        assert "bufferView" not in normal and normal["componentType"] == glb.FLOAT  # zeros
+    assert binary is not None and len(binary) == len(glb.read_glb(box)[1]) - 2 * 8 * 4
+    for got, want in zip(glb.read_primitives(lean), glb.read_primitives(box), strict=True):
+        np.testing.assert_array_equal(got.vertices, want.vertices)
+        np.testing.assert_array_equal(got.faces, want.faces)

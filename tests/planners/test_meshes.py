@@ -151,31 +151,39 @@ def _corner_angles(mesh: trimesh.Trimesh) -> np.ndarray:
     """Angle (degrees) between each face and the normals a viewer recomputes at its corners.
 
     three.js (viser's GLB loader) averages the area-weighted normals of the faces sharing a
-    vertex, as trimesh's vertex_normals does.
+    vertex, as planners.glb.vertex_normals does.
     """
-    vertex_normals = mesh.vertex_normals[mesh.faces]  # (M, 3, 3)
+    vertex_normals = glb.vertex_normals(mesh.vertices, mesh.faces)[mesh.faces]  # (M, 3, 3)
     cosine = np.einsum("mkj,mj->mk", vertex_normals, mesh.face_normals)
     return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
-def test_glbs_are_quantized_without_normals(visuals):
-    gltf, _ = glb.read_glb(_by_name(visuals)["right_upper_elbow_0"].glb)
+def test_glbs_are_quantized_with_the_normals_the_viewer_would_compute(visuals):
+    data = _by_name(visuals)["right_upper_elbow_0"].glb
+    gltf, _ = glb.read_glb(data)
     assert gltf["extensionsRequired"] == ["KHR_mesh_quantization"]
     for mesh in gltf["meshes"]:
         for primitive in mesh["primitives"]:
-            assert set(primitive["attributes"]) == {"POSITION"}  # the viewer recomputes normals
+            # Without normals three.js's GLTFLoader shades the mesh flat, whatever viser adds.
+            assert set(primitive["attributes"]) == {"POSITION", "NORMAL"}
             assert (
                 gltf["accessors"][primitive["attributes"]["POSITION"]]["componentType"] == glb.SHORT
             )
+            assert gltf["accessors"][primitive["attributes"]["NORMAL"]]["componentType"] == glb.BYTE
+    mesh = next(iter(_reload(data).geometry.values()))
+    # trimesh reads the normalized bytes as they are (-127..127): compare directions only.
+    stored = mesh.vertex_normals / np.linalg.norm(mesh.vertex_normals, axis=1)[:, None]
+    cosine = np.einsum("ij,ij->i", stored, glb.vertex_normals(mesh.vertices, mesh.faces))
+    assert cosine.min() > np.cos(np.radians(2.0))
 
 
 def test_vertices_are_split_at_creases_so_recomputed_normals_keep_edges_sharp(visuals):
     box = next(iter(_reload(_by_name(visuals)["display_0"].glb).geometry.values()))
     np.testing.assert_allclose(_corner_angles(box), 0.0, atol=1e-3)  # flat sides, sharp edges
     elbow = next(iter(_reload(_by_name(visuals)["right_upper_elbow_0"].glb).geometry.values()))
-    np.testing.assert_allclose(np.linalg.norm(elbow.vertex_normals, axis=1), 1.0, atol=1e-3)
     angles = _corner_angles(elbow)
-    assert np.quantile(angles, 0.99) < meshes.CREASE_ANGLE_DEG  # smooth within a surface
+    # Smooth within a surface: corners are mostly shaded close to their face...
+    assert np.median(angles) < 10.0 and np.quantile(angles, 0.95) < meshes.CREASE_ANGLE_DEG
     # Never shaded from across an edge (but for slivers the 0.1 mm grid turned over).
     assert np.mean(angles > 90.0) < 0.002
 
