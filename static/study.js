@@ -257,7 +257,9 @@ function renderPlay(s) {
     ? (s.trial.is_practice
       ? "This is a practice motion. Press Play when you are ready; the robot moves and then stops."
       : "Watch the robot closely. Press Play when you are ready; the motion plays once and then stops.")
-    : `Press Play to see section ${s.step.section} of the motion.`;
+    : (s.page && s.page.from_start
+      ? `Press Play to watch the motion again from the start, this time up to the end of section ${s.step.section}.`
+      : `Press Play to see section ${s.step.section} of the motion.`);
   const button = el("button", { id: "play", textContent: `Play section ${s.step.section}` });
   busyButton(button, async () => {
     try {

@@ -74,6 +74,9 @@ def step_page(definition: StudyDefinition, step: Step) -> dict[str, Any] | None:
         }
     if step.kind == "done":
         return _completion(definition.completion.redirect_url, definition.completion.code)
+    if step.kind == "play" and step.section is not None:
+        # The page says so when a section replays the motion from the home pose.
+        return {"from_start": definition.plays_from_start(step.section)}
     return None
 
 

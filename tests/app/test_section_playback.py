@@ -109,3 +109,14 @@ def test_a_section_below_the_minimum_stops_the_study(tmp_path: Path) -> None:
         ValueError, match=r"straight_line: section 1 lasts \d\.\d\d s, .*\(minimum 30"
     ):
         build_runtime(definition, rate_hz=30.0, cache_dir=tmp_path / "cache")
+
+
+def test_the_page_says_when_a_section_replays_from_the_start(tmp_path: Path) -> None:
+    from app.study.flow import build_steps
+    from app.study.page import step_page
+
+    for playback, expected in (("from_start", {1: True, 2: True, 3: False}),
+                               ("continue", {1: False, 2: False, 3: False})):  # fmt: skip
+        definition = load_definition(_study(tmp_path, section_playback=playback))
+        plays = [s for s in build_steps(definition) if s.kind == "play"]
+        assert {s.section: step_page(definition, s)["from_start"] for s in plays} == expected
