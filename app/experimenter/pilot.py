@@ -95,6 +95,7 @@ def power_figure(result: PowerResult) -> Figure:
         ax.axhline(TARGET_POWER, color="grey", linestyle=":", linewidth=1)
         ax.set_ylim(-0.02, 1.02)
         ax.set_xscale("log")
+        ax.minorticks_off()  # the sample sizes are the ticks
         ax.set_xticks(result.ns, [str(n) for n in result.ns])
         ax.set_xlabel("participants (n)")
         ax.set_ylabel(f"power (share of runs with p < {ALPHA})")
