@@ -72,7 +72,7 @@ def _beta(beta: Any) -> float:
     return float(beta)
 
 
-def _log_prior(prior: Any, n_goals: int) -> np.ndarray:
+def normalised_log_prior(prior: Any, n_goals: int) -> np.ndarray:
     """Normalised log prior; -inf for goals of prior 0.  Shape: -> (G,)."""
     if prior is None:
         return np.full(n_goals, -math.log(n_goals))
@@ -129,7 +129,7 @@ def goal_probabilities(
     gls = _points(goals, "goals")
     s = _point(start, "start")
     b = _beta(beta)
-    log_prior = _log_prior(prior, len(gls))
+    log_prior = normalised_log_prior(prior, len(gls))
     return np.exp(_goal_log_probabilities(pts, gls, s, b, log_prior))
 
 
@@ -169,7 +169,7 @@ def legibility(
         if not np.all(np.diff(t) > 0):
             raise ValueError("times must be strictly increasing")
     b = _beta(beta)
-    log_prior = _log_prior(prior, len(gls))
+    log_prior = normalised_log_prior(prior, len(gls))
 
     belief = np.exp(_goal_log_probabilities(path, gls, path[0], b, log_prior)[:, goal])
     weight = t[-1] - t

@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 from scipy.special import logsumexp
 
+from planners.legibility import normalised_log_prior
 from planners.motions import Motion
 
 MODELS: tuple[str, ...] = ("goal_inference", "point_position")
@@ -180,24 +181,6 @@ def _choice(value: Any, name: str, valid: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in valid:
         raise ValueError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
     return value
-
-
-def _log_prior(prior: Any, n_goals: int) -> np.ndarray:
-    """Normalised log prior; -inf for goals of prior 0.  Shape: -> (G,)."""
-    if prior is None:
-        return np.full(n_goals, -math.log(n_goals))
-    p = _array(prior, "prior")
-    if p.shape != (n_goals,):
-        raise ValueError(f"prior must have shape ({n_goals},), one weight per goal, got {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("prior must be finite (no NaN or inf)")
-    if np.any(p < 0):
-        raise ValueError("prior weights must be >= 0")
-    total = float(p.sum())
-    if total <= 0:
-        raise ValueError("prior must have a positive weight somewhere")
-    with np.errstate(divide="ignore"):  # log(0) = -inf is meant: such a goal is ruled out
-        return np.log(p / total)
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:
@@ -350,7 +333,7 @@ def goal_log_probabilities(
     path = _points(seen_path, "seen_path")
     gls = _points(goals, "goals")
     b = _beta(beta)
-    log_prior = _log_prior(prior, len(gls))
+    log_prior = normalised_log_prior(prior, len(gls))
     _choice(view, "view", VIEWS)
     evidence = _evidence(path, gls, "goal_inference", view, camera)
     logits = log_prior + b * evidence

@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from app.experimenter.analysis import Selection, analyse
+from app.experimenter.analysis import CellSummary, Selection, analyse
 from app.simulate.server import REPO_ROOT
 from app.study.definition import DEFAULT_DEFINITION_PATH
 from app.study.definition_loader import load_definition
@@ -90,26 +90,9 @@ def test_every_export_holds_them(simulated: tuple[str, Path]) -> None:
     assert data["study_hash"] == definition.hash
 
 
-def test_the_summary_is_the_analysis_of_the_export(simulated: tuple[str, Path]) -> None:
-    stdout, export = simulated
-    printed = {
-        (block, planner, int(section)): (int(n), float(top1))
-        for block, planner, section, n, top1 in ROW.findall(stdout)
-    }
-    result = analyse(
-        pd.read_csv(export / "responses.csv"),
-        pd.read_csv(export / "participants.csv"),
-        selection=Selection(include_simulated=True),
-        models=False,
-    )
-    cells = {(c.block, c.planner, c.section): c for c in result.descriptives}
-    assert printed.keys() == cells.keys() and len(cells) == 8
-    for key, (n, top1) in printed.items():
-        assert n == cells[key].n
-        assert top1 == pytest.approx(cells[key].accuracy, abs=5e-4)
-
-
-def test_simulated_observers_see_more_after_section_2(simulated: tuple[str, Path]) -> None:
+@pytest.fixture(scope="module")
+def cells(simulated: tuple[str, Path]) -> dict[tuple[str, str, int], CellSummary]:
+    """The analysis of the exported files: its descriptives per block, planner and section."""
     _, export = simulated
     result = analyse(
         pd.read_csv(export / "responses.csv"),
@@ -117,7 +100,26 @@ def test_simulated_observers_see_more_after_section_2(simulated: tuple[str, Path
         selection=Selection(include_simulated=True),
         models=False,
     )
-    cells = {(c.block, c.planner, c.section): c for c in result.descriptives}
+    return {(c.block, c.planner, c.section): c for c in result.descriptives}
+
+
+def test_the_summary_is_the_analysis_of_the_export(
+    simulated: tuple[str, Path], cells: dict[tuple[str, str, int], CellSummary]
+) -> None:
+    stdout, _ = simulated
+    printed = {
+        (block, planner, int(section)): (int(n), float(top1))
+        for block, planner, section, n, top1 in ROW.findall(stdout)
+    }
+    assert printed.keys() == cells.keys() and len(cells) == 8
+    for key, (n, top1) in printed.items():
+        assert n == cells[key].n
+        assert top1 == pytest.approx(cells[key].accuracy, abs=5e-4)
+
+
+def test_simulated_observers_see_more_after_section_2(
+    cells: dict[tuple[str, str, int], CellSummary],
+) -> None:
     for block, planner, _ in cells:
         first, second = cells[(block, planner, 1)], cells[(block, planner, 2)]
         assert second.mean_score < first.mean_score, (block, planner)
