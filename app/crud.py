@@ -22,6 +22,7 @@ from sqlalchemy import (
     delete,
     func,
     insert,
+    or_,
     select,
     update,
 )
@@ -63,13 +64,18 @@ _TRIAL = select(
     Trial.participant_id == bindparam("participant_id"), Trial.position == bindparam("position")
 )
 _PLAY = select(
-    SectionPlay.id, SectionPlay.section, SectionPlay.started_at, SectionPlay.ended_at
+    SectionPlay.id,
+    SectionPlay.section,
+    SectionPlay.started_at,
+    SectionPlay.ended_at,
+    SectionPlay.process,
 ).where(SectionPlay.trial_id == bindparam("trial_id"), SectionPlay.section == bindparam("section"))
 _PLAY_BY_ID = select(
     SectionPlay.id,
     SectionPlay.section,
     SectionPlay.started_at,
     SectionPlay.ended_at,
+    SectionPlay.process,
     Trial.position,
     Trial.participant_id,
 ).join(Trial, Trial.id == SectionPlay.trial_id)
@@ -332,9 +338,11 @@ def create_play(
     trial_id: int,
     section: int,
     fractions: tuple[float, float, float, float],
+    process: str | None = None,
 ) -> int:
     """Record that a section's playback was requested, with what it shows (start time, end
-    time, start path, end path fractions of the motion); returns the play's id."""
+    time, start path, end path fractions of the motion) and the process that plays it;
+    returns the play's id."""
     start_t, end_t, start_p, end_p = fractions
     result = session.connection().execute(
         _INSERT_PLAY,
@@ -346,6 +354,7 @@ def create_play(
             "end_time_fraction": end_t,
             "start_path_fraction": start_p,
             "end_path_fraction": end_p,
+            "process": process,
         },
     )
     return _new_id(result)
@@ -476,12 +485,18 @@ def add_events(session: Session, *, events: Sequence[tuple[int, str, dict[str, A
     )
 
 
-def delete_unfinished_plays(session: Session) -> list[Row]:
-    """Remove playbacks that never ended (server stopped mid-section) so they can be replayed.
+def delete_unfinished_plays(session: Session, *, process: str | None = None) -> list[Row]:
+    """Remove playbacks that never ended (server stopped mid-section) so they can be replayed:
+    all of them, or (`process` given) those of that process and those of no process.
 
     Returns them (with their trial's position and participant id).
     """
-    plays = list(session.connection().execute(_UNFINISHED_PLAYS).all())
+    statement = _UNFINISHED_PLAYS
+    if process is not None:
+        statement = statement.where(
+            or_(SectionPlay.process == process, SectionPlay.process.is_(None))
+        )
+    plays = list(session.connection().execute(statement).all())
     if plays:
         session.execute(delete(SectionPlay).where(SectionPlay.id.in_([p.id for p in plays])))
     return plays

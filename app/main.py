@@ -87,7 +87,7 @@ def create_app(
         runtime = build_runtime(
             definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
         )
-        interrupted = recover_interrupted_plays(db)
+        interrupted = recover_interrupted_plays(db, process=settings.process)
         if interrupted:
             log.warning("%d section(s) were cut off by a restart and can be replayed", interrupted)
         picks = PickBoard()
@@ -96,7 +96,7 @@ def create_app(
             rate_hz=settings.playback_hz,
             speed=settings.playback_speed,
             require_viewer=settings.require_viewer and settings.viewer_enabled,
-            listener=PlaybackRecorder(db=db, runtime=runtime),
+            listener=PlaybackRecorder(db=db, runtime=runtime, process=settings.process),
             view_provider=partial(view_of_token, db, runtime),
         )
         viewer_server = None
@@ -134,7 +134,8 @@ def create_app(
         app.state.heartbeats = Heartbeats()
         app.state.analysis_cache = AnalysisCache()
         app.state.power_jobs = PowerJobs(
-            work_dir=Path(settings.cache_dir) / "pilot",
+            # Per process: several processes may share the cache (and would share the progress).
+            work_dir=Path(settings.cache_dir) / "pilot" / settings.process,
             environment={  # the power process reads the same study, motions and database
                 "STUDY_DATABASE_URL": settings.database_url,
                 "STUDY_DEFINITION": str(definition.source),
@@ -161,7 +162,8 @@ def create_app(
     )
     _add_error_handlers(app)
     app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
-    app.add_middleware(SecurityHeadersMiddleware)  # outermost: on every response, 413s too
+    # Outermost: on every response, 413s too.
+    app.add_middleware(SecurityHeadersMiddleware, process_name=settings.process)
     app.include_router(participants.router)
     app.include_router(admin.router)
     app.include_router(dashboard_auth.router)

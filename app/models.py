@@ -112,6 +112,11 @@ class SectionPlay(Base):
     What it showed, as fractions of the whole motion's duration and gripper path length: from
     ``start_*`` (the pause before it, or 0 when it replays from the home pose) to ``end_*`` (the
     section's end). Empty on plays stored before these were recorded.
+
+    ``process`` names the server process that plays it (STUDY_PROCESS_NAME): when several
+    serve one database, a restart clears only its own unfinished plays, and another process
+    takes a play over when the participant was moved to it. Empty on plays stored before it
+    was recorded.
     """
 
     __tablename__ = "section_plays"
@@ -127,6 +132,7 @@ class SectionPlay(Base):
     end_time_fraction: Mapped[float | None] = mapped_column(Float, default=None)
     start_path_fraction: Mapped[float | None] = mapped_column(Float, default=None)
     end_path_fraction: Mapped[float | None] = mapped_column(Float, default=None)
+    process: Mapped[str | None] = mapped_column(String(64), default=None)
 
     trial: Mapped[Trial] = relationship(back_populates="plays")
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+import socket
 from datetime import datetime, timedelta
 from functools import lru_cache
 from pathlib import Path
@@ -11,6 +13,9 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 DEFAULT_SQLITE_PATH = Path("data") / "study.db"
+PROCESS_NAME_MAX = 64
+# A process name goes into a response header and the database: a short, plain word.
+PROCESS_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._:-]*")
 
 
 class Settings(BaseSettings):
@@ -108,6 +113,15 @@ class Settings(BaseSettings):
     access_log: bool = Field(
         default=False, description="Log every request (with client addresses) to stdout."
     )
+    process_name: str | None = Field(
+        default=None,
+        description=(
+            "Names this server process: sent as X-Study-Process on every response and stored "
+            "with every section it plays, so that at a restart it clears only its own "
+            "interrupted sections. Default: host name and port. Unique per process when "
+            "several serve one database."
+        ),
+    )
 
     @field_validator("database_url")
     @classmethod
@@ -127,6 +141,28 @@ class Settings(BaseSettings):
                 "STUDY_REQUIRE_EXTERNAL_ID must be a link parameter name (letters, digits, _ -)"
             )
         return value
+
+    @field_validator("process_name")
+    @classmethod
+    def _process_name(cls, value: str | None) -> str | None:
+        if value is None or not value.strip():
+            return None
+        value = value.strip()
+        if len(value) > PROCESS_NAME_MAX or not PROCESS_NAME.fullmatch(value):
+            raise ValueError(
+                f"STUDY_PROCESS_NAME must be at most {PROCESS_NAME_MAX} letters, digits and "
+                "._:- (starting with a letter or digit), e.g. app-1"
+            )
+        return value
+
+    @property
+    def process(self) -> str:
+        """This process's name: STUDY_PROCESS_NAME, else host name and port."""
+        if self.process_name:
+            return self.process_name
+        port = f":{self.port}"
+        host = re.sub(r"[^A-Za-z0-9._-]", "-", socket.gethostname()).strip(".-_") or "localhost"
+        return host[: PROCESS_NAME_MAX - len(port)] + port
 
     def stalled_before(self, now: datetime) -> datetime:
         """Participants in progress not seen since this time count as stalled."""

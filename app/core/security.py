@@ -42,11 +42,18 @@ COMMON_HEADERS: tuple[tuple[bytes, bytes], ...] = (
 )
 
 
-class SecurityHeadersMiddleware:
-    """Adds the CSP, framing and sniffing headers to every HTTP response."""
+PROCESS_HEADER = b"x-study-process"
 
-    def __init__(self, app: ASGIApp) -> None:
+
+class SecurityHeadersMiddleware:
+    """Adds the CSP, framing and sniffing headers to every HTTP response, and the name of the
+    process that answered (X-Study-Process: which of several processes behind a proxy)."""
+
+    def __init__(self, app: ASGIApp, *, process_name: str | None = None) -> None:
         self.app = app
+        self.common = COMMON_HEADERS + (
+            ((PROCESS_HEADER, process_name.encode("ascii")),) if process_name else ()
+        )
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -58,7 +65,7 @@ class SecurityHeadersMiddleware:
         extra = (
             (b"content-security-policy", csp.encode()),
             (b"x-frame-options", b"SAMEORIGIN" if viewer else b"DENY"),
-            *COMMON_HEADERS,
+            *self.common,
         )
 
         async def send_with_headers(message: Message) -> None:

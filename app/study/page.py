@@ -115,12 +115,21 @@ def build_step_pages(
     )
 
 
+def played_elsewhere(play_process: str | None, process: str | None) -> bool:
+    """Whether a play is another server process's (a process knows only its own players).
+
+    With `process` None (one process, or tests), every play is this process's."""
+    return process is not None and play_process != process
+
+
 # Built once: a statement built per request costs more than running it (polls are frequent).
 _STEP_OF = select(Participant.step_index, Participant.status, Participant.id).where(
     Participant.token == bindparam("token")
 )
 _TRIAL_AND_PLAY = (
-    select(Trial.block, Trial.is_practice, SectionPlay.id, SectionPlay.started_at)
+    select(
+        Trial.block, Trial.is_practice, SectionPlay.id, SectionPlay.started_at, SectionPlay.process
+    )
     .outerjoin(
         SectionPlay,
         and_(SectionPlay.trial_id == Trial.id, SectionPlay.section == bindparam("section")),
@@ -139,8 +148,12 @@ def participant_state(
     token: str,
     viewers: int,
     picks: Sequence[tuple[int, int]] = (),
+    process: str | None = None,
 ) -> ParticipantState | None:
-    """The payload of the participant with this token, or None if there is none."""
+    """The payload of the participant with this token, or None if there is none.
+
+    `process` is this server process: a section another one was playing shows as idle here,
+    so the page offers Play again and `steps.request_play` takes it over."""
     connection = session.connection()  # Core rows: no ORM objects on the hottest path
     row = connection.execute(_STEP_OF, {"token": token}).one_or_none()
     if row is None:
@@ -156,14 +169,18 @@ def participant_state(
             _TRIAL_AND_PLAY,
             {"section": step.section, "participant_id": participant_id, "position": step.trial},
         ).one()
-        block, is_practice, play_id, started_at = trial
+        block, is_practice, play_id, started_at, play_process = trial
         trial_info = TrialOut(
             position=step.trial,
             is_practice=is_practice,
             number=step.trial - pages.n_practice + 1,
             objects=list(pages.objects[block]),
         )
-        if step.kind == "play" and play_id is not None:
+        if (
+            step.kind == "play"
+            and play_id is not None
+            and not played_elsewhere(play_process, process)
+        ):
             playback = "playing" if started_at is not None else "waiting_for_viewer"
     total = len(steps) - 1
     return ParticipantState(

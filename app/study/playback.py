@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 from app import crud
 from app.core.db import Database, DatabaseBusy
 from app.study.flow import Step
+from app.study.page import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.study.steps import advance, current_step, trial_at
 from app.viewer.hub import Milestone, MilestoneKind, ViewState
@@ -64,10 +65,14 @@ def view_of_token(db: Database, runtime: StudyRuntime, token: str) -> ViewState 
 @dataclass(frozen=True)
 class PlaybackRecorder:
     """Stores the player's milestones, a batch in one transaction (on the hub's milestone
-    thread), and tells the hub what to show next: after a reach, the next trial's table."""
+    thread), and tells the hub what to show next: after a reach, the next trial's table.
+
+    `process` is this server process: a play another process has taken over since (it may
+    even have the same id, SQLite reuses the ids of deleted rows) is not this player's."""
 
     db: Database
     runtime: StudyRuntime
+    process: str | None = None
 
     def record(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
         for attempt in range(1, MILESTONE_ATTEMPTS + 1):
@@ -85,7 +90,12 @@ class PlaybackRecorder:
         PostgreSQL): the plays, then the participants whose section ended, read at once."""
         with self.db.write() as session:
             plays = crud.get_plays_by_id(session, play_ids=[m.play_id for m in milestones])
-            known = [m for m in milestones if m.play_id in plays]
+            known = [
+                m
+                for m in milestones
+                if m.play_id in plays
+                and not played_elsewhere(plays[m.play_id].process, self.process)
+            ]
             events: list[tuple[int, str, dict[str, Any]]] = []
             for milestone in known:
                 play = plays[milestone.play_id]
@@ -133,10 +143,15 @@ class PlaybackRecorder:
         return None
 
 
-def recover_interrupted_plays(db: Database) -> int:
-    """At start-up: sections that never finished (server stopped) become playable again."""
+def recover_interrupted_plays(db: Database, *, process: str | None = None) -> int:
+    """At start-up: sections that never finished (server stopped) become playable again.
+
+    With `process` (this server's name) only its own and those of no process: when several
+    processes serve one database, the others' unfinished sections are playing right now.
+    (Those of a process that never comes back are taken over when their participants press
+    Play on another, see `steps.request_play`.)"""
     with db.write() as session:
-        plays = crud.delete_unfinished_plays(session)
+        plays = crud.delete_unfinished_plays(session, process=process)
         crud.add_events(
             session,
             events=[

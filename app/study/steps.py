@@ -24,6 +24,7 @@ from app.models import utcnow
 from app.study.answers import ANSWER_STEPS, normalise_answer
 from app.study.errors import InvalidAnswer, StepConflict
 from app.study.flow import Step
+from app.study.page import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub, ViewState
 from app.vocabulary import ParticipantStatus
@@ -102,20 +103,44 @@ class PlayOrder:
 
 
 def request_play(
-    session: Session, *, runtime: StudyRuntime, participant: Row, trial: int, section: int
+    session: Session,
+    *,
+    runtime: StudyRuntime,
+    participant: Row,
+    trial: int,
+    section: int,
+    process: str | None = None,
 ) -> PlayOrder | None:
-    """Record the request of the section the participant is due to watch.
+    """Record the request of the section the participant is due to watch, played by `process`.
 
     Returns the order to start with `start_playback` after the commit (the player's callbacks
     need the row), or None when the section is already queued or playing (a repeat).
+
+    A section another process was playing is taken over: the participant's requests come here
+    now (that process stopped, or the proxy moved them), so its play is cleared, logged as
+    interrupted, and played again here. Should the other process still be playing it, its
+    milestones name a play that is gone and are ignored.
     """
     _require_step(runtime, participant, Step("play", trial, section))
     row = trial_at(session, participant.id, trial)
-    if crud.get_play(session, trial_id=row.id, section=section) is not None:
-        return None  # already queued or playing: the player holds it
+    existing = crud.get_play(session, trial_id=row.id, section=section)
+    if existing is not None:
+        if existing.ended_at is not None or not played_elsewhere(existing.process, process):
+            return None  # already queued or playing: the player holds it
+        crud.delete_plays(session, play_ids=[existing.id])
+        crud.add_event(
+            session,
+            participant_id=participant.id,
+            kind="playback_interrupted",
+            detail={"trial": trial, "section": section, "reason": "moved to another process"},
+        )
     motion = runtime.motion(row.block, row.target_id, row.planner)
     play_id = crud.create_play(
-        session, trial_id=row.id, section=section, fractions=motion.play_fractions(section)
+        session,
+        trial_id=row.id,
+        section=section,
+        fractions=motion.play_fractions(section),
+        process=process,
     )
     crud.add_event(
         session,

@@ -99,7 +99,12 @@ async def enrol(
 
 
 def _state_or_404(
-    session: Session, runtime: StudyRuntime, hub: PlaybackHub, picks: PickBoard, token: str
+    session: Session,
+    runtime: StudyRuntime,
+    hub: PlaybackHub,
+    picks: PickBoard,
+    token: str,
+    process: str,
 ) -> ParticipantState:
     state = page.participant_state(
         session,
@@ -108,6 +113,7 @@ def _state_or_404(
         token=token,
         viewers=hub.viewer_count(token),
         picks=picks.recent(token),
+        process=process,
     )
     if state is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
@@ -122,12 +128,14 @@ async def read_state(
     hub: HubDep,
     picks: PicksDep,
     heartbeats: HeartbeatsDep,
+    settings: SettingsDep,
 ) -> ParticipantState:
     """The participant's current step, its texts, progress, playback status and 3D clicks."""
+    process = settings.process
 
     def read() -> ParticipantState:
         with db.read() as session:
-            return _state_or_404(session, runtime, hub, picks, token)
+            return _state_or_404(session, runtime, hub, picks, token, process)
 
     state = await db.run(read)
     if heartbeats.due(token):
@@ -161,8 +169,10 @@ async def play_section(
     runtime: RuntimeDep,
     hub: HubDep,
     picks: PicksDep,
+    settings: SettingsDep,
 ) -> ParticipantState:
     """Play the section due now in the participant's 3D view (once a view is attached)."""
+    process = settings.process
 
     def write() -> ParticipantState:
         with db.write() as session:
@@ -173,8 +183,9 @@ async def play_section(
                 participant=participant,
                 trial=body.trial,
                 section=body.section,
+                process=process,
             )
-            state = _state_or_404(session, runtime, hub, picks, token)
+            state = _state_or_404(session, runtime, hub, picks, token, process)
         if order is not None:  # committed: the player may store its milestones now
             steps.start_playback(hub, order)
         return state

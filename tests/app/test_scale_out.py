@@ -1,0 +1,204 @@
+"""Several server processes on one database: each names itself, knows its own plays, clears
+only those at a restart, and takes over a section another process was playing."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from alembic import command
+from fastapi.testclient import TestClient
+from pydantic import ValidationError
+from sqlalchemy import select
+
+from app import crud
+from app.core.config import Settings
+from app.core.db import Database
+from app.core.migrate import alembic_config, is_at_head
+from app.main import create_app
+from app.models import Event, SectionPlay, utcnow
+from app.study.playback import PlaybackRecorder, recover_interrupted_plays
+from app.viewer.hub import Milestone
+
+POSTGRES_URL = os.environ.get("STUDY_TEST_POSTGRES_URL")
+REPO_ROOT = Path(__file__).resolve().parents[2]
+SCREEN = {"webgl": True, "width": 1400, "height": 900}
+FRACTIONS = (0.0, 0.3, 0.0, 0.3)
+
+
+def _state(client: TestClient, token: str) -> dict:
+    response = client.get(f"/api/participants/{token}")
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def _to_first_play(client: TestClient) -> str:
+    token = client.post("/api/participants", json={"url_params": {}}).json()["token"]
+    for value in ({"agree": True}, SCREEN, {}):
+        step = _state(client, token)["step"]["index"]
+        response = client.post(
+            f"/api/participants/{token}/answers", json={"step": step, "value": value}
+        )
+        assert response.status_code == 201, response.text
+    assert _state(client, token)["step"]["kind"] == "play"
+    return token
+
+
+def _plays(db: Database, token: str) -> list[tuple[int, str | None, object]]:
+    with db.read() as session:
+        participant = crud.get_participant_row(session, token=token)
+        assert participant is not None
+        trial = crud.get_trial(session, participant_id=participant.id, position=0)
+        rows = session.execute(
+            select(SectionPlay.id, SectionPlay.process, SectionPlay.ended_at).where(
+                SectionPlay.trial_id == trial.id
+            )
+        )
+        return [tuple(row) for row in rows]
+
+
+def _events(db: Database, kind: str) -> list[dict]:
+    with db.read() as session:
+        return [e.detail for e in session.scalars(select(Event).where(Event.kind == kind))]
+
+
+def _play_elsewhere(db: Database, token: str, process: str | None) -> int:
+    """A play of trial 0, section 1 as another process would have stored it."""
+    with db.write() as session:
+        participant = crud.get_participant_row(session, token=token)
+        assert participant is not None
+        trial = crud.get_trial(session, participant_id=participant.id, position=0)
+        return crud.create_play(
+            session, trial_id=trial.id, section=1, fractions=FRACTIONS, process=process
+        )
+
+
+# -- the process's name ------------------------------------------------------------------------
+
+
+def test_a_process_is_named_by_host_and_port_unless_named() -> None:
+    default = Settings(port=8123).process
+    assert default.endswith(":8123") and len(default) <= 64
+    assert default.split(":")[0] in socket.gethostname()
+    assert Settings(process_name=" app-1 ").process == "app-1"
+    assert Settings(process_name="").process.endswith(":8000")  # empty: the default
+
+
+@pytest.mark.parametrize("name", ["a b", "app/1", "-app", "x" * 65, "ü", "a\r\nX-Evil: 1"])
+def test_a_process_name_that_cannot_be_a_header_is_refused(name: str) -> None:
+    with pytest.raises(ValidationError, match="STUDY_PROCESS_NAME must be at most 64"):
+        Settings(process_name=name)
+
+
+def test_every_response_names_the_process(settings: Settings) -> None:
+    named = settings.model_copy(update={"process_name": "app-7"})
+    with TestClient(create_app(named)) as client:
+        assert client.get("/healthz").headers["x-study-process"] == "app-7"
+        assert client.get("/api/participants/nope").headers["x-study-process"] == "app-7"
+        enrolled = client.post("/api/participants", json={"url_params": {}})
+        assert enrolled.headers["x-study-process"] == "app-7"
+    with TestClient(create_app(settings)) as client:  # unnamed: host and port
+        assert client.get("/healthz").headers["x-study-process"] == settings.process
+
+
+# -- restarts and takeovers ------------------------------------------------------------------------
+
+
+def test_a_restart_clears_only_its_own_unfinished_plays(settings: Settings) -> None:
+    """Another process's unfinished section is playing right now: a restart leaves it alone."""
+    with TestClient(create_app(settings.model_copy(update={"process_name": "app-a"}))) as client:
+        db = client.app.state.db  # type: ignore[attr-defined]
+        mine, theirs, old = (_to_first_play(client) for _ in range(3))
+        _play_elsewhere(db, mine, "app-a")
+        _play_elsewhere(db, theirs, "app-b")
+        _play_elsewhere(db, old, None)  # stored before plays named their process
+        assert recover_interrupted_plays(db, process="app-a") == 2
+        assert _plays(db, mine) == [] and _plays(db, old) == []
+        assert [p[1] for p in _plays(db, theirs)] == ["app-b"]
+        assert len(_events(db, "playback_interrupted")) == 2
+        assert recover_interrupted_plays(db) == 1  # one process (no name): all of them
+        assert _plays(db, theirs) == []
+
+
+def test_a_section_another_process_was_playing_is_taken_over(settings: Settings) -> None:
+    """The participant's requests come here now: the page may play the section again here,
+    and what the other process still stores of its old play is ignored."""
+    with TestClient(create_app(settings.model_copy(update={"process_name": "app-a"}))) as client:
+        db = client.app.state.db  # type: ignore[attr-defined]
+        token = _to_first_play(client)
+        old_play = _play_elsewhere(db, token, "app-b")
+        state = _state(client, token)
+        assert state["playback"] == "idle"  # not ours: the page offers Play
+        response = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
+        assert response.status_code == 202, response.text
+        ((play_id, process, _ended),) = _plays(db, token)
+        assert process == "app-a"  # (SQLite may give it the old play's id)
+        assert _events(db, "playback_interrupted") == [
+            {"trial": 0, "section": 1, "reason": "moved to another process"}
+        ]
+        deadline = time.monotonic() + 20
+        while _state(client, token)["step"]["kind"] == "play":
+            assert time.monotonic() < deadline, "the section taken over never ended"
+            time.sleep(0.02)
+        assert _state(client, token)["step"] == {
+            "index": 4,
+            "kind": "rank",
+            "trial": 0,
+            "section": 1,
+            "item": None,
+        }
+        # The other process's player stores its old play's milestones late: nothing changes.
+        runtime = client.app.state.runtime  # type: ignore[attr-defined]
+        before = _plays(db, token)
+        late = PlaybackRecorder(db=db, runtime=runtime, process="app-b")
+        for kind in ("started", "aborted", "ended"):
+            assert late.record([Milestone(kind, token, old_play, utcnow())]) == {}  # type: ignore[arg-type]
+        assert _plays(db, token) == before
+        assert _state(client, token)["step"]["index"] == 4
+        assert [e["section"] for e in _events(db, "playback_aborted")] == []
+
+
+def test_a_section_this_process_plays_is_not_taken_over(settings: Settings) -> None:
+    with TestClient(create_app(settings.model_copy(update={"process_name": "app-a"}))) as client:
+        db = client.app.state.db  # type: ignore[attr-defined]
+        token = _to_first_play(client)
+        own = _play_elsewhere(db, token, "app-a")  # queued here (the player holds it)
+        assert _state(client, token)["playback"] == "waiting_for_viewer"
+        response = client.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
+        assert response.status_code == 202  # a repeat: nothing new
+        assert [p[0] for p in _plays(db, token)] == [own]
+        assert _events(db, "playback_interrupted") == []
+
+
+# -- migrations at once ------------------------------------------------------------------------
+
+
+def test_processes_starting_at_once_migrate_one_after_the_other() -> None:
+    """Three `serve`s on one empty PostgreSQL database: one migrates, the others wait for it
+    and find it done. (Processes: Alembic's context is global, migrations in threads would
+    share it.)"""
+    if not POSTGRES_URL:
+        pytest.skip("STUDY_TEST_POSTGRES_URL is not set")
+    command.downgrade(alembic_config(POSTGRES_URL), "base")
+    go = time.time() + 3  # all three past their imports, then at once
+    script = (
+        "import sys, time; from app.core.migrate import upgrade_to_head; "
+        f"time.sleep(max(0, {go} - time.time())); upgrade_to_head(sys.argv[1])"
+    )
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, POSTGRES_URL],
+            cwd=REPO_ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        for _ in range(3)
+    ]
+    outputs = [p.communicate(timeout=120)[0].decode(errors="replace") for p in processes]
+    assert [p.returncode for p in processes] == [0, 0, 0], outputs
+    assert is_at_head(POSTGRES_URL)
