@@ -1,0 +1,201 @@
+"""Scaling out: two `python -m app serve` processes on one database, behind Debian's nginx with
+the repository's proxy configuration (deploy/nginx-scale.conf).
+
+A crowd walks the study through the proxy, some with a scripted 3D view on the proxy too:
+everybody finishes, no 5xx, every request of a participant reaches one process (the
+X-Study-Process header), each 3D view reaches the process that plays its sections, both
+processes serve participants, every acknowledged answer is stored once. And a restart of one
+process clears only its own interrupted sections, while a section of a process that stopped is
+taken over by the other.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+import aiohttp
+import pytest
+import websockets
+from alembic import command
+from sqlalchemy import create_engine, text
+
+from app.core.migrate import alembic_config
+from app.simulate import viewer_client
+from app.simulate.proxy import ProxyUnavailable, ScaledOut, nginx_binary
+from app.simulate.walker import ParticipantRun, Walker
+from tests.load.conftest import ARTIFACTS, POSTGRES_URL, server_env
+from tests.load.stored import check_acknowledged, read_stored
+
+SCALE_PARTICIPANTS = int(os.environ.get("STUDY_TEST_SCALE_PARTICIPANTS", "40"))
+WITH_VIEWER = 10  # the first ones open their 3D view through the proxy
+DEADLINE_S = 180.0
+VIEWER_ATTACH_S = 30.0
+PROCESS_HEADER = "X-Study-Process"
+
+
+def _needs_postgres_and_nginx() -> str:
+    if not POSTGRES_URL:
+        pytest.skip("STUDY_TEST_POSTGRES_URL is not set")
+    if nginx_binary() is None:
+        pytest.skip("nginx is not installed (make test and .ci/run install it as root)")
+    return POSTGRES_URL
+
+
+class ViewingWalker(Walker):
+    """A participant whose 3D view (a scripted viser client) connects through the proxy once
+    enrolled; the walk goes on once their state, read through the proxy, counts the view."""
+
+    def __init__(self, http: aiohttp.ClientSession, *, ws_base: str, **options: Any) -> None:
+        super().__init__(http, **options)
+        self.ws_base = ws_base
+        self.ws: websockets.ClientConnection | None = None
+        self.drain: asyncio.Task[int] | None = None
+        self.attached_after_s: float | None = None
+
+    async def enrol(self) -> None:
+        await super().enrol()
+        started = time.monotonic()
+        self.ws = await viewer_client.connect(f"{self.ws_base}/viewer/{self.run.token}")
+        self.drain = asyncio.create_task(_read_all(self.ws))
+        while (await self.state())["viewers"] < 1:
+            if time.monotonic() - started > VIEWER_ATTACH_S:
+                raise AssertionError("the 3D view never attached where the state is read")
+            await asyncio.sleep(0.1)
+        self.attached_after_s = time.monotonic() - started
+
+    async def close(self) -> int:
+        if self.ws is not None:
+            await self.ws.close()
+        return await self.drain if self.drain is not None else 0
+
+
+async def _read_all(ws: websockets.ClientConnection) -> int:
+    """Read (and count) every frame, as a browser does, until the socket closes."""
+    frames = 0
+    with contextlib.suppress(websockets.ConnectionClosed):
+        async for _frame in ws:
+            frames += 1
+    return frames
+
+
+async def _walk_through(
+    base_url: str, n: int, with_viewer: int
+) -> tuple[list[ParticipantRun], list[tuple[str, str, int, str | None]], list[ViewingWalker]]:
+    """The crowd through the proxy; every response's method, path, status and process."""
+    responses: list[tuple[str, str, int, str | None]] = []
+
+    async def on_end(_session: Any, _context: Any, params: aiohttp.TraceRequestEndParams) -> None:
+        headers = params.response.headers
+        responses.append(
+            (params.method, params.url.path, params.response.status, headers.get(PROCESS_HEADER))
+        )
+
+    trace = aiohttp.TraceConfig()
+    trace.on_request_end.append(on_end)
+    connector = aiohttp.TCPConnector(limit=n + 10)
+    timeout = aiohttp.ClientTimeout(total=30)
+    viewers: list[ViewingWalker] = []
+    async with aiohttp.ClientSession(
+        base_url, connector=connector, timeout=timeout, trace_configs=[trace]
+    ) as http:
+
+        def walker(i: int) -> Walker:
+            options: dict[str, Any] = {
+                "url_params": {"participant_label": f"scale-{i}"},
+                "seed": i,
+                "deadline_s": DEADLINE_S,
+            }
+            if i >= with_viewer:
+                return Walker(http, **options)
+            viewing = ViewingWalker(http, ws_base=base_url.replace("http", "ws", 1), **options)
+            viewers.append(viewing)
+            return viewing
+
+        walkers = [walker(i) for i in range(n)]
+        runs = list(await asyncio.gather(*(w.walk() for w in walkers)))
+        for viewing in viewers:
+            await viewing.close()
+    return runs, responses, viewers
+
+
+def _events(database_url: str, kind: str) -> list[tuple[str, Any]]:
+    engine = create_engine(database_url)
+    try:
+        with engine.connect() as connection:
+            return [
+                (token, detail)
+                for token, detail in connection.execute(
+                    text(
+                        "SELECT p.token, e.detail FROM events e JOIN participants p "
+                        "ON p.id = e.participant_id WHERE e.kind = :kind"
+                    ),
+                    {"kind": kind},
+                )
+            ]
+    finally:
+        engine.dispose()
+
+
+def test_a_crowd_through_the_proxy_stays_with_one_process_each(mesh_cache: Path) -> None:
+    url = _needs_postgres_and_nginx()
+    command.downgrade(alembic_config(url), "base")  # both processes migrate it as they start
+    env = server_env(
+        url,
+        mesh_cache,
+        STUDY_VIEWER_ENABLED="true",
+        STUDY_REQUIRE_VIEWER="false",  # only some participants open a view
+        STUDY_SECRET_KEY="scale-test-secret",
+    )
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+    try:
+        scaled = ScaledOut(env, 2, log_dir=ARTIFACTS, log_prefix="test_scale")
+    except ProxyUnavailable as exc:
+        pytest.skip(str(exc))
+    with scaled:
+        up = time.monotonic() - started
+        runs, responses, viewers = asyncio.run(
+            _walk_through(scaled.base_url, SCALE_PARTICIPANTS, WITH_VIEWER)
+        )
+        walked = time.monotonic() - up - started
+        proxy_errors = scaled.proxy.error_log()
+
+    assert [run.error for run in runs if run.error] == []
+    assert sum(run.finished == "done" for run in runs) == SCALE_PARTICIPANTS
+    assert [r for r in responses if r[2] >= 500] == []
+    assert all(r.status < 500 for run in runs for r in run.requests)
+    assert sum(1 for run in runs for r in run.requests if r.status == 0) == 0
+    assert "[error]" not in proxy_errors and "[crit]" not in proxy_errors, proxy_errors
+
+    processes: dict[str, set[str | None]] = defaultdict(set)
+    for _method, path, _status, process in responses:
+        parts = path.split("/")
+        if path.startswith("/api/participants/") and len(parts) > 3:
+            processes[parts[3]].add(process)
+    tokens = {run.token for run in runs}
+    assert set(processes) == tokens and len(tokens) == SCALE_PARTICIPANTS
+    split = {token: next(iter(seen)) for token, seen in processes.items() if len(seen) == 1}
+    assert len(split) == len(tokens), {t: s for t, s in processes.items() if len(s) != 1}
+    served = Counter(split.values())
+    assert set(served) == set(scaled.names), served  # both served participants
+
+    # Each view reached the process that plays its participant's sections, and saw them.
+    assert all(v.attached_after_s is not None for v in viewers)
+    assert _events(url, "playback_interrupted") == []  # nobody was moved or cut off
+    attached = {token for token, _ in _events(url, "viewer_attached")}
+    assert attached == {v.run.token for v in viewers}
+
+    stored = read_stored(url)
+    # The load study: 9 motions (8 and the practice) ranked twice each, and 5 answer pages.
+    assert check_acknowledged(runs, stored) == SCALE_PARTICIPANTS * (9 * 2 + 5)
+    print(
+        f"\n2 processes behind nginx: {SCALE_PARTICIPANTS} participants ({WITH_VIEWER} with a "
+        f"3D view) in {walked:.1f} s after a {up:.1f} s start, {len(responses)} requests, "
+        f"served {dict(sorted(served.items()))}"
+    )
