@@ -4,6 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 CHROMIUM := /usr/bin/chromium
+NGINX := /usr/sbin/nginx
 
 .PHONY: run test lint bench clean
 
@@ -22,7 +23,13 @@ $(CHROMIUM):
 		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	else echo "Debian chromium is missing: the browser tests will be skipped"; fi
 
-test: $(STAMP) $(CHROMIUM)
+# The scale-out test and benchmark put Debian's nginx in front of two server processes.
+$(NGINX):
+	@if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nginx >/dev/null; \
+	else echo "Debian nginx is missing: the scale-out test will be skipped"; fi
+
+test: $(STAMP) $(CHROMIUM) $(NGINX)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
@@ -30,12 +37,13 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check app planners tests bench docs
 	$(BIN)/mypy app planners
 
-bench: $(STAMP)
+bench: $(STAMP) $(NGINX)
 	$(BIN)/python -m bench.kinematics
 	$(BIN)/python bench/meshes.py
 	$(BIN)/python bench/planners.py
 	$(BIN)/python bench/viewer.py
 	$(BIN)/python bench/http.py
+	$(BIN)/python bench/http.py --processes 2 --participants 200 --databases postgresql
 	$(BIN)/python bench/dashboard.py
 	$(BIN)/python bench/export.py
 

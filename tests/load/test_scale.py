@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import os
 import time
 from collections import Counter, defaultdict
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import aiohttp
+import httpx
 import pytest
 import websockets
 from alembic import command
@@ -28,6 +30,7 @@ from sqlalchemy import create_engine, text
 from app.core.migrate import alembic_config
 from app.simulate import viewer_client
 from app.simulate.proxy import ProxyUnavailable, ScaledOut, nginx_binary
+from app.simulate.server import ServerProcess
 from app.simulate.walker import ParticipantRun, Walker
 from tests.load.conftest import ARTIFACTS, POSTGRES_URL, server_env
 from tests.load.stored import check_acknowledged, read_stored
@@ -129,11 +132,11 @@ def _events(database_url: str, kind: str) -> list[tuple[str, Any]]:
     try:
         with engine.connect() as connection:
             return [
-                (token, detail)
+                (token, json.loads(detail) if isinstance(detail, str) else detail)
                 for token, detail in connection.execute(
                     text(
                         "SELECT p.token, e.detail FROM events e JOIN participants p "
-                        "ON p.id = e.participant_id WHERE e.kind = :kind"
+                        "ON p.id = e.participant_id WHERE e.kind = :kind ORDER BY e.id"
                     ),
                     {"kind": kind},
                 )
@@ -199,3 +202,87 @@ def test_a_crowd_through_the_proxy_stays_with_one_process_each(mesh_cache: Path)
         f"3D view) in {walked:.1f} s after a {up:.1f} s start, {len(responses)} requests, "
         f"served {dict(sorted(served.items()))}"
     )
+
+
+# -- restarts ----------------------------------------------------------------------------------
+
+SCREEN = {"webgl": True, "width": 1400, "height": 900}
+
+
+def _at_first_play(http: httpx.Client) -> str:
+    """A new participant at their first section, on the process `http` talks to."""
+    token = http.post("/api/participants", json={"url_params": {}}).json()["token"]
+    for value in ({"agree": True}, SCREEN, {}):
+        step = http.get(f"/api/participants/{token}").json()["step"]["index"]
+        answer = http.post(
+            f"/api/participants/{token}/answers", json={"step": step, "value": value}
+        )
+        assert answer.status_code == 201, answer.text
+    return token
+
+
+def _play(http: httpx.Client, token: str) -> dict[str, Any]:
+    response = http.post(f"/api/participants/{token}/play", json={"trial": 0, "section": 1})
+    assert response.status_code == 202, response.text
+    return response.json()
+
+
+def _playback(http: httpx.Client, token: str) -> str:
+    return str(http.get(f"/api/participants/{token}").json()["playback"])
+
+
+def test_a_restart_clears_only_its_own_sections_and_a_stopped_process_is_taken_over(
+    backend_url: str, mesh_cache: Path
+) -> None:
+    """Each section waits for a 3D view that never comes, so it stays unfinished: a restart
+    of one process clears its own, not the other's; the sections of a process that stopped
+    for good are taken over by the other one, and play there."""
+    env = server_env(
+        backend_url, mesh_cache, STUDY_VIEWER_ENABLED="true", STUDY_REQUIRE_VIEWER="true"
+    )
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    a, b = (
+        ServerProcess(
+            {**env, "STUDY_PROCESS_NAME": name},
+            log_path=ARTIFACTS / f"test_restart-{backend_url.split(':')[0]}-{name}.log",
+        )
+        for name in ("app-1", "app-2")
+    )
+    try:
+        for server in (a, b):
+            server.log_path.unlink(missing_ok=True)  # type: ignore[union-attr]
+            server.start()
+        with httpx.Client(base_url=a.base_url) as on_a, httpx.Client(base_url=b.base_url) as on_b:
+            p, q = _at_first_play(on_a), _at_first_play(on_b)
+            assert _play(on_a, p)["playback"] == "waiting_for_viewer"
+            assert _play(on_b, q)["playback"] == "waiting_for_viewer"
+            assert on_a.get("/healthz").headers[PROCESS_HEADER] == "app-1"
+
+            b.restart()  # SIGKILL, start: app-2 clears its own section, not app-1's
+            assert _playback(on_b, q) == "idle"
+            assert _playback(on_a, p) == "waiting_for_viewer"
+            assert [t for t, _ in _events(backend_url, "playback_interrupted")] == [q]
+
+            assert _play(on_b, q)["playback"] == "waiting_for_viewer"
+            b.kill()  # app-2 is gone for good: q's requests now reach app-1
+            assert _playback(on_a, q) == "idle"  # a section app-1 does not play
+            assert _play(on_a, q)["playback"] == "waiting_for_viewer"  # taken over
+            moved = [d for t, d in _events(backend_url, "playback_interrupted") if t == q]
+            assert moved[-1] == {"trial": 0, "section": 1, "reason": "moved to another process"}
+
+            async def watch() -> None:  # q's view on app-1: the section plays there
+                viewer = await viewer_client.connect(f"ws://127.0.0.1:{a.port}/viewer/{q}")
+                try:
+                    deadline = time.monotonic() + 30
+                    while on_a.get(f"/api/participants/{q}").json()["step"]["kind"] == "play":
+                        assert time.monotonic() < deadline, "the taken-over section never ended"
+                        await asyncio.sleep(0.1)
+                finally:
+                    await viewer.close()
+
+            asyncio.run(watch())
+            assert on_a.get(f"/api/participants/{q}").json()["step"]["kind"] == "rank"
+            assert _playback(on_a, p) == "waiting_for_viewer"  # still waiting for its view
+    finally:
+        a.stop()
+        b.stop()
