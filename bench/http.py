@@ -7,7 +7,12 @@ prints requests per second, 5xx, the p50/p99 of submissions (rankings and answer
 reads, and the server's CPU.
 
     .venv/bin/python bench/http.py [--participants 50 100 200] [--databases sqlite postgresql]
-        [--speed 50] [--think 0] [--definition PATH]
+        [--speed 50] [--think 0] [--definition PATH] [--processes 1 2] [--proxy]
+
+`--processes 2` runs two server processes on one PostgreSQL database behind Debian's nginx
+with the repository's configuration (deploy/nginx-scale.conf, app/simulate/proxy.py), each
+participant always on the same process; the server CPU is the processes' sum, nginx's is
+printed apart. `--proxy` puts nginx in front of a single process too (what the proxy costs).
 
 The default (playback 50x, no thinking time) is the measurement of the reliability issue: far
 more requests per participant than people make. `--speed 1 --think 4` is closer to a real crowd.
@@ -31,6 +36,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 
 from app.simulate.crowd import CrowdReport, crowd  # noqa: E402
+from app.simulate.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
 from bench.scratch_db import fresh_database  # noqa: E402
 
@@ -42,9 +48,24 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def tree_cpu_seconds(pid: int) -> float:
+    """CPU of a process and its children (nginx: the master and its workers)."""
+    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    return cpu_seconds(pid) + sum(cpu_seconds(int(child)) for child in children)
+
+
 def run(
-    database_url: str, n: int, *, speed: float, think: float, definition: str | None, cache: Path
-) -> tuple[CrowdReport, float]:
+    database_url: str,
+    n: int,
+    *,
+    speed: float,
+    think: float,
+    definition: str | None,
+    cache: Path,
+    processes: int = 1,
+    proxy: bool = False,
+) -> tuple[CrowdReport, float, float | None]:
+    """One crowd; its report, the servers' CPU seconds and nginx's (None without it)."""
     env = {
         "STUDY_DATABASE_URL": database_url,
         "STUDY_CACHE_DIR": str(cache),
@@ -56,12 +77,22 @@ def run(
     }
     if definition:
         env["STUDY_DEFINITION"] = definition
-    with ServerProcess(env) as server:
-        assert server.process is not None
-        cpu_before = cpu_seconds(server.process.pid)
-        _runs, report = crowd(server.base_url, n, think_s=think, deadline_s=3600)
-        cpu = cpu_seconds(server.process.pid) - cpu_before
-    return report, cpu
+    if processes == 1 and not proxy:
+        with ServerProcess(env) as server:
+            assert server.process is not None
+            cpu_before = cpu_seconds(server.process.pid)
+            _runs, report = crowd(server.base_url, n, think_s=think, deadline_s=3600)
+            cpu = cpu_seconds(server.process.pid) - cpu_before
+        return report, cpu, None
+    with ScaledOut(env, processes) as scaled:
+        pids = [s.process.pid for s in scaled.servers if s.process is not None]
+        assert scaled.proxy.process is not None
+        nginx = scaled.proxy.process.pid
+        before, nginx_before = sum(map(cpu_seconds, pids)), tree_cpu_seconds(nginx)
+        _runs, report = crowd(scaled.base_url, n, think_s=think, deadline_s=3600)
+        cpu = sum(map(cpu_seconds, pids)) - before
+        nginx_cpu = tree_cpu_seconds(nginx) - nginx_before
+    return report, cpu, nginx_cpu
 
 
 def main() -> int:
@@ -71,47 +102,78 @@ def main() -> int:
     parser.add_argument("--speed", type=float, default=50.0, help="STUDY_PLAYBACK_SPEED")
     parser.add_argument("--think", type=float, default=0.0, help="seconds before each answer")
     parser.add_argument("--definition", help="study definition (default: the paper's study)")
+    parser.add_argument(
+        "--processes",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="server processes (more than 1: behind nginx, PostgreSQL only)",
+    )
+    parser.add_argument("--proxy", action="store_true", help="nginx in front of one process too")
     args = parser.parse_args()
     unknown = set(args.databases) - {"sqlite", "postgresql"}
     if unknown:
         parser.error(f"unknown databases {sorted(unknown)}; use sqlite and/or postgresql")
+    if any(p < 1 or p > 8 for p in args.processes):
+        parser.error("--processes takes counts from 1 to 8")
+    if any(n < 1 for n in args.participants):
+        parser.error("--participants takes counts of at least 1")
     print(
         f"playback {args.speed:g}x, thinking {args.think:g} s, page polls every 0.4 s; "
         f"goal: submissions p99 under {GOAL_SUBMIT_P99_MS:.0f} ms at 200 participants\n"
     )
     header = (
-        f"{'database':<11}{'people':>7}{'done':>6}{'seconds':>9}{'requests':>10}{'req/s':>7}"
-        f"{'5xx':>5}{'lost':>6}{'submit p50':>12}{'p99':>7}{'state p50':>11}{'p99':>7}"
-        f"{'server CPU':>12}"
+        f"{'database':<11}{'procs':>6}{'people':>7}{'done':>6}{'seconds':>9}{'requests':>10}"
+        f"{'req/s':>7}{'5xx':>5}{'lost':>6}{'submit p50':>12}{'p99':>7}{'state p50':>11}"
+        f"{'p99':>7}{'server CPU':>12}{'nginx CPU':>11}"
     )
     print(header)
     print("-" * len(header))
     with tempfile.TemporaryDirectory(prefix="bench-http-") as scratch:
         cache = ROOT / "data" / "cache"
         for database in args.databases:
-            for n in args.participants:
-                url = fresh_database(database, Path(scratch) / f"study-{time.monotonic_ns()}.db")
-                if url is None:
-                    print(f"{database:<11}skipped: set STUDY_BENCH_POSTGRES_URL")
-                    break
-                report, cpu = run(
-                    url,
-                    n,
-                    speed=args.speed,
-                    think=args.think,
-                    definition=args.definition,
-                    cache=cache,
-                )
-                print(
-                    f"{database:<11}{n:>7}{report.finished:>6}{report.seconds:>9.1f}"
-                    f"{report.requests:>10}{report.requests_per_s:>7.0f}{report.status_5xx:>5}"
-                    f"{report.no_response:>6}{report.submit_p50_ms:>10.0f}ms"
-                    f"{report.submit_p99_ms:>5.0f}ms{report.state_p50_ms:>9.0f}ms"
-                    f"{report.state_p99_ms:>5.0f}ms{100 * cpu / report.seconds:>10.0f} %",
-                    flush=True,
-                )
-                if report.errors:
-                    print(f"  errors: {report.errors[:3]}")
+            for processes in args.processes:
+                if processes > 1 and database == "sqlite":
+                    print(
+                        f"{database:<11}{processes:>6}  skipped: several processes need PostgreSQL"
+                    )
+                    continue
+                for n in args.participants:
+                    url = fresh_database(
+                        database, Path(scratch) / f"study-{time.monotonic_ns()}.db"
+                    )
+                    if url is None:
+                        print(f"{database:<11}skipped: set STUDY_BENCH_POSTGRES_URL")
+                        break
+                    try:
+                        report, cpu, nginx_cpu = run(
+                            url,
+                            n,
+                            speed=args.speed,
+                            think=args.think,
+                            definition=args.definition,
+                            cache=cache,
+                            processes=processes,
+                            proxy=args.proxy,
+                        )
+                    except ProxyUnavailable as exc:
+                        print(f"{database:<11}{processes:>6}  skipped: {exc}")
+                        break
+                    nginx = (
+                        "-" if nginx_cpu is None else f"{100 * nginx_cpu / report.seconds:.0f} %"
+                    )
+                    print(
+                        f"{database:<11}{processes:>6}{n:>7}{report.finished:>6}"
+                        f"{report.seconds:>9.1f}{report.requests:>10}"
+                        f"{report.requests_per_s:>7.0f}{report.status_5xx:>5}"
+                        f"{report.no_response:>6}{report.submit_p50_ms:>10.0f}ms"
+                        f"{report.submit_p99_ms:>5.0f}ms{report.state_p50_ms:>9.0f}ms"
+                        f"{report.state_p99_ms:>5.0f}ms{100 * cpu / report.seconds:>10.0f} %"
+                        f"{nginx:>11}",
+                        flush=True,
+                    )
+                    if report.errors:
+                        print(f"  errors: {report.errors[:3]}")
     return 0
 
 
