@@ -4,7 +4,7 @@ For each database and crowd size it starts a fresh server process (uvicorn over 
 database), lets N participants take the whole study at once exactly as the page does (state
 polled every 400 ms while a section plays or a ranking is made; submissions at once), and
 prints requests per second, 5xx, the p50/p99 of submissions (rankings and answers) and of state
-reads, and the server's CPU.
+reads, the server's CPU and the crowd's own (the scripted participants share the machine).
 
     .venv/bin/python bench/http.py [--participants 50 100 200] [--databases sqlite postgresql]
         [--speed 50] [--think 0] [--definition PATH] [--processes 1 2] [--proxy]
@@ -64,8 +64,8 @@ def run(
     cache: Path,
     processes: int = 1,
     proxy: bool = False,
-) -> tuple[CrowdReport, float, float | None]:
-    """One crowd; its report, the servers' CPU seconds and nginx's (None without it)."""
+) -> tuple[CrowdReport, float, float | None, float]:
+    """One crowd; its report, the servers' CPU seconds, nginx's (None without it), the crowd's."""
     env = {
         "STUDY_DATABASE_URL": database_url,
         "STUDY_CACHE_DIR": str(cache),
@@ -81,18 +81,22 @@ def run(
         with ServerProcess(env) as server:
             assert server.process is not None
             cpu_before = cpu_seconds(server.process.pid)
+            crowd_before = time.process_time()
             _runs, report = crowd(server.base_url, n, think_s=think, deadline_s=3600)
+            crowd_cpu = time.process_time() - crowd_before
             cpu = cpu_seconds(server.process.pid) - cpu_before
-        return report, cpu, None
+        return report, cpu, None, crowd_cpu
     with ScaledOut(env, processes) as scaled:
         pids = [s.process.pid for s in scaled.servers if s.process is not None]
         assert scaled.proxy.process is not None
         nginx = scaled.proxy.process.pid
         before, nginx_before = sum(map(cpu_seconds, pids)), tree_cpu_seconds(nginx)
+        crowd_before = time.process_time()
         _runs, report = crowd(scaled.base_url, n, think_s=think, deadline_s=3600)
+        crowd_cpu = time.process_time() - crowd_before
         cpu = sum(map(cpu_seconds, pids)) - before
         nginx_cpu = tree_cpu_seconds(nginx) - nginx_before
-    return report, cpu, nginx_cpu
+    return report, cpu, nginx_cpu, crowd_cpu
 
 
 def main() -> int:
@@ -125,7 +129,7 @@ def main() -> int:
     header = (
         f"{'database':<11}{'procs':>6}{'people':>7}{'done':>6}{'seconds':>9}{'requests':>10}"
         f"{'req/s':>7}{'5xx':>5}{'lost':>6}{'submit p50':>12}{'p99':>7}{'state p50':>11}"
-        f"{'p99':>7}{'server CPU':>12}{'nginx CPU':>11}"
+        f"{'p99':>7}{'server CPU':>12}{'nginx CPU':>11}{'crowd CPU':>11}"
     )
     print(header)
     print("-" * len(header))
@@ -146,7 +150,7 @@ def main() -> int:
                         print(f"{database:<11}skipped: set STUDY_BENCH_POSTGRES_URL")
                         break
                     try:
-                        report, cpu, nginx_cpu = run(
+                        report, cpu, nginx_cpu, crowd_cpu = run(
                             url,
                             n,
                             speed=args.speed,
@@ -169,7 +173,7 @@ def main() -> int:
                         f"{report.no_response:>6}{report.submit_p50_ms:>10.0f}ms"
                         f"{report.submit_p99_ms:>5.0f}ms{report.state_p50_ms:>9.0f}ms"
                         f"{report.state_p99_ms:>5.0f}ms{100 * cpu / report.seconds:>10.0f} %"
-                        f"{nginx:>11}",
+                        f"{nginx:>11}{100 * crowd_cpu / report.seconds:>9.0f} %",
                         flush=True,
                     )
                     if report.errors:

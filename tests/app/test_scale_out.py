@@ -22,6 +22,7 @@ from app.core.db import Database
 from app.core.migrate import alembic_config, is_at_head
 from app.main import create_app
 from app.models import Event, SectionPlay, utcnow
+from app.simulate.proxy import NGINX_CONFIG, ProxyUnavailable, render_site
 from app.study.playback import PlaybackRecorder, recover_interrupted_plays
 from app.viewer.hub import Milestone
 
@@ -202,3 +203,44 @@ def test_processes_starting_at_once_migrate_one_after_the_other() -> None:
     outputs = [p.communicate(timeout=120)[0].decode(errors="replace") for p in processes]
     assert [p.returncode for p in processes] == [0, 0, 0], outputs
     assert is_at_head(POSTGRES_URL)
+
+
+# -- the proxy's configuration -----------------------------------------------------------------
+
+
+def test_the_proxy_config_is_rendered_for_local_processes(tmp_path: Path) -> None:
+    site = render_site(["127.0.0.1:9001", "127.0.0.1:9002", "127.0.0.1:9003"], 9100)
+    upstream = site[site.index("upstream study_app") :].split("}", 1)[0]
+    servers = [
+        line.split()[1] for line in upstream.splitlines() if line.strip().startswith("server ")
+    ]
+    assert servers == ["127.0.0.1:9001", "127.0.0.1:9002", "127.0.0.1:9003"]
+    assert "max_fails=3 fail_timeout=10s;" in upstream  # the parameters stay
+    assert "hash $study_sticky_key consistent;" in upstream
+    assert "listen 127.0.0.1:9100;" in site and "listen 8080;" not in site
+    broken = tmp_path / "broken.conf"
+    broken.write_text("upstream other { server a:1; }\nserver { listen 8080; }\n")
+    with pytest.raises(ProxyUnavailable, match="no `upstream study_app` block"):
+        render_site(["127.0.0.1:1"], 9100, source=broken)
+
+
+def test_the_compose_profile_matches_the_proxy_config() -> None:
+    """`docker compose --profile scale`: the upstream's servers are its app services, each
+    with a name of its own, one database, one signing key; nginx reads this very file."""
+    yaml = pytest.importorskip("yaml")
+    services = yaml.safe_load((REPO_ROOT / "docker-compose.yml").read_text())["services"]
+    scaled = {name: s for name, s in services.items() if "scale" in s.get("profiles", ())}
+    assert set(scaled) == {"postgres", "app-1", "app-2", "proxy"}
+    apps = {name: s["environment"] for name, s in scaled.items() if name.startswith("app-")}
+    upstream = NGINX_CONFIG.read_text().split("upstream study_app", 1)[1].split("}", 1)[0]
+    servers = [
+        line.split()[1] for line in upstream.splitlines() if line.strip().startswith("server ")
+    ]
+    assert servers == [f"{name}:8000" for name in apps]
+    assert [env["STUDY_PROCESS_NAME"] for env in apps.values()] == list(apps)
+    assert len({env["STUDY_SECRET_KEY"] for env in apps.values()}) == 1
+    assert all("@postgres:5432/" in env["STUDY_DATABASE_URL"] for env in apps.values())
+    proxy = scaled["proxy"]
+    assert "./deploy/nginx-scale.conf:/etc/nginx/conf.d/default.conf:ro" in proxy["volumes"]
+    assert proxy["ports"] == ["${STUDY_PORT:-8000}:8080"]  # the config's `listen 8080;`
+    assert all("ports" not in scaled[name] for name in apps)  # only the proxy is public
