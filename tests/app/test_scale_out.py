@@ -215,7 +215,7 @@ def test_the_proxy_config_is_rendered_for_local_processes(tmp_path: Path) -> Non
         line.split()[1] for line in upstream.splitlines() if line.strip().startswith("server ")
     ]
     assert servers == ["127.0.0.1:9001", "127.0.0.1:9002", "127.0.0.1:9003"]
-    assert "max_fails=3 fail_timeout=10s;" in upstream  # the parameters stay
+    assert upstream.count("max_fails=0;") == 3  # the parameters stay
     assert "hash $study_sticky_key consistent;" in upstream
     assert "listen 127.0.0.1:9100;" in site and "listen 8080;" not in site
     broken = tmp_path / "broken.conf"

@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import json
 import os
+import threading
 import time
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -39,6 +40,8 @@ SCALE_PARTICIPANTS = int(os.environ.get("STUDY_TEST_SCALE_PARTICIPANTS", "40"))
 WITH_VIEWER = 10  # the first ones open their 3D view through the proxy
 DEADLINE_S = 180.0
 VIEWER_ATTACH_S = 30.0
+RESTART_PARTICIPANTS = 16
+SECONDS_BEFORE_RESTART = 4.0
 PROCESS_HEADER = "X-Study-Process"
 
 
@@ -201,6 +204,51 @@ def test_a_crowd_through_the_proxy_stays_with_one_process_each(mesh_cache: Path)
         f"\n2 processes behind nginx: {SCALE_PARTICIPANTS} participants ({WITH_VIEWER} with a "
         f"3D view) in {walked:.1f} s after a {up:.1f} s start, {len(responses)} requests, "
         f"served {dict(sorted(served.items()))}"
+    )
+
+
+def test_a_process_restarting_behind_the_proxy_keeps_its_participants(mesh_cache: Path) -> None:
+    """The proxy never moves anybody: while one process restarts its participants' requests
+    fail (the page retries them), then they go on there; only its own sections are cleared."""
+    url = _needs_postgres_and_nginx()
+    command.downgrade(alembic_config(url), "base")
+    env = server_env(url, mesh_cache, STUDY_SECRET_KEY="scale-test-secret")
+    try:
+        scaled = ScaledOut(env, 2, log_dir=ARTIFACTS, log_prefix="test_scale_restart")
+    except ProxyUnavailable as exc:
+        pytest.skip(str(exc))
+    result: dict[str, Any] = {}
+    with scaled:
+
+        def walk() -> None:
+            result["walk"] = asyncio.run(_walk_through(scaled.base_url, RESTART_PARTICIPANTS, 0))
+
+        walkers = threading.Thread(target=walk)
+        walkers.start()
+        time.sleep(SECONDS_BEFORE_RESTART)
+        assert walkers.is_alive(), "the participants finished before the restart"
+        scaled.servers[1].restart()  # SIGKILL app-2, start it again
+        walkers.join(timeout=DEADLINE_S)
+        assert not walkers.is_alive(), "somebody got stuck"
+    runs, responses, _viewers = result["walk"]
+    assert [run.error for run in runs if run.error] == []
+    assert sum(run.finished == "done" for run in runs) == RESTART_PARTICIPANTS
+    assert {status for _m, _p, status, _process in responses if status >= 500} == {502}
+    processes: dict[str, set[str]] = defaultdict(set)
+    for _method, path, _status, process in responses:
+        parts = path.split("/")
+        if path.startswith("/api/participants/") and len(parts) > 3 and process:
+            processes[parts[3]].add(process)
+    assert all(len(seen) == 1 for seen in processes.values()), processes  # nobody moved
+    on = {token: next(iter(seen)) for token, seen in processes.items()}
+    interrupted = {token for token, _detail in _events(url, "playback_interrupted")}
+    assert {on[token] for token in interrupted} <= {"app-2"}  # app-1's sections untouched
+    stored = read_stored(url)
+    assert check_acknowledged(runs, stored) == RESTART_PARTICIPANTS * (9 * 2 + 5)
+    print(
+        f"\nrestart behind nginx: {RESTART_PARTICIPANTS} participants, "
+        f"{sum(1 for r in responses if r[2] == 502)} requests refused while app-2 restarted, "
+        f"{len(interrupted)} section(s) of app-2 cleared, served {dict(Counter(on.values()))}"
     )
 
 
