@@ -114,7 +114,7 @@ def test_the_summary_is_the_analysis_of_the_export(
     assert printed.keys() == cells.keys() and len(cells) == 8
     for key, (n, top1) in printed.items():
         assert n == cells[key].n
-        assert top1 == pytest.approx(cells[key].accuracy, abs=5e-4)
+        assert top1 == pytest.approx(cells[key].accuracy, abs=5e-4 + 1e-9)  # printed to 3 places
 
 
 def test_simulated_observers_see_more_after_section_2(
