@@ -75,7 +75,7 @@ def _agrees(stdout: str, rankings: Counter, correct: Counter) -> None:
     assert printed.keys() == rankings.keys()
     for key, (n, top1) in printed.items():
         assert n == rankings[key]
-        assert top1 == pytest.approx(correct[key] / n, abs=5e-4)
+        assert top1 == pytest.approx(correct[key] / n, abs=5e-4 + 1e-9)  # printed to 3 places
 
 
 def test_the_command_serves_the_study_walks_participants_and_summarises(tmp_path: Path) -> None:
