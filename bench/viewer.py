@@ -1,22 +1,30 @@
 """Viewer benchmark: scene bytes per client, server CPU with N live viewers, time to first frame.
 
-Starts `python -m app serve` on a scratch database, then
+Starts `python -m app serve` on a scratch database (a fresh one for every viewer count), then
 1. one scripted viser client (app/simulate/viewer_client.py) counts the bytes it receives until its
    scene is complete;
-2. N scripted clients watch all three sections of their own participant at the same time,
-   while the server process's CPU time is read from /proc;
+2. N scripted clients watch sections 1-3 of their own participant at the same time, while the
+   server process's CPU time is read from /proc (from the play requests to the sections' last
+   frame; the benchmark sends no request meanwhile) and each client counts its frames;
 3. headless Chromium (if /usr/bin/chromium exists) opens a participant page and times how long
    until the robot's red is on screen.
 
-    .venv/bin/python bench/viewer.py [--viewers 10] [--browser-runs 3]
+    .venv/bin/python bench/viewer.py [--viewers 1 10 50 100] [--browser-runs 3] [--py-spy DIR]
+
+`--py-spy DIR` records the server with py-spy while the viewers watch (DIR/viewers-N.txt, raw
+collapsed stacks) and prints where its busy time went.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import collections
 import io
+import itertools
 import os
+import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -37,8 +45,11 @@ from app.simulate.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa:
 from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 from app.simulate.server import free_port  # noqa: E402
 
+SERVER_COMMAND = ["-m", "app", "serve"]
 QUIET_S = 1.5  # no message for this long: the scene is complete
-POLL_S = 0.5  # state polling of the scripted viewers (the page polls at 0.4 s)
+SECTION_QUIET_S = 0.5  # no frame for this long after a play: the section has ended
+CPU_SAMPLE_S = 0.05  # the server's CPU time is read this often
+POSE = "SetOrientationMessage"  # a frame holding one is a frame of the arm's motion
 
 
 def cpu_seconds(pid: int) -> float:
@@ -69,7 +80,7 @@ def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
         "STUDY_CACHE_DIR": str(ROOT / "data" / "cache"),
     }
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app", "serve"],
+        [sys.executable, *SERVER_COMMAND],
         cwd=ROOT,
         env=env,
         stdout=subprocess.DEVNULL,
@@ -105,7 +116,85 @@ async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
     return total, last - t0
 
 
-async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dict[str, float]:
+def machine_busy_seconds() -> float:
+    """CPU seconds all cores spent busy since boot (/proc/stat)."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle, iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+Reading = tuple[float, float, float]  # wall time, server CPU s, CPU s of everything else
+
+
+def cpu_at(samples: list[Reading], t: float) -> tuple[float, float]:
+    """(server, everything else) CPU seconds at wall time `t`, interpolated between readings."""
+    for (t0, *c0), (t1, *c1) in itertools.pairwise(samples):
+        if t0 <= t <= t1:
+            f = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return c0[0] + (c1[0] - c0[0]) * f, c0[1] + (c1[1] - c0[1]) * f
+    _, server, other = samples[-1] if t > samples[-1][0] else samples[0]
+    return server, other
+
+
+async def sample_cpu(pid: int, samples: list[Reading]) -> None:
+    """The server's CPU time, and that of every other process but this benchmark."""
+    while True:
+        server, mine = cpu_seconds(pid), cpu_seconds(os.getpid())
+        samples.append((time.perf_counter(), server, machine_busy_seconds() - server - mine))
+        await asyncio.sleep(CPU_SAMPLE_S)
+
+
+def start_py_spy(pid: int, out: Path) -> subprocess.Popen[bytes]:
+    py_spy = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
+    command = [py_spy, "record", "--pid", str(pid), "--format", "raw", "--threads", "--nonblocking"]
+    return subprocess.Popen(
+        [*command, "--rate", "250", "--output", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def stop_py_spy(proc: subprocess.Popen[bytes]) -> None:
+    proc.send_signal(signal.SIGINT)  # py-spy writes its file when interrupted
+    proc.wait(timeout=60)
+
+
+def profile_summary(path: Path, top: int = 25) -> str:
+    """Shares of the server's busy samples: per thread, then per function (own time, and
+    time inside it including callees), from py-spy's raw (collapsed stacks) output."""
+    stacks: list[tuple[list[str], int]] = []
+    for line in path.read_text().splitlines():
+        frames, _, count = line.rpartition(" ")
+        if frames:
+            stacks.append((frames.split(";"), int(count)))
+    total = sum(count for _, count in stacks) or 1
+    threads: collections.Counter[str] = collections.Counter()
+    own: collections.Counter[str] = collections.Counter()
+    inside: collections.Counter[str] = collections.Counter()
+    for frames, count in stacks:
+        threads[frames[0].split(": ", 1)[-1]] += count
+        own[frames[-1]] += count
+        for frame in set(frames[1:]):
+            inside[frame] += count
+    lines = [f"  {total} busy samples; by thread:"]
+    lines += [f"    {100 * c / total:5.1f}%  {name}" for name, c in threads.most_common(8)]
+    lines.append("  own time:")
+    lines += [f"    {100 * c / total:5.1f}%  {name}" for name, c in own.most_common(top)]
+    lines.append("  inside (with callees):")
+    lines += [f"    {100 * c / total:5.1f}%  {name}" for name, c in inside.most_common(top)]
+    return "\n".join(lines)
+
+
+async def watch_all(
+    base: str, http: httpx.AsyncClient, n: int, pid: int, profile: Path | None = None
+) -> dict[str, float]:
+    """N viewers, each of their own participant, watch sections 1-3 of the first motion.
+
+    The server's CPU is counted from the play requests to the last frame of the section, a
+    window in which the benchmark sends no request (the end of a section is seen from the
+    frames, and the participants' states are asked only afterwards). Frames/s count the frames
+    that move the arm, from each viewer's first of a section to its last.
+    """
     tokens = [await ready_participant(http) for _ in range(n)]
     sockets = [
         await viewer_client.connect(base.replace("http", "ws") + f"/viewer/{t}") for t in tokens
@@ -113,9 +202,12 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
     arrivals: list[list[float]] = [[] for _ in range(n)]
 
     async def drain(i: int) -> None:
+        # Counted: the frames that pose the arm (not the table shown after a section, say).
         try:
-            async for _ in sockets[i]:
-                arrivals[i].append(time.perf_counter())
+            async for frame in sockets[i]:
+                at = time.perf_counter()
+                if any(m.get("type") == POSE for m in viewer_client.decode_frame(frame)):
+                    arrivals[i].append(at)
         except Exception:
             return
 
@@ -128,23 +220,35 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
     while any(s["viewers"] == 0 for s in await states()):
         await asyncio.sleep(0.1)
     await asyncio.sleep(QUIET_S)
-    busy_cpu = busy_wall = 0.0
+    samples: list[Reading] = []
+    sampler = asyncio.create_task(sample_cpu(pid, samples))
+    spy = start_py_spy(pid, profile) if profile is not None else None
+    if spy is not None:
+        await asyncio.sleep(1.0)  # py-spy attaches
+    busy_cpu = other_cpu = busy_wall = 0.0
     rates: list[float] = []
     for section in (1, 2, 3):
         before = [st["step"]["index"] for st in await states()]
-        cpu0, wall0 = cpu_seconds(pid), time.perf_counter()
+        wall0 = time.perf_counter()
         await asyncio.gather(
             *(
                 http.post(f"/api/participants/{t}/play", json={"trial": 0, "section": section})
                 for t in tokens
             )
         )
-        while any(
-            st["step"]["index"] == index for st, index in zip(await states(), before, strict=True)
-        ):
-            await asyncio.sleep(POLL_S)
-        busy_cpu += cpu_seconds(pid) - cpu0
-        busy_wall += time.perf_counter() - wall0
+        while True:
+            now = time.perf_counter()
+            lasts = [times[-1] if times else 0.0 for times in arrivals]
+            if all(wall0 <= last < now - SECTION_QUIET_S for last in lasts):
+                advanced = [st["step"]["index"] for st in await states()]
+                if all(a != b for a, b in zip(advanced, before, strict=True)):
+                    break
+            await asyncio.sleep(0.1)
+        end = max(lasts)
+        (server0, other0), (server1, other1) = cpu_at(samples, wall0), cpu_at(samples, end)
+        busy_cpu += server1 - server0
+        other_cpu += other1 - other0
+        busy_wall += end - wall0
         for times in arrivals:
             played = [t for t in times if t >= wall0]
             if len(played) > 1:
@@ -159,12 +263,16 @@ async def watch_all(base: str, http: httpx.AsyncClient, n: int, pid: int) -> dic
                     for t in tokens
                 )
             )
+    if spy is not None:
+        stop_py_spy(spy)
+    sampler.cancel()
     for ws in sockets:
         await ws.close()
     for task in drains:
         task.cancel()
     return {
         "cpu_percent_of_one_core": 100 * busy_cpu / busy_wall,
+        "other_processes_percent": 100 * other_cpu / busy_wall,
         "playing_seconds": busy_wall,
         "frames_per_viewer_per_second": sum(rates) / len(rates),
         "slowest_viewer_frames_per_second": min(rates),
@@ -209,40 +317,80 @@ def first_frame_seconds(base: str, runs: int) -> list[float]:
     return results
 
 
-async def protocol_figures(base: str, pid: int, viewers: int) -> None:
-    async with httpx.AsyncClient(base_url=base, timeout=30) as http:
-        total, seconds = await scene_bytes(base, http)
-        # The robot's mesh data is not among them: one HTTP asset per browser (bench/meshes.py).
-        print(f"scene bytes per client (robot GLB headers, table, objects): {total / 1e6:.3f} MB")
-        print(f"  received in {seconds:.2f} s over loopback")
-        figures = await watch_all(base, http, viewers, pid)
-        print(
-            f"{viewers} simultaneous viewers playing: server CPU "
-            f"{figures['cpu_percent_of_one_core']:.1f}% of one core over "
-            f"{figures['playing_seconds']:.1f} s; "
-            f"{figures['frames_per_viewer_per_second']:.1f} frames/s per viewer during motion "
-            f"(slowest {figures['slowest_viewer_frames_per_second']:.1f})"
-        )
+async def protocol_figures(base: str, pid: int, viewers: int, profile: Path | None) -> dict:
+    async with httpx.AsyncClient(base_url=base, timeout=60) as http:
+        if viewers == 0:
+            total, seconds = await scene_bytes(base, http)
+            # The robot's mesh data is not among them: one HTTP asset per browser.
+            print(f"scene bytes per client (GLB headers, table, objects): {total / 1e6:.3f} MB")
+            print(f"  received in {seconds:.2f} s over loopback")
+            return {}
+        return await watch_all(base, http, viewers, pid, profile)
 
 
 def run(args: argparse.Namespace) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        proc, base = start_server(Path(tmp))
-        try:
-            asyncio.run(protocol_figures(base, proc.pid, args.viewers))
-            if args.browser_runs and CHROMIUM.exists():
-                times = first_frame_seconds(base, args.browser_runs)
-                shown = ", ".join(f"{t:.2f}" for t in times)
-                print(f"time to first robot frame (headless Chromium, software GL): {shown} s")
-        finally:
-            proc.terminate()
-            proc.wait(timeout=10)
+    rows = []
+    for i, viewers in enumerate([0, *args.viewers]):
+        with tempfile.TemporaryDirectory() as tmp:
+            proc, base = start_server(Path(tmp))
+            try:
+                profile = None
+                if args.py_spy is not None and viewers:
+                    args.py_spy.mkdir(parents=True, exist_ok=True)
+                    profile = args.py_spy / f"viewers-{viewers}.txt"
+                figures = asyncio.run(protocol_figures(base, proc.pid, viewers, profile))
+                if figures:
+                    rows.append((viewers, figures))
+                    print(
+                        f"{viewers} viewers: server CPU {figures['cpu_percent_of_one_core']:.1f}%"
+                        f" of one core ({figures['cpu_percent_of_one_core'] / viewers:.2f}% per"
+                        f" viewer) over {figures['playing_seconds']:.1f} s of motion;"
+                        f" {figures['frames_per_viewer_per_second']:.1f} frames/s per viewer"
+                        f" (slowest {figures['slowest_viewer_frames_per_second']:.1f});"
+                        f" other processes {figures['other_processes_percent']:.0f}% of a core",
+                        flush=True,
+                    )
+                if profile is not None:
+                    print(profile_summary(profile), flush=True)
+                last = i == len(args.viewers)
+                if last and args.browser_runs and CHROMIUM.exists():
+                    times = first_frame_seconds(base, args.browser_runs)
+                    shown = ", ".join(f"{t:.2f}" for t in times)
+                    print(f"time to first robot frame (headless Chromium, software GL): {shown} s")
+            finally:
+                proc.terminate()
+                proc.wait(timeout=10)
+    print(
+        "\n| viewers | server CPU, % of one core | % per viewer | frames/s each (slowest)"
+        " | other processes, % of a core |"
+    )
+    print("|---|---|---|---|---|")
+    for viewers, f in rows:
+        cpu = f["cpu_percent_of_one_core"]
+        rate, slowest = f["frames_per_viewer_per_second"], f["slowest_viewer_frames_per_second"]
+        other = f["other_processes_percent"]
+        print(
+            f"| {viewers} | {cpu:.1f} | {cpu / viewers:.2f} | {rate:.1f} ({slowest:.1f})"
+            f" | {other:.0f} |"
+        )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--viewers", type=int, default=10)
+    parser.add_argument(
+        "--viewers",
+        type=int,
+        nargs="+",
+        default=[10],
+        help="viewer counts, each on a fresh server process (e.g. --viewers 1 10 50 100)",
+    )
     parser.add_argument("--browser-runs", type=int, default=3)
+    parser.add_argument(
+        "--py-spy",
+        type=Path,
+        metavar="DIR",
+        help="record the server with py-spy while the viewers watch: DIR/viewers-N.txt",
+    )
     run(parser.parse_args())
 
 
