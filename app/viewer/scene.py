@@ -1,8 +1,10 @@
 """One participant's 3D scene in one viser client: Baxter as a tree of joint frames, table, objects.
 
 The robot is built per client as one frame per joint, nested like the kinematic chain, with the
-decimated meshes as static children; a playback sample then is 7 rotation updates in one
-`client.atomic()` block. World frame: floor at z = 0, robot base at BASE_HEIGHT_IN_WORLD.
+decimated meshes as static children; a playback sample then is the 7 arm frames' rotations in
+one websocket frame, which the browser's relay sends itself (app/viewer/stream.py), or, for a
+client connected without a relay, 7 rotation updates in one `client.atomic()` block.
+World frame: floor at z = 0, robot base at BASE_HEIGHT_IN_WORLD.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import viser
 from viser.transforms import SO3
 
 from app.viewer.assets import MeshAsset, mesh_asset
+from app.viewer.stream import READY_NODE, ArmStream
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     OBJECT_SIZE,
@@ -293,9 +296,11 @@ class ViserClientView:
         *,
         camera: CameraSpec = DEFAULT_CAMERA,
         on_pick: Callable[[int], None] | None = None,
+        stream: ArmStream | None = None,
     ) -> None:
         self.client = client
         self._assets = assets
+        self._stream = stream  # the relay's: arm poses go to the browser past viser
         self._camera = camera
         self._on_pick = on_pick
         # The hub (API and player threads) and viser's threads both change objects and badges.
@@ -344,6 +349,11 @@ class ViserClientView:
                     f"{parent}/{mesh.name}", mesh.glb, wxyz=mesh.wxyz, position=mesh.xyz
                 )
             self.show_layout(layout)
+        if self._stream is not None:
+            # The stream opens once the relay forwarded this node, which comes after the arm's
+            # frames; viser never sends their orientation again (set_arm goes to the stream).
+            self._stream.bind([frame.name for frame in self._arm_frames], str(client.client_id))
+            client.scene.add_frame(READY_NODE, show_axes=False, visible=False)
 
     def reset_camera(self) -> None:
         """Put this client's camera at the study viewpoint (quick: only queues messages)."""
@@ -530,7 +540,13 @@ class ViserClientView:
         camera.up_direction = CAMERA_UP
 
     def set_arm(self, arm_wxyz: np.ndarray) -> None:
-        """Pose the 7 arm joint frames in one atomic update. Shape: (7, 4)."""
+        """Pose the 7 arm joint frames at once. Shape: (7, 4).
+
+        Through the relay's stream (it only queues the pose), else in one atomic viser update.
+        """
+        if self._stream is not None:
+            self._stream.post(arm_wxyz)
+            return
         with self.client.atomic():
             for frame, wxyz in zip(self._arm_frames, arm_wxyz, strict=True):
                 frame.wxyz = wxyz

@@ -20,12 +20,14 @@ import time
 from collections.abc import Callable, Coroutine
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
+from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 import viser
 
 from app.viewer.hub import PlaybackHub, is_preview_token
 from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
+from app.viewer.stream import STREAM_QUERY, ArmStreams
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +57,13 @@ def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -
     if connection.request is None:
         raise KeyError(client.client_id)
     return str(connection.request.path)
+
+
+def stream_id_from_path(path: str) -> str | None:
+    """The relay's arm stream named in the path's query (`?stream=<id>`), else None."""
+    query = parse_qs(urlsplit(path).query)
+    values = query.get(STREAM_QUERY)
+    return values[0] if values else None
 
 
 def token_from_path(path: str) -> str | None:
@@ -184,6 +193,8 @@ class ViewerServer:
         self._on_pick = on_pick
         self._on_camera = on_camera
         self._views: dict[int, tuple[str, ViserClientView, CameraThrottle]] = {}
+        # The relays' arm streams: a client that names one gets its poses through it.
+        self.streams = ArmStreams()
         self._lock = threading.Lock()
         # Pick and camera callbacks may write to the database: run them in order on one worker
         # thread, never on viser's event loop or thread pool.
@@ -222,10 +233,12 @@ class ViewerServer:
     def _connect(self, client: viser.ClientHandle) -> None:
         # Runs on viser's thread pool after the client's first camera message.
         try:
-            token = token_from_path(client_request_path(self.server, client))
+            path = client_request_path(self.server, client)
         except KeyError:
             log.warning("viewer client %s vanished before it could be attached", client.client_id)
             return
+        token = token_from_path(path)
+        stream = self.streams.get(stream_id_from_path(path))
         snapshot = self._hub.snapshot(token) if token else None
         if token is None or snapshot is None:
             log.warning("viewer client %s has no known participant", client.client_id)
@@ -233,10 +246,14 @@ class ViewerServer:
         preview = is_preview_token(token)
         if preview:
             camera = CameraSpec(self._camera.position, self._camera.look_at, allow_control=True)
-            view = ViserClientView(client, self._assets, camera=camera, on_pick=None)
+            view = ViserClientView(client, self._assets, camera=camera, on_pick=None, stream=stream)
         else:
             view = ViserClientView(
-                client, self._assets, camera=self._camera, on_pick=self._pick_reporter(token)
+                client,
+                self._assets,
+                camera=self._camera,
+                on_pick=self._pick_reporter(token),
+                stream=stream,
             )
         view_state, pose = snapshot
         if view_state.camera is not None and not preview:  # the block's camera from the start

@@ -203,4 +203,5 @@ async def preview_viewer_socket(websocket: WebSocket, preview_id: str) -> None:
     ):
         await websocket.close(code=CLOSE_UNKNOWN_TOKEN)
         return
-    await relay(websocket, f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{preview_id}")
+    upstream = f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{preview_id}"
+    await relay(websocket, upstream, streams=state.viewer.streams)

@@ -59,4 +59,5 @@ async def viewer_socket(websocket: WebSocket, token: str) -> None:
     if state.viewer is None or not await state.db.run(lambda: _known(state, token)):
         await websocket.close(code=CLOSE_UNKNOWN_TOKEN)
         return
-    await relay(websocket, f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{token}")
+    upstream = f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{token}"
+    await relay(websocket, upstream, streams=state.viewer.streams)
