@@ -3,9 +3,15 @@
 Starts `python -m app serve` on a scratch database (a fresh one for every viewer count), then
 1. one scripted viser client (app/simulate/viewer_client.py) counts the bytes it receives until its
    scene is complete;
-2. N scripted clients watch sections 1-3 of their own participant at the same time, while the
-   server process's CPU time is read from /proc (from the play requests to the sections' last
-   frame; the benchmark sends no request meanwhile) and each client counts its frames;
+2. N scripted clients watch sections 1-3 of their own participant's first motion at the same
+   time, while the server process's CPU time is read from /proc and each client counts the
+   frames that move the arm. "While playing" is the part of each section in which every
+   viewer's arm moves (from STEADY_MARGIN_S after the last viewer's first frame to
+   STEADY_MARGIN_S before the first viewer's last); "whole sections" run from the play
+   requests to the last frame, so they also hold the requests and the milestones (and, after
+   the practice motion's last section, the next block's table for the participants whose next
+   block differs). The benchmark sends no request in either window; the CPU of every other
+   process on the machine is printed beside it;
 3. headless Chromium (if /usr/bin/chromium exists) opens a participant page and times how long
    until the robot's red is on screen.
 
@@ -50,6 +56,9 @@ QUIET_S = 1.5  # no message for this long: the scene is complete
 SECTION_QUIET_S = 0.5  # no frame for this long after a play: the section has ended
 CPU_SAMPLE_S = 0.05  # the server's CPU time is read this often
 POSE = "SetOrientationMessage"  # a frame holding one is a frame of the arm's motion
+# While playing: from this long after every viewer's first frame of a section to this long
+# before the first viewer's last (the play requests and the milestones are outside).
+STEADY_MARGIN_S = 0.3
 
 
 def cpu_seconds(pid: int) -> float:
@@ -78,6 +87,7 @@ def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
         "STUDY_ADMIN_PASSWORD": "bench",
         "STUDY_PORT": str(port),
         "STUDY_CACHE_DIR": str(ROOT / "data" / "cache"),
+        "STUDY_ENROL_RATE_PER_MINUTE": "0",  # one address enrols every viewer's participant
     }
     proc = subprocess.Popen(
         [sys.executable, *SERVER_COMMAND],
@@ -123,24 +133,26 @@ def machine_busy_seconds() -> float:
     return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
 
 
-Reading = tuple[float, float, float]  # wall time, server CPU s, CPU s of everything else
+# wall time; CPU seconds of the server, of this benchmark (its clients), of every other process
+Reading = tuple[float, float, float, float]
 
 
-def cpu_at(samples: list[Reading], t: float) -> tuple[float, float]:
-    """(server, everything else) CPU seconds at wall time `t`, interpolated between readings."""
+def cpu_at(samples: list[Reading], t: float) -> tuple[float, float, float]:
+    """(server, benchmark, everything else) CPU seconds at wall time `t`, interpolated."""
     for (t0, *c0), (t1, *c1) in itertools.pairwise(samples):
         if t0 <= t <= t1:
             f = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-            return c0[0] + (c1[0] - c0[0]) * f, c0[1] + (c1[1] - c0[1]) * f
-    _, server, other = samples[-1] if t > samples[-1][0] else samples[0]
-    return server, other
+            server, mine, other = (a + (b - a) * f for a, b in zip(c0, c1, strict=True))
+            return server, mine, other
+    _, server, mine, other = samples[-1] if t > samples[-1][0] else samples[0]
+    return server, mine, other
 
 
 async def sample_cpu(pid: int, samples: list[Reading]) -> None:
-    """The server's CPU time, and that of every other process but this benchmark."""
     while True:
         server, mine = cpu_seconds(pid), cpu_seconds(os.getpid())
-        samples.append((time.perf_counter(), server, machine_busy_seconds() - server - mine))
+        other = machine_busy_seconds() - server - mine
+        samples.append((time.perf_counter(), server, mine, other))
         await asyncio.sleep(CPU_SAMPLE_S)
 
 
@@ -159,25 +171,53 @@ def stop_py_spy(proc: subprocess.Popen[bytes]) -> None:
     proc.wait(timeout=60)
 
 
-def profile_summary(path: Path, top: int = 25) -> str:
-    """Shares of the server's busy samples: per thread, then per function (own time, and
-    time inside it including callees), from py-spy's raw (collapsed stacks) output."""
+# Where a busy sample of the server was, by the first of these frames on its stack.
+PROFILE_PARTS = (
+    ("HTTP requests (play, rankings, states)", "RequestResponseCycle.run_asgi"),
+    ("milestones: storage, then the next view", "PlaybackHub._deliver_milestones"),
+    ("player thread: hub tick, set_arm", "PlaybackHub._run"),
+    ("viser's event loop (per-viewer buffers, serialisation, websocket)", "_background_worker"),
+    ("viser's thread pool (scene builds)", "_worker (concurrent/futures/thread.py"),
+    ("uvicorn's event loop: the viewers' websockets (relay, arm streams)", "Server.run"),
+)
+
+
+# Frames on every stack of a thread (its start, the event loop's run): not worth listing.
+PROFILE_PLUMBING = (
+    "threading.py",
+    "<frozen runpy>",
+    "asyncio/runners.py",
+    "asyncio/base_events.py",
+    "uvicorn/main.py",
+    "uvicorn/server.py",
+    "uvicorn/_compat.py",
+    "app/__main__.py",
+    "concurrent/futures/thread.py",
+)
+
+
+def profile_summary(path: Path, top: int = 20) -> str:
+    """Shares of the server's busy samples: by part of the server, then by function (own time,
+    and time inside it with its callees), from py-spy's raw (collapsed stacks) output."""
     stacks: list[tuple[list[str], int]] = []
     for line in path.read_text().splitlines():
         frames, _, count = line.rpartition(" ")
         if frames:
             stacks.append((frames.split(";"), int(count)))
     total = sum(count for _, count in stacks) or 1
-    threads: collections.Counter[str] = collections.Counter()
+    parts: collections.Counter[str] = collections.Counter()
     own: collections.Counter[str] = collections.Counter()
     inside: collections.Counter[str] = collections.Counter()
     for frames, count in stacks:
-        threads[frames[0].split(": ", 1)[-1]] += count
+        stack = ";".join(frames)
+        part = next((name for name, mark in PROFILE_PARTS if mark in stack), "other")
+        parts[part] += count
         own[frames[-1]] += count
         for frame in set(frames[1:]):
-            inside[frame] += count
-    lines = [f"  {total} busy samples; by thread:"]
-    lines += [f"    {100 * c / total:5.1f}%  {name}" for name, c in threads.most_common(8)]
+            if not any(mark in frame for mark in PROFILE_PLUMBING):
+                inside[frame] += count
+    lines = [f"  {total} busy samples of the server; by part:"]
+    lines += [f"    {100 * c / total:5.1f}%  {name}" for name, c in parts.most_common()]
     lines.append("  own time:")
     lines += [f"    {100 * c / total:5.1f}%  {name}" for name, c in own.most_common(top)]
     lines.append("  inside (with callees):")
@@ -225,8 +265,11 @@ async def watch_all(
     spy = start_py_spy(pid, profile) if profile is not None else None
     if spy is not None:
         await asyncio.sleep(1.0)  # py-spy attaches
-    busy_cpu = other_cpu = busy_wall = 0.0
-    rates: list[float] = []
+    busy_cpu = busy_wall = 0.0  # whole sections: from the play requests to the last frame
+    steady_cpu = steady_bench = steady_other = steady_wall = 0.0  # while every arm moves
+    steady_frames = 0
+    rates: list[float] = []  # frames/s of each viewer and section, while every arm moves
+    section_rates: list[float] = []  # the same from each viewer's first frame to its last
     for section in (1, 2, 3):
         before = [st["step"]["index"] for st in await states()]
         wall0 = time.perf_counter()
@@ -245,14 +288,24 @@ async def watch_all(
                     break
             await asyncio.sleep(0.1)
         end = max(lasts)
-        (server0, other0), (server1, other1) = cpu_at(samples, wall0), cpu_at(samples, end)
-        busy_cpu += server1 - server0
-        other_cpu += other1 - other0
+        busy_cpu += cpu_at(samples, end)[0] - cpu_at(samples, wall0)[0]
         busy_wall += end - wall0
-        for times in arrivals:
-            played = [t for t in times if t >= wall0]
-            if len(played) > 1:
-                rates.append((len(played) - 1) / (played[-1] - played[0]))
+        played = [[t for t in times if t >= wall0] for times in arrivals]
+        for times in played:
+            if len(times) > 1:
+                section_rates.append((len(times) - 1) / (times[-1] - times[0]))
+        start = max(times[0] for times in played) + STEADY_MARGIN_S
+        stop = min(times[-1] for times in played) - STEADY_MARGIN_S
+        if stop - start > STEADY_MARGIN_S:
+            (server0, bench0, other0) = cpu_at(samples, start)
+            (server1, bench1, other1) = cpu_at(samples, stop)
+            steady_cpu += server1 - server0
+            steady_bench += bench1 - bench0
+            steady_other += other1 - other0
+            steady_wall += stop - start
+            counts = [sum(start <= t <= stop for t in times) for times in played]
+            steady_frames += sum(counts)
+            rates += [count / (stop - start) for count in counts]
         if section < 3:
             await asyncio.gather(
                 *(
@@ -270,12 +323,17 @@ async def watch_all(
         await ws.close()
     for task in drains:
         task.cancel()
+    steady_wall = steady_wall or float("nan")  # sections too short to have a steady part
     return {
-        "cpu_percent_of_one_core": 100 * busy_cpu / busy_wall,
-        "other_processes_percent": 100 * other_cpu / busy_wall,
+        "cpu_percent_of_one_core": 100 * steady_cpu / steady_wall,
+        "other_processes_percent": 100 * steady_other / steady_wall,
+        "benchmark_percent": 100 * steady_bench / steady_wall,
+        "cpu_us_per_frame": 1e6 * steady_cpu / max(steady_frames, 1),
+        "section_cpu_percent_of_one_core": 100 * busy_cpu / busy_wall,
         "playing_seconds": busy_wall,
-        "frames_per_viewer_per_second": sum(rates) / len(rates),
-        "slowest_viewer_frames_per_second": min(rates),
+        "frames_per_viewer_per_second": sum(rates) / len(rates) if rates else float("nan"),
+        "slowest_viewer_frames_per_second": min(rates, default=float("nan")),
+        "section_frames_per_second": sum(section_rates) / len(section_rates),
     }
 
 
@@ -341,15 +399,9 @@ def run(args: argparse.Namespace) -> None:
                 figures = asyncio.run(protocol_figures(base, proc.pid, viewers, profile))
                 if figures:
                     rows.append((viewers, figures))
-                    print(
-                        f"{viewers} viewers: server CPU {figures['cpu_percent_of_one_core']:.1f}%"
-                        f" of one core ({figures['cpu_percent_of_one_core'] / viewers:.2f}% per"
-                        f" viewer) over {figures['playing_seconds']:.1f} s of motion;"
-                        f" {figures['frames_per_viewer_per_second']:.1f} frames/s per viewer"
-                        f" (slowest {figures['slowest_viewer_frames_per_second']:.1f});"
-                        f" other processes {figures['other_processes_percent']:.0f}% of a core",
-                        flush=True,
-                    )
+                    if len(rows) == 1:
+                        print(TABLE_HEAD)
+                    print(table_row(viewers, figures), flush=True)
                 if profile is not None:
                     print(profile_summary(profile), flush=True)
                 last = i == len(args.viewers)
@@ -360,19 +412,29 @@ def run(args: argparse.Namespace) -> None:
             finally:
                 proc.terminate()
                 proc.wait(timeout=10)
-    print(
-        "\n| viewers | server CPU, % of one core | % per viewer | frames/s each (slowest)"
-        " | other processes, % of a core |"
+    print("\n" + TABLE_HEAD)
+    for viewers, figures in rows:
+        print(table_row(viewers, figures))
+
+
+TABLE_HEAD = (
+    "| viewers | server CPU while playing, % of one core | % per viewer"
+    " | frames/s each (slowest) | server CPU per frame sent (% of a core per viewer at 30/s)"
+    " | whole sections with play requests and milestones: server CPU, % of one core"
+    " (frames/s each) | the benchmark's clients / other processes, % of a core |"
+    "\n|---|---|---|---|---|---|---|"
+)
+
+
+def table_row(viewers: int, f: dict[str, float]) -> str:
+    cpu, per_frame = f["cpu_percent_of_one_core"], f["cpu_us_per_frame"]
+    rate, slowest = f["frames_per_viewer_per_second"], f["slowest_viewer_frames_per_second"]
+    section = f"{f['section_cpu_percent_of_one_core']:.1f} ({f['section_frames_per_second']:.1f})"
+    return (
+        f"| {viewers} | {cpu:.1f} | {cpu / viewers:.2f} | {rate:.1f} ({slowest:.1f})"
+        f" | {per_frame:.0f} µs ({per_frame * 30 / 1e4:.2f}) | {section}"
+        f" | {f['benchmark_percent']:.0f} / {f['other_processes_percent']:.0f} |"
     )
-    print("|---|---|---|---|---|")
-    for viewers, f in rows:
-        cpu = f["cpu_percent_of_one_core"]
-        rate, slowest = f["frames_per_viewer_per_second"], f["slowest_viewer_frames_per_second"]
-        other = f["other_processes_percent"]
-        print(
-            f"| {viewers} | {cpu:.1f} | {cpu / viewers:.2f} | {rate:.1f} ({slowest:.1f})"
-            f" | {other:.0f} |"
-        )
 
 
 def main() -> None:
