@@ -78,6 +78,9 @@ def serve(args: argparse.Namespace) -> int:
         access_log=settings.access_log,  # off by default: it would log client addresses
         proxy_headers=True,
         forwarded_allow_ips=settings.forwarded_allow_ips,
+        # The only websockets are the viewers', whose frames viser already compresses (zstd):
+        # deflating them again took a third of the CPU of sending the arm's poses.
+        ws_per_message_deflate=False,
     )
     return 0
 
