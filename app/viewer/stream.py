@@ -41,7 +41,9 @@ import zstandard
 READY_NODE = "/arm_stream_ready"
 STREAM_QUERY = "stream"  # the upstream URL's query parameter that names the relay's stream
 HEADER_BYTES = 16  # viser's frame header: decompressed and compressed size, uint64 LE each
-ZSTD_LEVEL = 1  # what viser's own producer uses
+# viser's producer uses level 1; on a frame of 7 orientations (about 1 kB of msgpack) level -1
+# packs as small (450 bytes) in 2 us instead of 5.
+ZSTD_LEVEL = -1
 
 _encoder = msgspec.msgpack.Encoder()
 _decoder = msgspec.msgpack.Decoder()
@@ -70,13 +72,15 @@ def decode_messages(frame: bytes) -> list[dict[str, Any]]:
     return list(_decoder.decode(inner)["messages"])
 
 
+Pose = list[list[float]]  # one wxyz row per joint
+
+
 def orientation_messages(
-    names: Sequence[str], owner: str, pose: np.ndarray, joints: Sequence[int]
+    names: Sequence[str], owner: str, pose: Pose, joints: Sequence[int]
 ) -> list[dict[str, Any]]:
     """viser's `SetOrientationMessage` for these joints, field for field as viser packs it."""
-    rows = pose.tolist()
     return [
-        {"name": names[j], "wxyz": rows[j], "owner": owner, "type": "SetOrientationMessage"}
+        {"name": names[j], "wxyz": pose[j], "owner": owner, "type": "SetOrientationMessage"}
         for j in joints
     ]
 
@@ -118,12 +122,12 @@ class ArmStream:
         self._lock = threading.Lock()
         self._names: tuple[str, ...] = ()
         self._owner = ""
-        self._pending: np.ndarray | None = None
+        self._pending: Pose | None = None
         self._closed = False
         # Event-loop side.
         self._wake = asyncio.Event()
         self._live = False
-        self._sent: np.ndarray | None = None  # the pose the browser has (None: unknown)
+        self._sent: Pose | None = None  # the pose the browser has (None: unknown)
 
     @property
     def live(self) -> bool:
@@ -138,7 +142,7 @@ class ArmStream:
 
     def post(self, arm_wxyz: np.ndarray) -> None:
         """Show this pose (Shape: (J, 4), J = the bound joints); the newest pose wins."""
-        pose = np.array(arm_wxyz, dtype=float)  # a copy: the caller's array may change
+        pose: Pose = np.asarray(arm_wxyz, dtype=float).tolist()  # a copy, as plain floats
         with self._lock:
             if self._closed:
                 return
@@ -166,10 +170,11 @@ class ArmStream:
             names, owner = self._names, self._owner
         if pose is None or not names:
             return None
-        if self._sent is None:
+        sent = self._sent
+        if sent is None:
             joints: Sequence[int] = range(len(names))
         else:
-            joints = np.flatnonzero((pose != self._sent).any(axis=1)).tolist()
+            joints = [j for j in range(len(pose)) if pose[j] != sent[j]]
             if not joints:
                 return None
         self._sent = pose

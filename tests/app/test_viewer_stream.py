@@ -290,7 +290,7 @@ def test_a_posted_pose_is_copied() -> None:
 
 def test_the_stream_packs_exactly_what_viser_packs() -> None:
     pose = np.random.default_rng(2).normal(size=(7, 4))
-    ours = orientation_messages(NAMES, "12", pose, range(7))
+    ours = orientation_messages(NAMES, "12", pose.tolist(), range(7))
     theirs = []
     for name, wxyz in zip(NAMES, pose, strict=True):
         message = SetOrientationMessage(name, tuple(float(v) for v in wxyz))
