@@ -32,6 +32,9 @@ Vec3 = tuple[float, float, float]
 # whose "." never occurs in a participant token (URL-safe base64), so the two cannot collide.
 # The hub never asks `view_provider` (the database) about them and never emits their milestones.
 PREVIEW_PREFIX = "preview."
+# A section starts this much before its first tick was due, so that a tick on time to the
+# microsecond (or a rounding error in the grid) does not land a hair before its sample.
+GRID_SLACK_S = 1e-4
 
 
 def new_preview_id() -> str:
@@ -435,8 +438,15 @@ class PlaybackHub:
                 batch.insert(0, first)
             self._deliver(batch)
 
-    def tick(self, now: float) -> None:
-        """Advance every playback to wall-clock time `now` (monotonic seconds)."""
+    def tick(self, now: float, due: float | None = None) -> None:
+        """Advance every playback to wall-clock time `now` (monotonic seconds).
+
+        `due` is when this tick was due (the player ticks on a fixed grid, and a tick runs a
+        little after it is due); a section that starts on this tick is indexed from then. From
+        `now` instead, a section that started on a late tick had each later, less late tick
+        fall a fraction of a sample short: that tick repeated the last sample and the next one
+        skipped a sample (15% of the frames with 100 viewers).
+        """
         updates: list[tuple[list[ClientView], np.ndarray]] = []
         with self._lock:
             for token, entry in self._participants.items():
@@ -446,7 +456,7 @@ class PlaybackHub:
                 attached = bool(entry.clients)
                 if playback.t0 is None:
                     if attached or not self._require_viewer:
-                        playback.t0 = now
+                        playback.t0 = now if due is None else min(due, now) - GRID_SLACK_S
                         playback.last_index = 0
                         if playback.record:
                             self._notify("started", token, playback.play_id)
@@ -493,7 +503,7 @@ class PlaybackHub:
                 next_tick = time.monotonic()
                 continue
             try:
-                self.tick(time.monotonic())
+                self.tick(time.monotonic(), due=next_tick)
             except Exception:
                 log.exception("player tick failed")
             next_tick += period
@@ -501,4 +511,6 @@ class PlaybackHub:
             if delay > 0:
                 self._stop.wait(delay)
             else:
-                next_tick = time.monotonic()  # overloaded: skip ahead rather than burst
+                # Overloaded: skip the ticks already missed rather than burst, on the same
+                # grid (the sections that play were started on it).
+                next_tick += period * (-delay // period)

@@ -96,6 +96,20 @@ def test_a_section_waits_for_a_viewer_then_plays_by_wall_clock() -> None:
     assert late.poses[-1][0, 0] == 10.0  # a reload after the section shows where it stopped
 
 
+def test_a_section_started_on_a_late_tick_shows_every_sample_on_time_ticks() -> None:
+    # The player ticks on a grid (due every 0.1 s here) and each tick runs a little late. A
+    # section that starts on a tick 4 ms late is indexed from when that tick was due, so the
+    # later ticks, less late, still show one new sample each: none repeated, none skipped.
+    hub = make_hub(Recorder())
+    client = FakeClient()
+    hub.attach("known-a", client)
+    hub.play("known-a", play_id=1, view=rest(), arm_wxyz=samples(6))
+    lateness = [0.004, 0.0002, 0.001, 0.0, 0.003, 0.0001]
+    for k, late in enumerate(lateness):
+        hub.tick(200.0 + 0.1 * k + late, due=200.0 + 0.1 * k)
+    assert [pose[0, 0] for pose in client.poses if pose[0, 0] >= 0] == [1.0, 2.0, 3.0, 4.0, 5.0]
+
+
 def test_only_the_participants_own_viewers_move() -> None:
     hub = make_hub(Recorder())
     a, b = FakeClient(), FakeClient()
