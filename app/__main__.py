@@ -61,7 +61,7 @@ def serve(args: argparse.Namespace) -> int:
     print(
         f"Study: {definition.name} ({definition.source}), {definition.n_trials} trials", flush=True
     )
-    app = create_app(settings, definition)
+    app = create_app(settings, definition, freeze_heap=True)
     base = settings.base_url
     print(
         "\n"

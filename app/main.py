@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import secrets
 from collections.abc import AsyncIterator
@@ -68,9 +69,16 @@ REFUSALS: dict[type[Exception], int] = {
 
 
 def create_app(
-    settings: Settings | None = None, definition: StudyDefinition | None = None
+    settings: Settings | None = None,
+    definition: StudyDefinition | None = None,
+    *,
+    freeze_heap: bool = False,
 ) -> FastAPI:
-    """The study server. The database must already be migrated (`python -m app serve` does)."""
+    """The study server. The database must already be migrated (`python -m app serve` does).
+
+    `freeze_heap` (the served process; not tests, which start many apps in one process): once
+    started, keep what was built out of the garbage collector's full passes (`gc.freeze`).
+    """
     settings = settings or get_settings()
     definition = definition or load_definition(settings.definition)
 
@@ -144,6 +152,12 @@ def create_app(
         )
         app.state.signer = session_signer(settings)
         app.state.login_limiter = RateLimiter(settings.login_attempts_per_minute)
+        if freeze_heap:
+            # What is built by now (motions, meshes, the viewer server, libraries) lives as long
+            # as the server: out of the garbage collector's full passes, which walked its 400k
+            # objects and stopped every thread, the player's too, for 0.3 s each.
+            gc.collect()
+            gc.freeze()
         try:
             yield
         finally:
