@@ -58,7 +58,8 @@ CPU_SAMPLE_S = 0.05  # the server's CPU time is read this often
 POSE = "SetOrientationMessage"  # a frame holding one is a frame of the arm's motion
 # While playing: from this long after every viewer's first frame of a section to this long
 # before the first viewer's last (the play requests and the milestones are outside).
-STEADY_MARGIN_S = 0.3
+STEADY_MARGIN_S = 0.1
+STEADY_MIN_S = 0.3  # a section whose viewers all move for less is left out of "while playing"
 
 
 def cpu_seconds(pid: int) -> float:
@@ -296,7 +297,7 @@ async def watch_all(
                 section_rates.append((len(times) - 1) / (times[-1] - times[0]))
         start = max(times[0] for times in played) + STEADY_MARGIN_S
         stop = min(times[-1] for times in played) - STEADY_MARGIN_S
-        if stop - start > STEADY_MARGIN_S:
+        if stop - start >= STEADY_MIN_S:
             (server0, bench0, other0) = cpu_at(samples, start)
             (server1, bench1, other1) = cpu_at(samples, stop)
             steady_cpu += server1 - server0
