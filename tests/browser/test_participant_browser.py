@@ -1,5 +1,6 @@
 """A participant in real headless Chromium: consent, a trial ranked by 3D clicks, a reload in
-the middle, the questionnaire and completion; the 3D canvas must show the robot.
+the middle, the questionnaire and completion; the 3D canvas must show the robot, and the arm
+must have moved when a section has played.
 
 Uses Debian's /usr/bin/chromium (the Makefile installs it) through Playwright; no browser is
 downloaded. Screenshots go to test-artifacts/browser/.
@@ -50,6 +51,16 @@ def red_pixels(png: bytes) -> int:
 
     rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
     return int(((rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)).sum())
+
+
+def changed_pixels(before: bytes, after: bytes) -> int:
+    """Pixels whose colour differs clearly between two screenshots of the same size."""
+    from PIL import Image
+
+    a, b = (
+        np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int) for png in (before, after)
+    )
+    return int((np.abs(a - b).sum(axis=2) > 60).sum())
 
 
 def shot(page, name: str) -> Path:  # type: ignore[no-untyped-def]
@@ -103,10 +114,14 @@ def test_a_participant_takes_the_study_in_chromium(
     assert play_section_ready is not None
     frame = page.locator("#viewer")
     page.wait_for_timeout(1500)
-    assert red_pixels(frame.screenshot()) > 2000, "the 3D canvas does not show the robot"
+    at_rest = frame.screenshot()
+    assert red_pixels(at_rest) > 2000, "the 3D canvas does not show the robot"
     shot(page, "03-practice-before-play")
     page.click("#play")
     wait_step(page, "rank")
+    page.wait_for_timeout(500)
+    # The section's poses reached viser's own client: the arm is drawn where the section ended.
+    assert changed_pixels(at_rest, frame.screenshot()) > 1000, "the arm did not move"
     shot(page, "04-practice-rank")
 
     # Rank by clicking objects in the 3D view: each click fills the next rank.
