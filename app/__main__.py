@@ -61,7 +61,7 @@ def serve(args: argparse.Namespace) -> int:
     print(
         f"Study: {definition.name} ({definition.source}), {definition.n_trials} trials", flush=True
     )
-    app = create_app(settings, definition)
+    app = create_app(settings, definition, freeze_heap=True)
     base = settings.base_url
     print(
         "\n"
@@ -78,6 +78,9 @@ def serve(args: argparse.Namespace) -> int:
         access_log=settings.access_log,  # off by default: it would log client addresses
         proxy_headers=True,
         forwarded_allow_ips=settings.forwarded_allow_ips,
+        # The only websockets are the viewers', whose frames viser already compresses (zstd):
+        # deflating them again took a third of the CPU of sending the arm's poses.
+        ws_per_message_deflate=False,
     )
     return 0
 
