@@ -175,7 +175,7 @@ class Trajectory:
             raise ValueError(f"section number must be an integer, got {k!r}")
         if not 1 <= k <= self.n_sections:
             raise ValueError(f"section number must lie in 1..{self.n_sections}, got {k}")
-        bounds = [0, *(c.index for c in self.cuts), self.n_samples - 1]
+        bounds = self.section_bounds()
         return bounds[k - 1], bounds[k]
 
     def section_bounds(self) -> tuple[int, ...]:
