@@ -16,9 +16,18 @@ Starts `python -m app serve` on a scratch database (a fresh one for every viewer
    until the robot's red is on screen.
 
     .venv/bin/python bench/viewer.py [--viewers 1 10 50 100] [--browser-runs 3] [--py-spy DIR]
+        [--processes 1 2] [--proxy] [--database sqlite|postgresql]
+
+`--processes 2` runs two server processes on one PostgreSQL database behind Debian's nginx with
+the repository's configuration (deploy/nginx-scale.conf, app/simulate/proxy.py): every viewer
+and its participant's requests reach the process its token hashes to. The server CPU is the
+processes' sum, nginx's (master and workers) is printed apart. `--proxy` puts nginx in front of
+a single process too. PostgreSQL: STUDY_BENCH_POSTGRES_URL, else STUDY_TEST_POSTGRES_URL (the
+database is emptied).
 
 `--py-spy DIR` records the server with py-spy while the viewers watch (DIR/viewers-N.txt, raw
-collapsed stacks) and prints where its busy time went.
+collapsed stacks; DIR/viewers-N-app-K.txt per process with several) and prints where its busy
+time went.
 """
 
 from __future__ import annotations
@@ -26,8 +35,10 @@ from __future__ import annotations
 import argparse
 import asyncio
 import collections
+import contextlib
 import io
 import itertools
+import math
 import os
 import shutil
 import signal
@@ -35,6 +46,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,7 +62,9 @@ import numpy as np  # noqa: E402
 from app.simulate import viewer_client  # noqa: E402
 from app.simulate.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa: E402
 from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
-from app.simulate.server import free_port  # noqa: E402
+from app.simulate.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
+from app.simulate.server import ServerProcess  # noqa: E402
+from bench.scratch_db import fresh_database  # noqa: E402
 
 SERVER_COMMAND = ["-m", "app", "serve"]
 QUIET_S = 1.5  # no message for this long: the scene is complete
@@ -81,33 +96,19 @@ async def ready_participant(http: httpx.AsyncClient) -> str:
     return token
 
 
-def start_server(workdir: Path) -> tuple[subprocess.Popen[bytes], str]:
-    port = free_port()
-    env = os.environ | {
-        "STUDY_DATABASE_URL": f"sqlite:///{workdir / 'study.db'}",
+def server_env(database_url: str) -> dict[str, str]:
+    return {
+        "STUDY_DATABASE_URL": database_url,
         "STUDY_ADMIN_PASSWORD": "bench",
-        "STUDY_PORT": str(port),
         "STUDY_CACHE_DIR": str(ROOT / "data" / "cache"),
         "STUDY_ENROL_RATE_PER_MINUTE": "0",  # one address enrols every viewer's participant
     }
-    proc = subprocess.Popen(
-        [sys.executable, *SERVER_COMMAND],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 180
-    while True:
-        try:
-            if httpx.get(f"{base}/openapi.json", timeout=1).status_code == 200:
-                return proc, base
-        except httpx.HTTPError:
-            pass
-        if time.monotonic() > deadline or proc.poll() is not None:
-            raise SystemExit("server did not start")
-        time.sleep(0.2)
+
+
+def tree_cpu_seconds(pid: int) -> float:
+    """CPU of a process and its children (nginx: the master and its workers)."""
+    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    return cpu_seconds(pid) + sum(cpu_seconds(int(child)) for child in children)
 
 
 async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
@@ -134,26 +135,38 @@ def machine_busy_seconds() -> float:
     return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
 
 
-# wall time; CPU seconds of the server, of this benchmark (its clients), of every other process
-Reading = tuple[float, float, float, float]
+# Wall time; CPU seconds of the server processes, of this benchmark (its clients), of nginx
+# (0 without it), of every other process.
+Reading = tuple[float, float, float, float, float]
+Cpu = tuple[float, float, float, float]
 
 
-def cpu_at(samples: list[Reading], t: float) -> tuple[float, float, float]:
-    """(server, benchmark, everything else) CPU seconds at wall time `t`, interpolated."""
+@dataclass(frozen=True)
+class Watched:
+    """The processes whose CPU is read: the servers (summed) and nginx, if in front."""
+
+    servers: tuple[int, ...]
+    nginx: int | None = None
+
+
+def cpu_at(samples: list[Reading], t: float) -> Cpu:
+    """(servers, benchmark, nginx, everything else) CPU seconds at wall time `t`, interpolated."""
     for (t0, *c0), (t1, *c1) in itertools.pairwise(samples):
         if t0 <= t <= t1:
             f = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-            server, mine, other = (a + (b - a) * f for a, b in zip(c0, c1, strict=True))
-            return server, mine, other
-    _, server, mine, other = samples[-1] if t > samples[-1][0] else samples[0]
-    return server, mine, other
+            server, mine, nginx, other = (a + (b - a) * f for a, b in zip(c0, c1, strict=True))
+            return server, mine, nginx, other
+    _, server, mine, nginx, other = samples[-1] if t > samples[-1][0] else samples[0]
+    return server, mine, nginx, other
 
 
-async def sample_cpu(pid: int, samples: list[Reading]) -> None:
+async def sample_cpu(watched: Watched, samples: list[Reading]) -> None:
     while True:
-        server, mine = cpu_seconds(pid), cpu_seconds(os.getpid())
-        other = machine_busy_seconds() - server - mine
-        samples.append((time.perf_counter(), server, mine, other))
+        server = sum(map(cpu_seconds, watched.servers))
+        mine = cpu_seconds(os.getpid())
+        nginx = tree_cpu_seconds(watched.nginx) if watched.nginx is not None else 0.0
+        other = machine_busy_seconds() - server - mine - nginx
+        samples.append((time.perf_counter(), server, mine, nginx, other))
         await asyncio.sleep(CPU_SAMPLE_S)
 
 
@@ -227,14 +240,15 @@ def profile_summary(path: Path, top: int = 20) -> str:
 
 
 async def watch_all(
-    base: str, http: httpx.AsyncClient, n: int, pid: int, profile: Path | None = None
+    base: str, http: httpx.AsyncClient, n: int, watched: Watched, profiles: list[Path]
 ) -> dict[str, float]:
     """N viewers, each of their own participant, watch sections 1-3 of the first motion.
 
     The server's CPU is counted from the play requests to the last frame of the section, a
     window in which the benchmark sends no request (the end of a section is seen from the
     frames, and the participants' states are asked only afterwards). Frames/s count the frames
-    that move the arm, from each viewer's first of a section to its last.
+    that move the arm, from each viewer's first of a section to its last. `profiles`: a py-spy
+    output per server process, or none.
     """
     tokens = [await ready_participant(http) for _ in range(n)]
     sockets = [
@@ -254,20 +268,24 @@ async def watch_all(
 
     drains = [asyncio.create_task(drain(i)) for i in range(n)]
 
+    served_by: collections.Counter[str] = collections.Counter()
+
     async def states() -> list[dict]:
         responses = await asyncio.gather(*(http.get(f"/api/participants/{t}") for t in tokens))
+        served_by.clear()
+        served_by.update(r.headers.get("X-Study-Process", "?") for r in responses)
         return [r.json() for r in responses]
 
     while any(s["viewers"] == 0 for s in await states()):
         await asyncio.sleep(0.1)
     await asyncio.sleep(QUIET_S)
     samples: list[Reading] = []
-    sampler = asyncio.create_task(sample_cpu(pid, samples))
-    spy = start_py_spy(pid, profile) if profile is not None else None
-    if spy is not None:
+    sampler = asyncio.create_task(sample_cpu(watched, samples))
+    spies = [start_py_spy(pid, out) for pid, out in zip(watched.servers, profiles, strict=False)]
+    if spies:
         await asyncio.sleep(1.0)  # py-spy attaches
     busy_cpu = busy_wall = 0.0  # whole sections: from the play requests to the last frame
-    steady_cpu = steady_bench = steady_other = steady_wall = 0.0  # while every arm moves
+    steady_cpu = steady_bench = steady_nginx = steady_other = steady_wall = 0.0  # arms moving
     steady_frames = 0
     rates: list[float] = []  # frames/s of each viewer and section, while every arm moves
     section_rates: list[float] = []  # the same from each viewer's first frame to its last
@@ -298,10 +316,11 @@ async def watch_all(
         start = max(times[0] for times in played) + STEADY_MARGIN_S
         stop = min(times[-1] for times in played) - STEADY_MARGIN_S
         if stop - start >= STEADY_MIN_S:
-            (server0, bench0, other0) = cpu_at(samples, start)
-            (server1, bench1, other1) = cpu_at(samples, stop)
+            (server0, bench0, nginx0, other0) = cpu_at(samples, start)
+            (server1, bench1, nginx1, other1) = cpu_at(samples, stop)
             steady_cpu += server1 - server0
             steady_bench += bench1 - bench0
+            steady_nginx += nginx1 - nginx0
             steady_other += other1 - other0
             steady_wall += stop - start
             counts = [sum(start <= t <= stop for t in times) for times in played]
@@ -317,7 +336,7 @@ async def watch_all(
                     for t in tokens
                 )
             )
-    if spy is not None:
+    for spy in spies:
         stop_py_spy(spy)
     sampler.cancel()
     for ws in sockets:
@@ -329,6 +348,8 @@ async def watch_all(
         "cpu_percent_of_one_core": 100 * steady_cpu / steady_wall,
         "other_processes_percent": 100 * steady_other / steady_wall,
         "benchmark_percent": 100 * steady_bench / steady_wall,
+        "nginx_percent": 100 * steady_nginx / steady_wall if watched.nginx else float("nan"),
+        "viewers_per_process": dict(sorted(served_by.items())),
         "cpu_us_per_frame": 1e6 * steady_cpu / max(steady_frames, 1),
         "section_cpu_percent_of_one_core": 100 * busy_cpu / busy_wall,
         "playing_seconds": busy_wall,
@@ -376,7 +397,7 @@ def first_frame_seconds(base: str, runs: int) -> list[float]:
     return results
 
 
-async def protocol_figures(base: str, pid: int, viewers: int, profile: Path | None) -> dict:
+async def protocol_figures(base: str, watched: Watched, viewers: int, profiles: list[Path]) -> dict:
     async with httpx.AsyncClient(base_url=base, timeout=60) as http:
         if viewers == 0:
             total, seconds = await scene_bytes(base, http)
@@ -384,56 +405,87 @@ async def protocol_figures(base: str, pid: int, viewers: int, profile: Path | No
             print(f"scene bytes per client (GLB headers, table, objects): {total / 1e6:.3f} MB")
             print(f"  received in {seconds:.2f} s over loopback")
             return {}
-        return await watch_all(base, http, viewers, pid, profile)
+        return await watch_all(base, http, viewers, watched, profiles)
+
+
+@contextlib.contextmanager
+def serving(
+    database: str, scratch: Path, processes: int, proxy: bool
+) -> Iterator[tuple[str, Watched]]:
+    """The study on a fresh database: one process alone, or `processes` behind nginx."""
+    url = fresh_database(database, scratch / "study.db")
+    if url is None:
+        raise SystemExit("--database postgresql: set STUDY_BENCH_POSTGRES_URL")
+    env = server_env(url)
+    if processes == 1 and not proxy:
+        with ServerProcess(env) as server:
+            assert server.process is not None
+            yield server.base_url, Watched((server.process.pid,))
+        return
+    with ScaledOut(env, processes) as scaled:
+        pids = tuple(s.process.pid for s in scaled.servers if s.process is not None)
+        assert scaled.proxy.process is not None
+        yield scaled.base_url, Watched(pids, scaled.proxy.process.pid)
+
+
+def setup_name(processes: int, proxy: bool, database: str) -> str:
+    where = "alone" if processes == 1 and not proxy else "behind nginx"
+    return f"{processes} process{'es' if processes > 1 else ''} {where}, {database}"
 
 
 def run(args: argparse.Namespace) -> None:
     rows = []
-    for i, viewers in enumerate([0, *args.viewers]):
-        with tempfile.TemporaryDirectory() as tmp:
-            proc, base = start_server(Path(tmp))
-            try:
-                profile = None
+    for processes in args.processes:
+        setup = setup_name(processes, args.proxy, args.database)
+        print(f"\n## {setup}")
+        for i, viewers in enumerate([0, *args.viewers]):
+            with (
+                tempfile.TemporaryDirectory() as tmp,
+                serving(args.database, Path(tmp), processes, args.proxy) as (base, watched),
+            ):
+                profiles: list[Path] = []
                 if args.py_spy is not None and viewers:
                     args.py_spy.mkdir(parents=True, exist_ok=True)
-                    profile = args.py_spy / f"viewers-{viewers}.txt"
-                figures = asyncio.run(protocol_figures(base, proc.pid, viewers, profile))
+                    names = [""] if processes == 1 else [f"-app-{k + 1}" for k in range(processes)]
+                    profiles = [args.py_spy / f"viewers-{viewers}{name}.txt" for name in names]
+                figures = asyncio.run(protocol_figures(base, watched, viewers, profiles))
                 if figures:
-                    rows.append((viewers, figures))
+                    rows.append((setup, viewers, figures))
                     if len(rows) == 1:
                         print(TABLE_HEAD)
-                    print(table_row(viewers, figures), flush=True)
-                if profile is not None:
-                    print(profile_summary(profile), flush=True)
+                    print(table_row(setup, viewers, figures), flush=True)
+                for profile in profiles:
+                    print(f"profile {profile.name}:\n{profile_summary(profile)}", flush=True)
                 last = i == len(args.viewers)
                 if last and args.browser_runs and CHROMIUM.exists():
                     times = first_frame_seconds(base, args.browser_runs)
                     shown = ", ".join(f"{t:.2f}" for t in times)
                     print(f"time to first robot frame (headless Chromium, software GL): {shown} s")
-            finally:
-                proc.terminate()
-                proc.wait(timeout=10)
     print("\n" + TABLE_HEAD)
-    for viewers, figures in rows:
-        print(table_row(viewers, figures))
+    for setup, viewers, figures in rows:
+        print(table_row(setup, viewers, figures))
 
 
 TABLE_HEAD = (
-    "| viewers | server CPU while playing, % of one core | % per viewer"
+    "| setup | viewers (per process) | server CPU while playing, % of one core | % per viewer"
     " | frames/s each (slowest) | server CPU per frame sent (% of a core per viewer at 30/s)"
     " | whole sections with play requests and milestones: server CPU, % of one core"
-    " (frames/s each) | the benchmark's clients / other processes, % of a core |"
-    "\n|---|---|---|---|---|---|---|"
+    " (frames/s each) | nginx, % of a core | the benchmark's clients / other processes,"
+    " % of a core |"
+    "\n|---|---|---|---|---|---|---|---|---|"
 )
 
 
-def table_row(viewers: int, f: dict[str, float]) -> str:
+def table_row(setup: str, viewers: int, f: dict) -> str:
     cpu, per_frame = f["cpu_percent_of_one_core"], f["cpu_us_per_frame"]
     rate, slowest = f["frames_per_viewer_per_second"], f["slowest_viewer_frames_per_second"]
     section = f"{f['section_cpu_percent_of_one_core']:.1f} ({f['section_frames_per_second']:.1f})"
+    split = f["viewers_per_process"]
+    shown = f"{viewers} ({' + '.join(map(str, split.values()))})" if len(split) > 1 else viewers
+    nginx = "" if math.isnan(f["nginx_percent"]) else f"{f['nginx_percent']:.1f}"
     return (
-        f"| {viewers} | {cpu:.1f} | {cpu / viewers:.2f} | {rate:.1f} ({slowest:.1f})"
-        f" | {per_frame:.0f} µs ({per_frame * 30 / 1e4:.2f}) | {section}"
+        f"| {setup} | {shown} | {cpu:.1f} | {cpu / viewers:.2f} | {rate:.1f} ({slowest:.1f})"
+        f" | {per_frame:.0f} µs ({per_frame * 30 / 1e4:.2f}) | {section} | {nginx}"
         f" | {f['benchmark_percent']:.0f} / {f['other_processes_percent']:.0f} |"
     )
 
@@ -449,12 +501,31 @@ def main() -> None:
     )
     parser.add_argument("--browser-runs", type=int, default=3)
     parser.add_argument(
+        "--processes",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="server processes (more than 1: behind nginx, PostgreSQL only)",
+    )
+    parser.add_argument("--proxy", action="store_true", help="nginx in front of one process too")
+    parser.add_argument("--database", choices=["sqlite", "postgresql"], default="sqlite")
+    parser.add_argument(
         "--py-spy",
         type=Path,
         metavar="DIR",
         help="record the server with py-spy while the viewers watch: DIR/viewers-N.txt",
     )
-    run(parser.parse_args())
+    args = parser.parse_args()
+    if any(n < 1 for n in args.viewers):
+        parser.error("--viewers takes counts of at least 1")
+    if any(p < 1 or p > 8 for p in args.processes):
+        parser.error("--processes takes counts from 1 to 8")
+    if args.database == "sqlite" and (args.proxy or max(args.processes) > 1):
+        parser.error("several processes (and the proxy) need --database postgresql")
+    try:
+        run(args)
+    except ProxyUnavailable as exc:
+        raise SystemExit(f"the proxy did not start: {exc}") from exc
 
 
 if __name__ == "__main__":
