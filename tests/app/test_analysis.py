@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 from statsmodels.stats.multitest import multipletests
@@ -181,6 +181,8 @@ def test_h2_is_wilcoxon_on_participant_means_with_holm(
     assert [t.p_holm for t in result.h2] == pytest.approx(list(holm))
 
 
+# statsmodels' Holm collects garbage on every call (about 0.1 s): few examples, all shapes.
+@settings(max_examples=30, deadline=None)
 @given(
     st.lists(
         st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 0.01, 0.05, 0.5, 1.0])),

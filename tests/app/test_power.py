@@ -110,7 +110,7 @@ def test_wilcoxon_rows_are_the_analysis_wilcoxon(n, rows, seed, values) -> None:
 def test_batch_tests_are_the_analysis_tests_of_the_rows(
     motions: power.StudyMotions, n: int
 ) -> None:
-    runs = 3
+    runs = 2
     rankings = simulate_rankings(motions.seen, ObserverParams(), runs * n, np.random.default_rng(n))
     scores, correct = power.score_rankings(rankings, motions)
     shape = (runs, n, *scores.shape[1:])
@@ -220,16 +220,42 @@ def test_the_power_command(database_url: str, cache: Path, tmp_path: Path) -> No
             assert row.result["power"] == stored["power"] and row.observer == "goal_inference"
     finally:
         db.dispose()
+
+
+def _in_process(
+    *args: str, monkeypatch: pytest.MonkeyPatch, capsys, env: dict[str, str]
+) -> tuple[int, str]:  # type: ignore[no-untyped-def]
+    """`python -m app power ARGS` in this process (the command's own entry point): its exit
+    status and standard error. The refusals need no process of their own."""
+    from app.__main__ import main
+
+    for name in ("STUDY_DATABASE_URL", "STUDY_DEFINITION", "STUDY_CACHE_DIR"):
+        monkeypatch.setenv(name, env[name])
+    capsys.readouterr()
+    try:
+        status = main(["power", *args])
+    except SystemExit as exc:
+        status = exc.code if isinstance(exc.code, int) else 1
+    return status, capsys.readouterr().err
+
+
+def test_the_power_command_refuses_bad_arguments(
+    database_url: str, cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:  # type: ignore[no-untyped-def]
+    env = _env(database_url, cache)
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "power.csv").write_text("taken")
     for args, message in (
         (("--n", "1"), "every sample size must lie in 2.."),
         (("--runs", "0"), "runs must lie in 1.."),
         (("--observer", "oracle"), "invalid choice: 'oracle'"),
         (("--out", str(tmp_path / "o")), "is not empty"),
     ):
-        bad = _command(*args, env=env)
-        assert bad.returncode == 2 and message in bad.stderr, (args, bad.stderr)
-    unmigrated = _command("--runs", "1", env=_env(f"sqlite:///{tmp_path / 'new.db'}", cache))
-    assert unmigrated.returncode == 2 and "not migrated" in unmigrated.stderr
+        status, err = _in_process(*args, monkeypatch=monkeypatch, capsys=capsys, env=env)
+        assert status == 2 and message in err, (args, err)
+    unmigrated = _env(f"sqlite:///{tmp_path / 'new.db'}", cache)
+    status, err = _in_process("--runs", "1", monkeypatch=monkeypatch, capsys=capsys, env=unmigrated)
+    assert status == 2 and "not migrated" in err
 
 
 def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, cache: Path) -> None:

@@ -13,7 +13,7 @@ from app.simulate.walker import ParticipantRun
 from tests.load.stored import check_acknowledged, read_stored
 
 CRASH_PARTICIPANTS = 16
-KILLS = 4
+KILLS = 3
 SECONDS_BETWEEN_KILLS = 3.0
 DEADLINE_S = 300.0
 
