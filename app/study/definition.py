@@ -38,6 +38,11 @@ DEFAULT_SECTION_PLAYBACK = "continue"
 # Seconds: no section of any motion may be shorter (the validity check at start-up). Every
 # section of the default study lasts at least 0.8 s at its peak speed.
 DEFAULT_MIN_SECTION_DURATION = 0.75
+# The 3D view's multisampling. "auto": on, except where the browser draws WebGL in software
+# (SwiftShader, llvmpipe), where a multisampled frame of the robot takes about three times as long
+# (0.28 s instead of 0.09 s in headless Chromium) and the motion would play at a few frames/s.
+ANTIALIAS_CHOICES: tuple[str, ...] = ("auto", "always", "never")
+DEFAULT_ANTIALIAS = "auto"
 
 
 Vec3 = tuple[float, float, float]
@@ -85,6 +90,7 @@ class ViewerDef:
     allow_camera_control: bool
     min_screen_width: int
     min_screen_height: int
+    antialias: str = DEFAULT_ANTIALIAS  # one of ANTIALIAS_CHOICES
 
 
 @dataclass(frozen=True)

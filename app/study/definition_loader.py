@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from app.study.definition import (
+    ANTIALIAS_CHOICES,
+    DEFAULT_ANTIALIAS,
     DEFAULT_DEFINITION_PATH,
     DEFAULT_MAX_LENGTH,
     DEFAULT_MIN_SECTION_DURATION,
@@ -90,7 +92,7 @@ _VIEWER_KEYS: tuple[frozenset[str], frozenset[str]] = (
             "min_screen_height",
         }
     ),
-    frozenset(),
+    frozenset({"antialias"}),
 )
 _CONSENT_KEYS: tuple[frozenset[str], frozenset[str]] = (
     frozenset({"text", "agree_label", "decline_label"}),
@@ -353,6 +355,9 @@ class _Loader:
             ),
             min_screen_height=self.integer(
                 "viewer.min_screen_height", item["min_screen_height"], minimum=1
+            ),
+            antialias=self.choice(
+                "viewer.antialias", item.get("antialias", DEFAULT_ANTIALIAS), ANTIALIAS_CHOICES
             ),
         )
 

@@ -35,6 +35,40 @@ HEAD_PATCH = (
     " { display: none !important; }</style>"
 )
 CLOSE_UNKNOWN_TOKEN = 4404
+ANTIALIAS_MODES = ("auto", "always", "never")
+# WebGL renderers that draw on the CPU (Chromium's SwiftShader, Mesa's llvmpipe and softpipe,
+# Windows' Basic Render Driver): there a multisampled frame of the robot costs about three times
+# an unsampled one (0.28 s and 0.09 s in headless Chromium), so viser's three.js renderer is
+# asked for a context without multisampling. "auto" tells them from a probe context's renderer
+# name (unmasked where the browser allows); the answer is left on window.__viewerSoftwareGL.
+ANTIALIAS_PATCH = """<script>(() => {
+  const mode = "__MODE__";
+  const SOFTWARE = /swiftshader|llvmpipe|softpipe|software|basic render/i;
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  let software = null;
+  const isSoftware = () => {
+    if (software !== null) return software;
+    software = false;
+    try {
+      const gl = getContext.call(document.createElement("canvas"), "webgl");
+      if (gl) {
+        const info = gl.getExtension("WEBGL_debug_renderer_info");
+        const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+        software = SOFTWARE.test(name);
+        const lose = gl.getExtension("WEBGL_lose_context");
+        if (lose) lose.loseContext();
+      }
+    } catch (error) { software = false; }
+    window.__viewerSoftwareGL = software;
+    return software;
+  };
+  HTMLCanvasElement.prototype.getContext = function (kind, options, ...rest) {
+    if (/^(webgl2?|experimental-webgl)$/.test(kind) && (mode === "never" || isSoftware())) {
+      options = Object.assign({}, options, {antialias: false});
+    }
+    return getContext.call(this, kind, options, ...rest);
+  };
+})();</script>"""
 PRELOAD_URL = re.compile(r"/[A-Za-z0-9._/-]+")  # goes into an attribute: nothing to escape
 # A locked camera: viser's camera controls act on pointer drags (any button, one or two touch
 # points), the wheel and WASDQE/arrow keys, so those never reach the page's own listeners. viser
@@ -79,22 +113,33 @@ LOCK_CAMERA_PATCH = """<script>(() => {
 })();</script>"""
 
 
-def viewer_html(lock_camera: bool = False, preload: str | None = None) -> bytes:
-    """viser's single-file client with HEAD_PATCH (and LOCK_CAMERA_PATCH) first in <head>.
+def viewer_html(
+    lock_camera: bool = False, preload: str | None = None, antialias: str = "auto"
+) -> bytes:
+    """viser's single-file client with HEAD_PATCH (and LOCK_CAMERA_PATCH, ANTIALIAS_PATCH)
+    first in <head>.
 
     `preload` is the URL of the robot's mesh data: the browser fetches it while viser's client
     unpacks and connects (about a second), so the meshes draw as soon as their GLBs arrive.
+    `antialias`: "always" keeps viser's multisampling, "never" turns it off, "auto" turns it
+    off where the browser renders WebGL in software.
     """
     if preload is not None and not PRELOAD_URL.fullmatch(preload):
         raise ValueError(f"preload must be a same-origin path, got {preload!r}")
-    return _patched_client(bool(lock_camera), preload)
+    if antialias not in ANTIALIAS_MODES:
+        raise ValueError(
+            f"antialias must be one of {', '.join(ANTIALIAS_MODES)}, got {antialias!r}"
+        )
+    return _patched_client(bool(lock_camera), preload, antialias)
 
 
-@lru_cache(maxsize=8)
-def _patched_client(lock_camera: bool, preload: str | None) -> bytes:
+@lru_cache(maxsize=16)
+def _patched_client(lock_camera: bool, preload: str | None, antialias: str) -> bytes:
     html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
     head = html.index("<head>") + len("<head>")
     patch = HEAD_PATCH + (LOCK_CAMERA_PATCH if lock_camera else "")
+    if antialias != "always":
+        patch += ANTIALIAS_PATCH.replace("__MODE__", antialias)
     if preload is not None:
         # three.js's FileLoader fetches in cors mode with same-origin credentials: a preload
         # with crossorigin="anonymous" is the one its request matches.

@@ -355,6 +355,7 @@ def test_custom_study_with_its_own_layout(study_dir: Path) -> None:
     assert (study.n_sections, study.rank_after_sections, study.ranking_size) == (2, (1,), 3)
     assert study.viewer.camera_position == (2.0, 0.0, 1.5)
     assert study.viewer.allow_camera_control is True
+    assert study.viewer.antialias == "auto"  # left out: the default
     assert study.consent.text == "First paragraph.\n\nSecond paragraph."
     assert study.questions == (
         QuestionDef("why", "text", "Why?", required=False, max_length=10),
@@ -565,6 +566,10 @@ ERRORS: list[tuple[list[tuple[str, Any]], str]] = [
     (
         [("blocks[0].viewer", {"camera_position": [1, 0, 1], "camera_look_at": [1, 0, 1]})],
         "blocks[0].viewer.camera_look_at: must differ from camera_position",
+    ),
+    (
+        [("viewer.antialias", True)],
+        "viewer.antialias: must be one of 'auto', 'always', 'never', got True",
     ),
     ([("viewer.camera_position", [1, 2])], "viewer.camera_position: must be 3 finite numbers"),
     ([("viewer.camera_position", [1, 2, math.inf])], "viewer.camera_position: must be 3 finite"),

@@ -19,7 +19,7 @@ from PIL import Image
 
 from app.simulate import viewer_client
 from app.viewer.hub import PlaybackHub, ViewState
-from app.viewer.relay import HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
+from app.viewer.relay import ANTIALIAS_MODES, HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
 from app.viewer.scene import (
     RANK_COLOR,
     CameraSpec,
@@ -387,6 +387,18 @@ def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
     assert locked.index(LOCK_CAMERA_PATCH) < locked.index("<script data-p")  # runs before viser
     assert viewer_html(lock_camera=True) is viewer_html(lock_camera=True)  # cached per variant
     assert viewer_html() is viewer_html(lock_camera=False)
+
+
+def test_the_antialias_script_runs_before_viser_unless_multisampling_is_kept() -> None:
+    assert ANTIALIAS_MODES == ("auto", "always", "never")
+    auto, never, always = (viewer_html(antialias=m).decode() for m in ("auto", "never", "always"))
+    assert 'const mode = "auto"' in auto and 'const mode = "never"' in never
+    assert "__viewerSoftwareGL" not in always and "antialias: false" not in always
+    for page in (auto, never):
+        assert page.index("antialias: false") < page.index("<script data-p")  # before viser
+    assert viewer_html() == viewer_html(antialias="auto")  # the default
+    with pytest.raises(ValueError, match="antialias must be one of auto, always, never"):
+        viewer_html(antialias="sometimes")
 
 
 # -- previews ----------------------------------------------------------------------------------

@@ -116,6 +116,18 @@ def test_a_participant_takes_the_study_in_chromium(
     page.wait_for_timeout(1500)
     at_rest = frame.screenshot()
     assert red_pixels(at_rest) > 2000, "the 3D canvas does not show the robot"
+    # Headless Chromium draws WebGL in software (SwiftShader): viser's canvas without
+    # multisampling (the default study's viewer.antialias = "auto").
+    drawn = (
+        page.frame_locator("#viewer")
+        .locator("canvas")
+        .first.evaluate(
+            "c => ({software: window.__viewerSoftwareGL,"
+            " antialias: (c.getContext('webgl2') || c.getContext('webgl')).getContextAttributes()"
+            ".antialias})"
+        )
+    )
+    assert drawn == {"software": True, "antialias": False}, drawn
     shot(page, "03-practice-before-play")
     page.click("#play")
     wait_step(page, "rank")

@@ -181,7 +181,12 @@ def preview_viewer_page(request: Request, preview_id: str) -> Response:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such preview (it may have expired)")
     asset = request.app.state.viewer.assets.mesh_asset
     return Response(
-        viewer_html(lock_camera=False, preload=asset.url if asset is not None else None),
+        viewer_html(
+            lock_camera=False,
+            preload=asset.url if asset is not None else None,
+            # Drawn as the participants' views are drawn.
+            antialias=request.app.state.runtime.definition.viewer.antialias,
+        ),
         media_type="text/html; charset=utf-8",
         headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
     )

@@ -42,10 +42,12 @@ def viewer_page(token: str, request: Request) -> Response:
     if not _known(request.app.state, token):
         raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
     asset = request.app.state.viewer.assets.mesh_asset
+    viewer = request.app.state.runtime.definition.viewer
     return Response(
         viewer_html(
-            lock_camera=not request.app.state.runtime.definition.viewer.allow_camera_control,
+            lock_camera=not viewer.allow_camera_control,
             preload=asset.url if asset is not None else None,
+            antialias=viewer.antialias,
         ),
         media_type="text/html; charset=utf-8",
         headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
