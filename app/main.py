@@ -109,11 +109,12 @@ def create_app(
         )
         viewer_server = None
         if settings.viewer_enabled:
-            from app.viewer.scene import CameraSpec, robot_assets
+            from app.viewer.scene import CameraSpec, prepare_tiles, robot_assets
             from app.viewer.server import ViewerServer
 
             viewer = definition.viewer
             assets = robot_assets(settings.mesh_ratio, str(settings.cache_dir))
+            prepare_tiles(runtime.layouts.values(), definition.ranking_size)
             viewer_server = ViewerServer(
                 host=settings.viser_host,
                 port=settings.viser_port,

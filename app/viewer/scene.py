@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Coroutine, Sequence
+from collections.abc import Callable, Coroutine, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 import viser
+from viser import _messages as viser_messages
 from viser.transforms import SO3
 
 from app.viewer.assets import MeshAsset, mesh_asset
@@ -272,6 +273,36 @@ def tile_image(text: str, background: tuple[int, int, int]) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(image, dtype=np.uint8)[::-1])
 
 
+@lru_cache(maxsize=1024)
+def tile_png(text: str, background: tuple[int, int, int]) -> bytes:
+    """`tile_image` as PNG bytes, drawn and encoded once per process.
+
+    Every viewer of a layout shows the same tiles; viser's add_image would draw and encode each
+    again for every viewer (3-4 ms a tile, through imageio after a failed `import cv2`), which
+    made building the cluttered table's 20 tiles the largest part of a view's build.
+    """
+    import io
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(tile_image(text, background)).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def prepare_tiles(layouts: Iterable[Layout], ranks: int) -> int:
+    """Make every label and rank badge of these layouts ahead (about 1 ms a tile), so that no
+    viewer's build or ranking waits for one; the number of tiles."""
+    made = 0
+    for layout in layouts:
+        for obj in layout.objects:
+            tile_png(obj.label, LABEL_COLOR)
+            for rank in range(1, ranks + 1):
+                tile_png(badge_text(obj.label, rank), RANK_COLOR)
+            made += 1 + ranks
+    return made
+
+
 def badge_text(label: str, rank: int) -> str:
     """What a ranked object's gold tile says."""
     return f"{label} #{rank}"
@@ -435,16 +466,22 @@ class ViserClientView:
         """A flat tile on the table; `at` is its offset from the object's centre, z from the
         table top."""
         dx, dy, lift = at
-        return self.client.scene.add_image(
-            name,
-            tile_image(text, background),
-            render_width=LABEL_TILE[0],
-            render_height=LABEL_TILE[1],
-            format="png",
-            cast_shadow=False,
-            receive_shadow=False,
-            position=(dx, dy, -OBJECT_SIZE / 2 + lift),
-            wxyz=tile_wxyz(self._camera),
+        # What scene.add_image sends, with the PNG made once (tile_png); viser is pinned exactly.
+        message = viser_messages.ImageMessage(
+            name=name,
+            props=viser_messages.ImageProps(
+                _format="png",
+                _data=tile_png(text, background),
+                render_width=LABEL_TILE[0],
+                render_height=LABEL_TILE[1],
+                cast_shadow=False,
+                receive_shadow=False,
+                scale=1.0,
+            ),
+        )
+        position = (dx, dy, -OBJECT_SIZE / 2 + lift)
+        return viser.ImageHandle._make(
+            self.client.scene, message, name, tile_wxyz(self._camera), position, True
         )
 
     def _add_click_target(

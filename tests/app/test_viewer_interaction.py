@@ -26,8 +26,10 @@ from app.viewer.scene import (
     RobotAssets,
     badge_text,
     object_node_name,
+    prepare_tiles,
     robot_assets,
     tile_image,
+    tile_png,
 )
 from app.viewer.server import (
     CAMERA_LOG_INTERVAL_S,
@@ -310,6 +312,18 @@ def tile_text(message: viewer_client.ServerMessage, object_id: int, rank: int) -
     image = Image.open(io.BytesIO(message["props"]["_data"])).convert("RGB")
     label = load_layout(LAYOUT).by_id(object_id).label
     return bool(np.array_equal(np.asarray(image), tile_image(badge_text(label, rank), RANK_COLOR)))
+
+
+def test_tiles_are_made_ahead_once_per_process() -> None:
+    layout = load_layout(LAYOUT)
+    assert prepare_tiles([layout], 3) == len(layout.objects) * 4
+    before = tile_png.cache_info()
+    first = layout.objects[0].label
+    png = tile_png(badge_text(first, 3), RANK_COLOR)
+    assert tile_png.cache_info().hits == before.hits + 1  # made ahead, not again
+    assert tile_png.cache_info().misses == before.misses
+    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+    assert np.array_equal(image, tile_image(badge_text(first, 3), RANK_COLOR))
 
 
 def test_labels_are_tiles_on_the_table_from_the_first_frame(free_rig: Rig) -> None:
