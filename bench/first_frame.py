@@ -5,7 +5,8 @@ that counts every byte each way, then opens participant pages in headless Chromi
 software WebGL) with a script in the viewer frame that records, against the page's navigation
 start:
 
-- the viewer page (viser's client) arriving, and viser's app starting (its WebGL context);
+- the viewer page arriving, viser's client (its script, styles and zstd decoder, cached assets)
+  fetched, and viser's app starting (its WebGL context);
 - the websocket connecting and every batch of scene messages the page receives, with the kind
   of messages in it (the robot's meshes are `GlbMessage`s);
 - the robot's mesh data fetched over HTTP (when the viewer serves it as a cached asset);
@@ -274,7 +275,8 @@ def timeline(record: dict, origin: float) -> dict[str, float]:
     complete = next(f for f in frames if f["triangles"] >= ROBOT_COMPLETE * final)
     glb_batches = [b for b in ff["batches"] if "GlbMessage" in b["types"]]
     robot_batch = glb_batches[-1]["t"] if glb_batches else float("nan")
-    assets = [r for r in record["resources"] if "/viewer/assets/" in r["name"]]
+    assets = [r for r in record["resources"] if "/viewer/assets/baxter-" in r["name"]]
+    client = [r for r in record["resources"] if "/viewer/assets/viser-" in r["name"]]
 
     def s(t: float) -> float:
         return (t - origin) / 1000.0
@@ -292,6 +294,7 @@ def timeline(record: dict, origin: float) -> dict[str, float]:
         "first_batch": s(ff["batches"][0]["t"]),
         "robot_batch": s(robot_batch),
         "asset_fetched": s(max(r["end"] for r in assets)) if assets else float("nan"),
+        "client_fetched": s(max(r["end"] for r in client)) if client else float("nan"),
         "first_robot_frame": s(first_seen["end"]),
         "robot_complete": s(complete["end"]),
         "robot_frame_done": s(complete.get("done", complete["end"])),
@@ -299,6 +302,7 @@ def timeline(record: dict, origin: float) -> dict[str, float]:
         "busy_after_robot_batch_s": busy_s(robot_batch, complete["end"]),
         "robot_triangles": float(final),
         "asset_transfer": float(sum(r["transfer"] for r in assets)),
+        "client_transfer": float(sum(r["transfer"] for r in client)),
         "html_transfer": float(record["htmlTransfer"]),
     }
 
@@ -316,6 +320,7 @@ def wire(connections: list) -> dict[str, int]:
 
 MILESTONES = (
     ("viewer_html", "viewer page received"),
+    ("client_fetched", "viser's client fetched (script, styles)"),
     ("app_started", "viser's app started (WebGL context)"),
     ("ws_connected", "websocket connected"),
     ("first_batch", "first scene batch"),
@@ -346,6 +351,7 @@ def report(label: str, runs: list[tuple[dict[str, float], dict[str, int]]]) -> N
     print(f"    {'HTTP (pages, scripts, assets)':<40} {median('http_down', 1) / 1e6:7.3f} MB")
     print(f"      {'of which the viewer page':<38} {median('html_transfer') / 1e6:7.3f} MB")
     print(f"      {'of which the robot mesh asset':<38} {median('asset_transfer') / 1e6:7.3f} MB")
+    print(f"      {'of which viser client assets':<38} {median('client_transfer') / 1e6:7.3f} MB")
     print(f"    {'total':<40} {median('total_down', 1) / 1e6:7.3f} MB")
 
 

@@ -1,4 +1,5 @@
-"""The robot's mesh data as one HTTP asset that browsers cache; scene messages carry only headers.
+"""Files every viewer shares, as cached HTTP assets: the robot's mesh data (here; scene messages
+carry only the GLBs' headers) and viser's client (app/viewer/client_bundle.py).
 
 viser sends a GLB inside its scene messages, over the websocket, so no browser could cache it:
 every viewer, every reload and every reconnect downloaded the whole robot again. Here each GLB
@@ -33,13 +34,15 @@ GZIP_ETAG_SUFFIX = "-gzip"  # the gzip body is another representation: another s
 
 
 @dataclass(frozen=True, eq=False)
-class MeshAsset:
-    """The shared mesh buffer, its name (content-addressed) and both of its encodings."""
+class Asset:
+    """A file every viewer shares (the mesh buffer, viser's client): its content-addressed
+    name, both of its encodings and its media type."""
 
     name: str
     body: bytes
     gzip_body: bytes
     digest: str
+    media_type: str = MEDIA_TYPE
 
     @property
     def url(self) -> str:
@@ -64,7 +67,26 @@ class AssetReply:
     body: bytes
 
 
-def mesh_asset(visuals: Iterable[VisualMesh]) -> tuple[tuple[VisualMesh, ...], MeshAsset]:
+def static_asset(prefix: str, suffix: str, body: bytes, media_type: str) -> Asset:
+    """`body` served as `<prefix><digest><suffix>` (the digest of its bytes)."""
+    if not body:
+        raise ValueError("an asset needs a body")
+    digest = hashlib.sha256(body).hexdigest()[:DIGEST_CHARS]
+    return Asset(
+        name=f"{prefix}{digest}{suffix}",
+        body=body,
+        gzip_body=gzip.compress(body, GZIP_LEVEL, mtime=0),
+        digest=digest,
+        media_type=media_type,
+    )
+
+
+def find(name: str, candidates: Iterable[Asset | None]) -> Asset | None:
+    """The asset of this name among `candidates` (None: not served here)."""
+    return next((a for a in candidates if a is not None and a.name == name), None)
+
+
+def mesh_asset(visuals: Iterable[VisualMesh]) -> tuple[tuple[VisualMesh, ...], Asset]:
     """The visuals with JSON-only GLBs that reference the asset, and the asset itself."""
     visuals = tuple(visuals)
     if not visuals:
@@ -77,7 +99,7 @@ def mesh_asset(visuals: Iterable[VisualMesh]) -> tuple[tuple[VisualMesh, ...], M
     # viser recomputes every mesh's normals: their data need not travel (see without_normal_data).
     glbs = [without_normal_data(v.glb) for v in visuals]
     stubs, body = external_buffer(glbs, f"{ASSET_PATH}/{name}")
-    asset = MeshAsset(
+    asset = Asset(
         name=name, body=body, gzip_body=gzip.compress(body, GZIP_LEVEL, mtime=0), digest=short
     )
     # Equal GLBs get one stub object: the scene sends each as often as it is placed.
@@ -85,16 +107,14 @@ def mesh_asset(visuals: Iterable[VisualMesh]) -> tuple[tuple[VisualMesh, ...], M
     return served, asset
 
 
-def reply(
-    asset: MeshAsset, *, if_none_match: str | None, accept_encoding: str | None
-) -> AssetReply:
+def reply(asset: Asset, *, if_none_match: str | None, accept_encoding: str | None) -> AssetReply:
     """The asset's response: 304 when the browser's copy is current, else the (gzip) bytes."""
     gzip_ok = _accepts_gzip(accept_encoding or "")
     etag = asset.gzip_etag if gzip_ok else asset.etag
     headers = {"ETag": etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
     if if_none_match is not None and _matches(if_none_match, (asset.etag, asset.gzip_etag)):
         return AssetReply(304, headers, b"")
-    headers["Content-Type"] = MEDIA_TYPE
+    headers["Content-Type"] = asset.media_type
     if gzip_ok:
         headers["Content-Encoding"] = "gzip"
         return AssetReply(200, headers, asset.gzip_body)

@@ -14,16 +14,15 @@ import asyncio
 import contextlib
 import re
 from functools import lru_cache
-from pathlib import Path
 
 import viser
 import websockets
 from fastapi import WebSocket, WebSocketDisconnect
 from websockets.exceptions import ConnectionClosed
 
+from app.viewer.client_bundle import VISER_CLIENT_HTML, viser_client
 from app.viewer.stream import STREAM_QUERY, ArmStream, ArmStreams
 
-VISER_CLIENT_HTML = Path(viser.__file__).parent / "client" / "build" / "index.html"
 VISER_SUBPROTOCOL = f"viser-v{viser.__version__}"
 # viser's client only retries a dropped websocket while document.hasFocus() is true, which is
 # false inside an iframe while the participant works in the parent page: make it always true.
@@ -135,8 +134,6 @@ def viewer_html(
 
 @lru_cache(maxsize=16)
 def _patched_client(lock_camera: bool, preload: str | None, antialias: str) -> bytes:
-    html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
-    head = html.index("<head>") + len("<head>")
     patch = HEAD_PATCH + (LOCK_CAMERA_PATCH if lock_camera else "")
     if antialias != "always":
         patch += ANTIALIAS_PATCH.replace("__MODE__", antialias)
@@ -144,6 +141,11 @@ def _patched_client(lock_camera: bool, preload: str | None, antialias: str) -> b
         # three.js's FileLoader fetches in cors mode with same-origin credentials: a preload
         # with crossorigin="anonymous" is the one its request matches.
         patch += f'<link rel="preload" href="{preload}" as="fetch" crossorigin="anonymous">'
+    client = viser_client()
+    if client is not None:  # the small page whose script, styles and decoder browsers cache
+        return client.page(patch).encode("utf-8")
+    html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
+    head = html.index("<head>") + len("<head>")
     return (html[:head] + patch + html[head:]).encode("utf-8")
 
 

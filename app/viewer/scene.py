@@ -20,7 +20,7 @@ import viser
 from viser import _messages as viser_messages
 from viser.transforms import SO3
 
-from app.viewer.assets import MeshAsset, mesh_asset
+from app.viewer.assets import Asset, mesh_asset
 from app.viewer.stream import READY_NODE, ArmStream
 from planners import (
     BASE_HEIGHT_IN_WORLD,
@@ -92,7 +92,7 @@ class RobotAssets:
     rest_xyz: np.ndarray  # Shape: (J, 3)
     arm_joint_indices: tuple[int, ...]
     visuals: tuple[VisualMesh, ...]
-    mesh_asset: MeshAsset | None = None
+    mesh_asset: Asset | None = None
 
     @property
     def glb_bytes(self) -> int:

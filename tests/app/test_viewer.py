@@ -16,6 +16,7 @@ import websockets
 from app.core.config import Settings
 from app.simulate import viewer_client
 from app.simulate.bot import advance_to_first_play
+from app.viewer.client_bundle import LOADER_ID, viser_client
 from app.viewer.relay import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
 from planners import RIGHT_ARM_JOINTS, glb
@@ -61,7 +62,7 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
         token = http.post("/api/participants", json={}).json()["token"]
         page = http.get(f"/viewer/{token}")
         assert page.status_code == 200
-        assert page.text.index("hasFocus") < page.text.index("<script data-p")
+        assert page.text.index("hasFocus") < page.text.index(f'<script id="{LOADER_ID}"')
         assert LOCK_CAMERA_PATCH in page.text  # the test study does not allow camera control
         preload = re.search(r'<link rel="preload" href="(/viewer/assets/[^"]+)"', page.text)
         assert preload, "the viewer page does not preload the robot's mesh data"
@@ -128,3 +129,18 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
         packed = http.get(preload.group(1), headers={"Accept-Encoding": "gzip"})
         assert packed.headers["content-encoding"] == "gzip" and packed.content == asset.content
         assert http.get("/viewer/assets/baxter-0000.bin").status_code == 404
+
+        # viser's client: the page names its script, styles and zstd decoder, each served with
+        # its media type, cached like the mesh data.
+        client = viser_client()
+        assert client is not None and len(page.content) < 10_000  # was viser's 0.82 MB page
+        for shared in client.assets:
+            assert f'"{shared.url}"' in page.text
+            got = http.get(shared.url)
+            assert got.status_code == 200 and got.content == shared.body
+            assert got.headers["content-type"] == shared.media_type
+            assert got.headers["content-encoding"] == "gzip"
+            assert got.headers["cache-control"].endswith("immutable")
+            cached = http.get(shared.url, headers={"If-None-Match": got.headers["etag"]})
+            assert cached.status_code == 304
+        assert http.get(client.script.url.replace(".js", "0.js")).status_code == 404

@@ -12,9 +12,12 @@ import numpy as np
 import pytest
 import trimesh
 import zstandard
+from hypothesis import given
+from hypothesis import strategies as st
 
-from app.viewer import assets
-from app.viewer.relay import VISER_CLIENT_HTML, viewer_html
+from app.viewer import assets, client_bundle
+from app.viewer.client_bundle import VISER_CLIENT_HTML
+from app.viewer.relay import viewer_html
 from planners import glb
 from planners.meshes import VisualMesh
 
@@ -26,7 +29,7 @@ def _visual(name: str, size: float, joint: str | None = None) -> VisualMesh:
 
 
 @pytest.fixture(scope="module")
-def served() -> tuple[tuple[VisualMesh, ...], assets.MeshAsset]:
+def served() -> tuple[tuple[VisualMesh, ...], assets.Asset]:
     return assets.mesh_asset([_visual("a", 0.1, "j1"), _visual("b", 0.2), _visual("c", 0.1)])
 
 
@@ -84,33 +87,139 @@ def test_the_viewer_page_preloads_the_asset():
     page = viewer_html(preload="/viewer/assets/baxter-0123.bin").decode()
     head = page.index("<head>")
     link = '<link rel="preload" href="/viewer/assets/baxter-0123.bin" as="fetch"'
-    assert head < page.index(link) < page.index("<script data-p")
-    assert "preload" not in viewer_html().decode()[: page.index("<script data-p")]
+    loader = f'<script id="{client_bundle.LOADER_ID}"'
+    assert head < page.index(link) < page.index(loader)
+    assert 'rel="preload"' not in viewer_html().decode()  # no asset, no preload
     with pytest.raises(ValueError):
         viewer_html(preload='/x" onload="alert(1)')
 
 
+# -- viser's client, unpacked ---------------------------------------------------------------------
+def _base88_encode(data: bytes) -> str:
+    """The encoder viser's build uses, written from its loader's decoder (the test's oracle)."""
+    out = []
+    whole = len(data) - len(data) % 4
+    for i in range(0, whole, 4):
+        number = int.from_bytes(data[i : i + 4], "big")
+        digits = []
+        for _ in range(5):
+            number, digit = divmod(number, 88)
+            digits.append(client_bundle.BASE88[digit])
+        out.append("".join(reversed(digits)))
+    if rest := data[whole:]:
+        number = int.from_bytes(rest, "big")
+        digits = []
+        for _ in range(len(rest) + 1):
+            number, digit = divmod(number, 88)
+            digits.append(client_bundle.BASE88[digit])
+        out.append("".join(reversed(digits)))
+    return "".join(out)
+
+
+def test_base88_by_hand():
+    assert len(client_bundle.BASE88) == 88 and not set("\"&'<>`") & set(client_bundle.BASE88)
+    assert client_bundle.base88_decode("") == b""
+    assert client_bundle.base88_decode("!!!!!") == b"\0\0\0\0"
+    assert client_bundle.base88_decode("!!") == b"\0"  # a tail of r characters: r - 1 bytes
+    top = client_bundle.BASE88
+    # 88**5 > 2**32: the largest group is 0xFFFFFFFF.
+    assert client_bundle.base88_decode(_base88_encode(b"\xff" * 4)) == b"\xff" * 4
+    with pytest.raises(client_bundle.ClientFormatError, match="overflow"):
+        client_bundle.base88_decode(top[-1] * 5)
+    with pytest.raises(client_bundle.ClientFormatError, match="outside base-88"):
+        client_bundle.base88_decode('ab"cd')
+    with pytest.raises(client_bundle.ClientFormatError, match="length"):
+        client_bundle.base88_decode("abcdef")
+
+
+@given(st.binary(max_size=64))
+def test_base88_decodes_what_viser_encodes(data: bytes):
+    assert client_bundle.base88_decode(_base88_encode(data)) == data
+
+
+def _packed_page(styles: bytes, script: bytes, decoder: bytes) -> str:
+    payload = _base88_encode(zstandard.ZstdCompressor().compress(styles + script))
+    wasm = _base88_encode(gzip.compress(decoder)).replace("\\", "\\\\")
+    return (
+        "<!doctype html><html><head><title>t</title>"
+        f'<script data-p="{payload}" data-ss="{len(styles)}" data-cs="{len(script)}">'
+        f'(async()=>{{const gzWasm="{wasm}";}})();</script></head><body><div id="root"></div>'
+        "</body></html>"
+    )
+
+
+def test_a_packed_page_unpacks_into_its_assets_and_a_small_page():
+    page = _packed_page(b"body{}", b"console.log(1);", b"\0asm\1\0\0\0")
+    client = client_bundle.unpack(page)
+    assert client.styles.body == b"body{}" and client.styles.media_type.startswith("text/css")
+    assert client.script.body == b"console.log(1);"
+    assert client.decoder.body == b"\0asm\1\0\0\0"
+    assert client.decoder.media_type == "application/wasm"
+    assert client.script.name.endswith(".js") and client.decoder.name.endswith(".wasm")
+    served = client.page("<!--patch-->")
+    assert "data-p" not in served and '<div id="root">' in served
+    assert served.index("<head>") < served.index("<!--patch-->") < served.index("<title>")
+    assert served.index("<title>") < served.index(client_bundle.LOADER_ID)
+    for asset in client.assets:
+        assert served.count(asset.url) >= 1
+
+
+@pytest.mark.parametrize(
+    ("page", "message"),
+    [
+        ("<html><head></head></html>", "no packed script"),
+        ('<script data-p="!!!!!" data-ss="1" data-cs="1">x</script>', "no zstd decoder"),
+        (
+            '<script data-p="!!!!!" data-ss="1" data-cs="1">const gzWasm="!!!!!"</script>',
+            "does not unpack",
+        ),
+    ],
+)
+def test_a_page_that_is_not_viser_s_packed_client_is_refused(page: str, message: str):
+    with pytest.raises(client_bundle.ClientFormatError, match=message):
+        client_bundle.unpack(page)
+
+
+def test_a_client_of_other_sizes_or_no_webassembly_is_refused():
+    page = _packed_page(b"body{}", b"x", b"\0asm")
+    with pytest.raises(client_bundle.ClientFormatError, match="unpacks to 7 bytes, not 8"):
+        client_bundle.unpack(page.replace('data-cs="1"', 'data-cs="2"'))
+    with pytest.raises(client_bundle.ClientFormatError, match="not WebAssembly"):
+        client_bundle.unpack(_packed_page(b"s", b"x", b"MZ"))
+
+
+def test_the_installed_viser_unpacks_and_its_page_is_served_small():
+    client = client_bundle.viser_client()
+    assert client is not None, "viser's client page no longer unpacks (another viser version?)"
+    packed = re.search(r'data-ss="(\d+)" data-cs="(\d+)"', VISER_CLIENT_HTML.read_text())
+    assert packed
+    assert len(client.styles.body) == int(packed.group(1))
+    assert len(client.script.body) == int(packed.group(2))
+    assert client.decoder.body.startswith(b"\0asm")
+    # viser's app decodes its messages with the decoder the loader publishes.
+    assert "globalThis.__viserZstdWasm" in client.script.body.decode()
+    assert "globalThis.__viserZstdWasm = module" in client.loader()
+    assert len(viewer_html()) < 10_000
+
+
+def test_without_an_unpackable_client_viser_s_own_page_is_served(monkeypatch):
+    from app.viewer import relay
+
+    monkeypatch.setattr(relay, "viser_client", lambda: None)
+    relay._patched_client.cache_clear()
+    try:
+        page = viewer_html(lock_camera=True).decode()
+        assert "<script data-p" in page and client_bundle.LOADER_ID not in page
+        assert page.index(relay.LOCK_CAMERA_PATCH) < page.index("<script data-p")
+    finally:
+        relay._patched_client.cache_clear()
+
+
 def _viser_bundle() -> str:
-    """viser's app code: the client page keeps it zstd-compressed in base-88 (viser 1.1.1)."""
-    html = VISER_CLIENT_HTML.read_text(encoding="utf-8")
-    match = re.search(r'<script data-p="([^"]*)"', html)
-    assert match, "viser's client page no longer looks as it did"
-    alphabet = "".join(chr(c) for c in range(0x21, 0x7F) if chr(c) not in "\"&<>'`")
-    value = {c: i for i, c in enumerate(alphabet)}
-    text = match.group(1)
-    out = bytearray()
-    whole = len(text) - len(text) % 5
-    for i in range(0, whole, 5):
-        number = 0
-        for c in text[i : i + 5]:
-            number = number * 88 + value[c]
-        out += number.to_bytes(4, "big")
-    if rest := text[whole:]:
-        number = 0
-        for c in rest:
-            number = number * 88 + value[c]
-        out += number.to_bytes(len(rest) - 1, "big")
-    return zstandard.ZstdDecompressor().decompressobj().decompress(bytes(out)).decode()
+    """viser's app code (its client page keeps it zstd-compressed in base-88)."""
+    client = client_bundle.viser_client()
+    assert client is not None
+    return client.script.body.decode()
 
 
 def test_viser_recomputes_glb_normals_and_shades_meshes_without_normals_flat():

@@ -18,6 +18,7 @@ import pytest
 from PIL import Image
 
 from app.simulate import viewer_client
+from app.viewer.client_bundle import LOADER_ID
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import ANTIALIAS_MODES, HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
 from app.viewer.scene import (
@@ -396,9 +397,10 @@ def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
     locked, free = viewer_html(lock_camera=True).decode(), viewer_html(lock_camera=False).decode()
     assert LOCK_CAMERA_PATCH in locked and LOCK_CAMERA_PATCH not in free
     assert "stopImmediatePropagation" not in free
+    loader = f'<script id="{LOADER_ID}"'
     for page in (locked, free):
-        assert page.index(HEAD_PATCH) < page.index("<script data-p")
-    assert locked.index(LOCK_CAMERA_PATCH) < locked.index("<script data-p")  # runs before viser
+        assert page.index(HEAD_PATCH) < page.index(loader)
+    assert locked.index(LOCK_CAMERA_PATCH) < locked.index(loader)  # runs before viser
     assert viewer_html(lock_camera=True) is viewer_html(lock_camera=True)  # cached per variant
     assert viewer_html() is viewer_html(lock_camera=False)
 
@@ -409,7 +411,7 @@ def test_the_antialias_script_runs_before_viser_unless_multisampling_is_kept() -
     assert 'const mode = "auto"' in auto and 'const mode = "never"' in never
     assert "__viewerSoftwareGL" not in always and "antialias: false" not in always
     for page in (auto, never):
-        assert page.index("antialias: false") < page.index("<script data-p")  # before viser
+        assert page.index("antialias: false") < page.index(f'<script id="{LOADER_ID}"')
     assert viewer_html() == viewer_html(antialias="auto")  # the default
     with pytest.raises(ValueError, match="antialias must be one of auto, always, never"):
         viewer_html(antialias="sometimes")

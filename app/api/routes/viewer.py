@@ -6,6 +6,7 @@ from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, stat
 
 from app import crud
 from app.viewer import assets
+from app.viewer.client_bundle import viser_client
 from app.viewer.hub import is_preview_token
 from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
 
@@ -20,11 +21,15 @@ def _known(app_state, token: str) -> bool:  # type: ignore[no-untyped-def]
 
 
 @router.get("/assets/{name}")
-def robot_mesh_data(name: str, request: Request) -> Response:
-    """The robot's mesh data that the viewer's GLBs reference (the same for every viewer)."""
+def viewer_asset(name: str, request: Request) -> Response:
+    """What every viewer shares: the robot's mesh data that the GLBs reference, and viser's
+    client (its script, styles and zstd decoder)."""
     viewer = request.app.state.viewer
-    asset = viewer.assets.mesh_asset if viewer is not None else None
-    if asset is None or name != asset.name:
+    if viewer is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such asset")
+    client = viser_client()
+    asset = assets.find(name, (viewer.assets.mesh_asset, *(client.assets if client else ())))
+    if asset is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such asset")
     answer = assets.reply(
         asset,
