@@ -15,10 +15,10 @@ PAGE_CSP = (
     "connect-src 'self'; frame-src 'self'; frame-ancestors 'none'; form-action 'self'; "
     "base-uri 'none'; object-src 'none'"
 )
-# viser's client is one self-unpacking file: an inline script decompresses the app with a
-# WebAssembly zstd decoder and inserts it as an inline module, the app compiles some code from
-# strings at start-up (without 'unsafe-eval' it throws there), and three.js loads meshes from
-# blob: and data: URLs. Only this frame gets these allowances, and only the study pages of this
+# viser's client: the page's inline scripts (the patches of app/viewer/relay.py and the loader
+# of app/viewer/client_bund.py, or viser's own page, which unpacks itself into an inline module)
+# compile a WebAssembly zstd decoder, the app compiles some code from strings at start-up
+# (without 'unsafe-eval' it throws there), and three.js loads meshes from blob: and data: URLs. Only this frame gets these allowances, and only the study pages of this
 # server may embed it.
 VIEWER_CSP = (
     "default-src 'self'; script-src 'self' 'unsafe-inline' 'unsafe-eval' 'wasm-unsafe-eval'; "
