@@ -31,27 +31,21 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 sys.path.insert(0, str(ROOT))
 
 import argparse  # noqa: E402
-import os  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
 from app.simulate.crowd import CrowdReport, crowd  # noqa: E402
 from app.simulate.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
+from bench.processes import (  # noqa: E402
+    add_scale_options,
+    check_scale_options,
+    cpu_seconds,
+    tree_cpu_seconds,
+)
 from bench.scratch_db import fresh_database  # noqa: E402
 
 GOAL_SUBMIT_P99_MS = 100.0
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def tree_cpu_seconds(pid: int) -> float:
-    """CPU of a process and its children (nginx: the master and its workers)."""
-    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-    return cpu_seconds(pid) + sum(cpu_seconds(int(child)) for child in children)
 
 
 def run(
@@ -106,20 +100,12 @@ def main() -> int:
     parser.add_argument("--speed", type=float, default=50.0, help="STUDY_PLAYBACK_SPEED")
     parser.add_argument("--think", type=float, default=0.0, help="seconds before each answer")
     parser.add_argument("--definition", help="study definition (default: the paper's study)")
-    parser.add_argument(
-        "--processes",
-        type=int,
-        nargs="+",
-        default=[1],
-        help="server processes (more than 1: behind nginx, PostgreSQL only)",
-    )
-    parser.add_argument("--proxy", action="store_true", help="nginx in front of one process too")
+    add_scale_options(parser)
     args = parser.parse_args()
     unknown = set(args.databases) - {"sqlite", "postgresql"}
     if unknown:
         parser.error(f"unknown databases {sorted(unknown)}; use sqlite and/or postgresql")
-    if any(p < 1 or p > 8 for p in args.processes):
-        parser.error("--processes takes counts from 1 to 8")
+    check_scale_options(parser, args)
     if any(n < 1 for n in args.participants):
         parser.error("--participants takes counts of at least 1")
     print(

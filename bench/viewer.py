@@ -64,6 +64,12 @@ from app.simulate.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa:
 from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 from app.simulate.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
+from bench.processes import (  # noqa: E402
+    add_scale_options,
+    check_scale_options,
+    cpu_seconds,
+    tree_cpu_seconds,
+)
 from bench.scratch_db import fresh_database  # noqa: E402
 
 SERVER_COMMAND = ["-m", "app", "serve"]
@@ -75,11 +81,6 @@ POSE = "SetOrientationMessage"  # a frame holding one is a frame of the arm's mo
 # before the first viewer's last (the play requests and the milestones are outside).
 STEADY_MARGIN_S = 0.1
 STEADY_MIN_S = 0.3  # a section whose viewers all move for less is left out of "while playing"
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 BEFORE_THE_FIRST_MOTION = tuple(ANSWERS_BEFORE_PLAY.values())  # steps 0, 1 and 2, in order
@@ -103,12 +104,6 @@ def server_env(database_url: str) -> dict[str, str]:
         "STUDY_CACHE_DIR": str(ROOT / "data" / "cache"),
         "STUDY_ENROL_RATE_PER_MINUTE": "0",  # one address enrols every viewer's participant
     }
-
-
-def tree_cpu_seconds(pid: int) -> float:
-    """CPU of a process and its children (nginx: the master and its workers)."""
-    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-    return cpu_seconds(pid) + sum(cpu_seconds(int(child)) for child in children)
 
 
 async def scene_bytes(base: str, http: httpx.AsyncClient) -> tuple[int, float]:
@@ -500,14 +495,7 @@ def main() -> None:
         help="viewer counts, each on a fresh server process (e.g. --viewers 1 10 50 100)",
     )
     parser.add_argument("--browser-runs", type=int, default=3)
-    parser.add_argument(
-        "--processes",
-        type=int,
-        nargs="+",
-        default=[1],
-        help="server processes (more than 1: behind nginx, PostgreSQL only)",
-    )
-    parser.add_argument("--proxy", action="store_true", help="nginx in front of one process too")
+    add_scale_options(parser)
     parser.add_argument("--database", choices=["sqlite", "postgresql"], default="sqlite")
     parser.add_argument(
         "--py-spy",
@@ -518,8 +506,7 @@ def main() -> None:
     args = parser.parse_args()
     if any(n < 1 for n in args.viewers):
         parser.error("--viewers takes counts of at least 1")
-    if any(p < 1 or p > 8 for p in args.processes):
-        parser.error("--processes takes counts from 1 to 8")
+    check_scale_options(parser, args)
     if args.database == "sqlite" and (args.proxy or max(args.processes) > 1):
         parser.error("several processes (and the proxy) need --database postgresql")
     try:

@@ -38,7 +38,9 @@ def test_the_benchmark_script_starts(script: str) -> None:
 
 
 def test_every_script_with_options_is_covered() -> None:
+    # Scripts: files that run as __main__ (bench/processes.py and scratch_db.py are helpers).
+    texts = {path.name: path.read_text(encoding="utf-8") for path in BENCH.glob("*.py")}
     with_argparse = {
-        path.name for path in BENCH.glob("*.py") if "argparse" in path.read_text(encoding="utf-8")
+        name for name, text in texts.items() if "argparse" in text and "__main__" in text
     }
     assert with_argparse == set(WITH_OPTIONS)
