@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import json
 import os
+import re
 import threading
 import time
 from collections import Counter, defaultdict
@@ -170,6 +171,21 @@ def test_a_crowd_through_the_proxy_stays_with_one_process_each(mesh_cache: Path)
             _walk_through(scaled.base_url, SCALE_PARTICIPANTS, WITH_VIEWER)
         )
         walked = time.monotonic() - up - started
+        # Every process serves the same viewer page and shared assets (robot mesh data, viser's
+        # client): the proxy sends asset requests by address, not to one process for all.
+        token = runs[0].token
+        pages = [httpx.get(f"{s.base_url}/viewer/{token}", timeout=30) for s in scaled.servers]
+        assert [page.status_code for page in pages] == [200, 200]
+        urls = [set(re.findall(r'"(/viewer/assets/[^"]+)"', page.text)) for page in pages]
+        assert urls[0] == urls[1] and len(urls[0]) == 4, urls  # mesh data, script, styles, decoder
+        for asset_url in sorted(urls[0]):
+            tags = {httpx.get(f"{s.base_url}{asset_url}").headers["etag"] for s in scaled.servers}
+            assert len(tags) == 1, (asset_url, tags)
+            via_proxy = httpx.get(f"{scaled.base_url}{asset_url}")
+            assert via_proxy.status_code == 200
+            # Keyed like /healthz, by the client's address (the token key would be "assets").
+            by_address = httpx.get(f"{scaled.base_url}/healthz").headers["x-study-process"]
+            assert via_proxy.headers["x-study-process"] == by_address
         proxy_errors = scaled.proxy.error_log()
 
     assert [run.error for run in runs if run.error] == []
