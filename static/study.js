@@ -209,20 +209,31 @@ function renderConsent(s) {
   );
 }
 
-function webglAvailable() {
+// WebGL renderers that draw on the CPU; the viewer page tells them apart the same way
+// (app/viewer/relay.py ANTIALIAS_PATCH) and then draws without multisampling.
+const SOFTWARE_GL = /swiftshader|llvmpipe|softpipe|software|basic render/i;
+
+function webglSupport() {
   try {
     const canvas = document.createElement("canvas");
-    return Boolean(canvas.getContext("webgl2") || canvas.getContext("webgl"));
+    const gl = canvas.getContext("webgl2") || canvas.getContext("webgl");
+    if (!gl) return { webgl: false };
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    const lose = gl.getExtension("WEBGL_lose_context");
+    if (lose) lose.loseContext();
+    return { webgl: true, software_gl: SOFTWARE_GL.test(name) };
   } catch {
-    return false;
+    return { webgl: false };
   }
 }
 
 function renderCheck(s) {
   const button = el("button", { id: "check-continue", textContent: "Continue" });
   const message = el("p", { id: "check-message" });
+  const support = webglSupport();  // once: every probe makes a WebGL context
   const evaluate = () => {
-    const webgl = webglAvailable();
+    const webgl = support.webgl;
     const width = window.innerWidth;
     const height = window.innerHeight;
     const problems = [];
@@ -234,7 +245,7 @@ function renderCheck(s) {
       ? `Before you continue: ${problems.join("; ")}.`
       : "Your browser is ready.";
     button.disabled = problems.length > 0;
-    return { webgl, width, height };
+    return webgl ? { webgl, width, height, software_gl: support.software_gl } : { webgl, width, height };
   };
   window.addEventListener("resize", evaluate);
   busyButton(button, () => answer(evaluate()));

@@ -111,6 +111,10 @@ PARTICIPANT_COLUMNS: tuple[Column, ...] = (
     Column("check_webgl", "boolean", "The browser check found WebGL", allowed="true|false"),
     Column("check_width", "integer", "Browser window width at the check", unit="px"),
     Column("check_height", "integer", "Browser window height at the check", unit="px"),
+    Column("check_software_gl", "boolean",
+           "The browser draws WebGL in software (SwiftShader, llvmpipe): its 3D view had no "
+           "multisampling under viewer.antialias = \"auto\" and may have played the motions "
+           "at fewer frames/s; empty where the browser did not say", allowed="true|false"),
     Column("user_agent", "string", "The browser's user agent"),
 )  # fmt: skip
 

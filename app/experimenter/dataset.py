@@ -298,6 +298,7 @@ def participant_row(
         "check_webgl": None,
         "check_width": None,
         "check_height": None,
+        "check_software_gl": None,
         "user_agent": participant.user_agent,
     }
     row.update(dict.fromkeys(facts.answer_columns.values()))
@@ -306,6 +307,7 @@ def participant_row(
             row["check_webgl"] = answer.value.get("webgl")
             row["check_width"] = answer.value.get("width")
             row["check_height"] = answer.value.get("height")
+            row["check_software_gl"] = answer.value.get("software_gl")
         elif answer.kind in ("question", "demographics"):
             for item_id, value in answer.value.items():
                 column = facts.answer_columns.get(item_id)

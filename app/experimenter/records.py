@@ -102,7 +102,7 @@ class ParticipantDetail:
     last_seen: datetime | None
     excluded_at: datetime | None
     exclusion_reason: str | None
-    check: Mapping[str, Any] | None  # the browser check's answer: webgl, width, height
+    check: Mapping[str, Any] | None  # the browser check's answer: webgl, width, height, software_gl
     answers: tuple[AnswerRecord, ...]
     trials: tuple[TrialRecord, ...]
     events: tuple[EventRecord, ...]  # newest first, at most EVENTS_SHOWN

@@ -18,7 +18,11 @@ from app.study.page import questions_of
 ANSWER_STEPS = frozenset({"consent", "check", "instructions", "question", "demographics"})
 MAX_SCREEN_PX = 100_000  # a window size beyond any screen is not a measurement
 # The fields each fixed step sends; question pages send one field per question id.
-ANSWER_KEYS = {"consent": {"agree"}, "check": {"webgl", "width", "height"}, "instructions": set()}
+ANSWER_KEYS = {
+    "consent": {"agree"},
+    "check": {"webgl", "width", "height", "software_gl"},  # software_gl: optional
+    "instructions": set(),
+}
 
 
 def validate_answer(
@@ -118,7 +122,12 @@ def normalise_answer(
                 f"{viewer.min_screen_width} x {viewer.min_screen_height}: please enlarge the "
                 "window (or use a computer instead of a phone) and try again"
             )
-        return {"webgl": webgl, "width": width, "height": height}
+        checked: dict[str, Any] = {"webgl": webgl, "width": width, "height": height}
+        if "software_gl" in value:  # the browser draws WebGL on the CPU (no multisampling)
+            if not isinstance(value["software_gl"], bool):
+                raise InvalidAnswer("the check's 'software_gl' must be true or false")
+            checked["software_gl"] = value["software_gl"]
+        return checked
     if step.kind == "instructions":
         return {}
     answers: dict[str, Any] = {}

@@ -145,6 +145,12 @@ def test_the_browser_check_refuses_small_windows_and_no_webgl(client: TestClient
     no_gl = client.post(url, json={"step": 1, "value": {**SCREEN, "webgl": False}})
     assert no_gl.status_code == 422 and "WebGL" in no_gl.json()["detail"]
     assert _state(client, token)["step"]["kind"] == "check"
+    odd = client.post(url, json={"step": 1, "value": {**SCREEN, "software_gl": "yes"}})
+    assert odd.status_code == 422 and "'software_gl' must be true or false" in odd.text
+    assert _state(client, token)["step"]["kind"] == "check"
+    fine = client.post(url, json={"step": 1, "value": {**SCREEN, "software_gl": True}})
+    assert fine.status_code == 201 and fine.json()["value"]["software_gl"] is True
+    assert _state(client, token)["step"]["kind"] == "instructions"
 
 
 def test_steps_out_of_order_are_409_and_store_nothing(client: TestClient) -> None:

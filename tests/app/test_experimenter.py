@@ -384,6 +384,14 @@ def test_a_participants_record_names_objects_by_label(client: TestClient) -> Non
     page = client.get(f"/admin/participants/{token}")
     assert page.status_code == 200 and "1400 × 900 px" in page.text
     assert detail.trials[0].target_label in page.text
+    # The scripted participant's check does not say how its browser draws WebGL.
+    assert "3D drawn in software</dt><dd>not reported</dd>" in page.text
+    software = client.post("/api/participants", json={}).json()["token"]
+    screen = {"webgl": True, "width": 1400, "height": 900, "software_gl": True}
+    for step, value in enumerate(({"agree": True}, screen)):
+        client.post(f"/api/participants/{software}/answers", json={"step": step, "value": value})
+    shown = client.get(f"/admin/participants/{software}").text
+    assert "3D drawn in software</dt><dd>yes: no multisampling" in shown
 
 
 def test_dashboard_pages_render_and_bad_filters_are_explained(client: TestClient) -> None:

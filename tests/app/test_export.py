@@ -93,6 +93,27 @@ def test_every_file_with_its_columns_and_rows(client: TestClient, tmp_path: Path
     assert all(layout["objects"] for layout in study["layouts"].values())
 
 
+def test_the_check_says_who_saw_the_3d_view_drawn_in_software(
+    client: TestClient, tmp_path: Path
+) -> None:
+    screen = {"webgl": True, "width": 1400, "height": 900}
+    tokens = []
+    for check in ({**screen, "software_gl": True}, {**screen, "software_gl": False}, screen):
+        token = client.post("/api/participants", json={}).json()["token"]
+        for step, value in enumerate(({"agree": True}, check)):
+            answered = client.post(
+                f"/api/participants/{token}/answers", json={"step": step, "value": value}
+            )
+            assert answered.status_code == 201, answered.text
+        tokens.append(token)
+    db, runtime = _db_and_runtime(client)
+    write_export(db, runtime, tmp_path / "out")
+    people = _read_csv(tmp_path / "out" / "participants.csv")
+    # Enrolment order: software, hardware, a browser that did not say.
+    assert [p["check_software_gl"] for p in people] == ["true", "false", ""]
+    assert all(p["check_webgl"] == "true" for p in people)
+
+
 def test_scores_in_the_export_are_the_scores_of_the_rankings(
     client: TestClient, tmp_path: Path
 ) -> None:

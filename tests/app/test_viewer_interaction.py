@@ -9,9 +9,11 @@ from __future__ import annotations
 import asyncio
 import io
 import queue
+import re
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +22,13 @@ from PIL import Image
 from app.simulate import viewer_client
 from app.viewer.client_bundle import LOADER_ID
 from app.viewer.hub import PlaybackHub, ViewState
-from app.viewer.relay import ANTIALIAS_MODES, HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
+from app.viewer.relay import (
+    ANTIALIAS_MODES,
+    ANTIALIAS_PATCH,
+    HEAD_PATCH,
+    LOCK_CAMERA_PATCH,
+    viewer_html,
+)
 from app.viewer.scene import (
     RANK_COLOR,
     CameraSpec,
@@ -403,6 +411,14 @@ def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
     assert locked.index(LOCK_CAMERA_PATCH) < locked.index(loader)  # runs before viser
     assert viewer_html(lock_camera=True) is viewer_html(lock_camera=True)  # cached per variant
     assert viewer_html() is viewer_html(lock_camera=False)
+
+
+def test_the_check_page_and_the_viewer_tell_software_webgl_alike() -> None:
+    # The check records what the viewer acts on: the same renderer names, the same test.
+    study_js = (Path(__file__).resolve().parents[2] / "static" / "study.js").read_text()
+    (in_check,) = re.findall(r"const SOFTWARE_GL = (/[^/]+/i);", study_js)
+    (in_viewer,) = re.findall(r"const SOFTWARE = (/[^/]+/i);", ANTIALIAS_PATCH)
+    assert in_check == in_viewer and "swiftshader" in in_check and "llvmpipe" in in_check
 
 
 def test_the_antialias_script_runs_before_viser_unless_multisampling_is_kept() -> None:

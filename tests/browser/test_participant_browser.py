@@ -9,6 +9,7 @@ downloaded. Screenshots go to test-artifacts/browser/.
 from __future__ import annotations
 
 import io
+import json
 import math
 from pathlib import Path
 
@@ -97,6 +98,15 @@ def test_a_participant_takes_the_study_in_chromium(
     page = context.new_page()
     errors: list[str] = []  # uncaught script errors, in the page or the 3D frame
     page.on("pageerror", lambda error: errors.append(str(error)))
+    answers: list[dict] = []  # what the page submits for the steps before the motions
+    page.on(
+        "request",
+        lambda r: (
+            answers.append(json.loads(r.post_data or "{}"))
+            if r.method == "POST" and r.url.endswith("/answers")
+            else None
+        ),
+    )
     page.goto(f"{server}/?PROLIFIC_PID=browser-test")
     shot(page, "01-welcome")
     page.click("button[type=submit]")
@@ -128,6 +138,9 @@ def test_a_participant_takes_the_study_in_chromium(
         )
     )
     assert drawn == {"software": True, "antialias": False}, drawn
+    # ... and the check told the server so (participants.csv: check_software_gl).
+    (check,) = [a["value"] for a in answers if a.get("step") == 1]
+    assert check["webgl"] is True and check["software_gl"] is True, check
     shot(page, "03-practice-before-play")
     page.click("#play")
     wait_step(page, "rank")
