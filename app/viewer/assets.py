@@ -72,8 +72,13 @@ def static_asset(prefix: str, suffix: str, body: bytes, media_type: str) -> Asse
     if not body:
         raise ValueError("an asset needs a body")
     digest = hashlib.sha256(body).hexdigest()[:DIGEST_CHARS]
+    return _encoded(f"{prefix}{digest}{suffix}", body, digest, media_type)
+
+
+def _encoded(name: str, body: bytes, digest: str, media_type: str = MEDIA_TYPE) -> Asset:
+    """The asset with its gzip encoding, made once."""
     return Asset(
-        name=f"{prefix}{digest}{suffix}",
+        name=name,
         body=body,
         gzip_body=gzip.compress(body, GZIP_LEVEL, mtime=0),
         digest=digest,
@@ -99,9 +104,7 @@ def mesh_asset(visuals: Iterable[VisualMesh]) -> tuple[tuple[VisualMesh, ...], A
     # viser recomputes every mesh's normals: their data need not travel (see without_normal_data).
     glbs = [without_normal_data(v.glb) for v in visuals]
     stubs, body = external_buffer(glbs, f"{ASSET_PATH}/{name}")
-    asset = Asset(
-        name=name, body=body, gzip_body=gzip.compress(body, GZIP_LEVEL, mtime=0), digest=short
-    )
+    asset = _encoded(name, body, short)
     # Equal GLBs get one stub object: the scene sends each as often as it is placed.
     served = tuple(dataclasses.replace(v, glb=s) for v, s in zip(visuals, stubs, strict=True))
     return served, asset

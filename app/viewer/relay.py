@@ -20,6 +20,7 @@ import websockets
 from fastapi import WebSocket, WebSocketDisconnect
 from websockets.exceptions import ConnectionClosed
 
+from app.study.definition import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
 from app.viewer.client_bundle import VISER_CLIENT_HTML, viser_client
 from app.viewer.stream import STREAM_QUERY, ArmStream, ArmStreams
 
@@ -34,7 +35,6 @@ HEAD_PATCH = (
     " { display: none !important; }</style>"
 )
 CLOSE_UNKNOWN_TOKEN = 4404
-ANTIALIAS_MODES = ("auto", "always", "never")
 # WebGL renderers that draw on the CPU (Chromium's SwiftShader, Mesa's llvmpipe and softpipe,
 # Windows' Basic Render Driver): there a multisampled frame of the robot costs about three times
 # an unsampled one (0.28 s and 0.09 s in headless Chromium), so viser's three.js renderer is
@@ -113,10 +113,10 @@ LOCK_CAMERA_PATCH = """<script>(() => {
 
 
 def viewer_html(
-    lock_camera: bool = False, preload: str | None = None, antialias: str = "auto"
+    lock_camera: bool = False, preload: str | None = None, antialias: str = DEFAULT_ANTIALIAS
 ) -> bytes:
-    """viser's single-file client with HEAD_PATCH (and LOCK_CAMERA_PATCH, ANTIALIAS_PATCH)
-    first in <head>.
+    """viser's client page (app/viewer/client_bundle.py) with HEAD_PATCH (and LOCK_CAMERA_PATCH,
+    ANTIALIAS_PATCH) first in <head>.
 
     `preload` is the URL of the robot's mesh data: the browser fetches it while viser's client
     unpacks and connects (about a second), so the meshes draw as soon as their GLBs arrive.
@@ -125,9 +125,9 @@ def viewer_html(
     """
     if preload is not None and not PRELOAD_URL.fullmatch(preload):
         raise ValueError(f"preload must be a same-origin path, got {preload!r}")
-    if antialias not in ANTIALIAS_MODES:
+    if antialias not in ANTIALIAS_CHOICES:
         raise ValueError(
-            f"antialias must be one of {', '.join(ANTIALIAS_MODES)}, got {antialias!r}"
+            f"antialias must be one of {', '.join(ANTIALIAS_CHOICES)}, got {antialias!r}"
         )
     return _patched_client(bool(lock_camera), preload, antialias)
 

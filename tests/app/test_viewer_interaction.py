@@ -20,10 +20,10 @@ import pytest
 from PIL import Image
 
 from app.simulate import viewer_client
+from app.study.definition import ANTIALIAS_CHOICES
 from app.viewer.client_bundle import LOADER_ID
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import (
-    ANTIALIAS_MODES,
     ANTIALIAS_PATCH,
     HEAD_PATCH,
     LOCK_CAMERA_PATCH,
@@ -422,7 +422,7 @@ def test_the_check_page_and_the_viewer_tell_software_webgl_alike() -> None:
 
 
 def test_the_antialias_script_runs_before_viser_unless_multisampling_is_kept() -> None:
-    assert ANTIALIAS_MODES == ("auto", "always", "never")
+    assert ANTIALIAS_CHOICES == ("auto", "always", "never")
     auto, never, always = (viewer_html(antialias=m).decode() for m in ("auto", "never", "always"))
     assert 'const mode = "auto"' in auto and 'const mode = "never"' in never
     assert "__viewerSoftwareGL" not in always and "antialias: false" not in always
