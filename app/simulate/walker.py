@@ -145,11 +145,11 @@ class Walker:
                     status = response.status
                     asked = _seconds(response.headers.get("Retry-After"))
             except (TimeoutError, aiohttp.ClientError) as exc:
-                self.run.requests.append(RequestRecord(kind, 0, time.perf_counter() - started))
+                self.record(RequestRecord(kind, 0, time.perf_counter() - started))
                 reason = f"{type(exc).__name__}"
             else:
                 elapsed = time.perf_counter() - started
-                self.run.requests.append(RequestRecord(kind, status, elapsed))
+                self.record(RequestRecord(kind, status, elapsed))
                 if status not in RETRY_STATUSES:
                     return Reply(method, path, status, _json_or_none(text), text)
                 reason = f"HTTP {status}"
@@ -158,6 +158,10 @@ class Walker:
                 raise GaveUp(f"{method} {path}: {reason}, still failing at the deadline")
             await asyncio.sleep(pause)
             wait = min(wait * RETRY_FACTOR, RETRY_MAX_S)
+
+    def record(self, attempt: RequestRecord) -> None:
+        """Keep one HTTP attempt in the run (a subclass may also watch them as they happen)."""
+        self.run.requests.append(attempt)
 
     async def state(self) -> dict[str, Any]:
         response = await self.request("state", "GET", self._api())

@@ -6,21 +6,24 @@ Every answer the server acknowledged is stored exactly once, no schedule changes
 from __future__ import annotations
 
 import threading
-import time
 
 from app.simulate.crowd import CrowdReport, crowd
-from app.simulate.walker import ParticipantRun
+from app.simulate.walker import ParticipantRun, Walker
+from tests.load.checkpoints import Checkpoints, held
 from tests.load.stored import check_acknowledged, read_stored
 
 CRASH_PARTICIPANTS = 16
-KILLS = 3
-SECONDS_BETWEEN_KILLS = 3.0
+# The crowd waits before these of its 18 rankings for the test to kill the server: however fast
+# or slow the machine, every kill comes mid-study.
+KILL_CHECKPOINTS = (3, 8, 13)
+KILLS = len(KILL_CHECKPOINTS)
 DEADLINE_S = 300.0
 
 
 def test_killed_servers_lose_nothing(backend_url: str, server_factory) -> None:  # type: ignore[no-untyped-def]
     server = server_factory(backend_url)
     server.start()
+    checkpoints = Checkpoints(KILL_CHECKPOINTS, CRASH_PARTICIPANTS)
     result: dict[str, tuple[list[ParticipantRun], CrowdReport]] = {}
 
     def walk() -> None:
@@ -29,19 +32,32 @@ def test_killed_servers_lose_nothing(backend_url: str, server_factory) -> None: 
             CRASH_PARTICIPANTS,
             url_params=lambda i: {"participant_label": f"crash-{i}"},  # a retried start resumes
             deadline_s=DEADLINE_S,
+            walker=held(Walker, checkpoints),
         )
 
     walkers = threading.Thread(target=walk)
     walkers.start()
     schedules: list[dict[str, list]] = []
-    for _ in range(KILLS):
-        time.sleep(SECONDS_BETWEEN_KILLS)
-        assert walkers.is_alive(), "the participants finished before every kill"
-        schedules.append({t: s.schedule for t, s in read_stored(backend_url).items()})
-        server.kill()
-        time.sleep(0.3)
-        server.start()
-    walkers.join(timeout=DEADLINE_S)
+    try:
+        for k in range(KILLS):
+            checkpoints.wait_until_held(k)
+            schedules.append({t: s.schedule for t, s in read_stored(backend_url).items()})
+            if k < KILLS - 1:
+                # A kill in the thick of it: once the released crowd is sending again.
+                sent = checkpoints.requests_started()
+                checkpoints.release(k)
+                checkpoints.wait_for_requests(more_than=sent)
+                server.kill()
+            else:
+                # A kill the crowd runs into: released onto a dead server, its requests fail
+                # (and are retried) until the server is back.
+                server.kill()
+                checkpoints.release(k)
+                checkpoints.wait_for_a_failed_request()
+            server.start()
+    finally:
+        checkpoints.release_all()
+        walkers.join(timeout=DEADLINE_S)
     assert not walkers.is_alive(), "somebody got stuck"
     runs, report = result["crowd"]
     server.stop()

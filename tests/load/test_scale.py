@@ -34,6 +34,7 @@ from app.simulate import viewer_client
 from app.simulate.proxy import ProxyUnavailable, ScaledOut, nginx_binary
 from app.simulate.server import ServerProcess
 from app.simulate.walker import ParticipantRun, Walker
+from tests.load.checkpoints import Checkpoints, held
 from tests.load.conftest import ARTIFACTS, POSTGRES_URL, server_env
 from tests.load.stored import check_acknowledged, read_stored
 
@@ -42,7 +43,7 @@ WITH_VIEWER = 10  # the first ones open their 3D view through the proxy
 DEADLINE_S = 180.0
 VIEWER_ATTACH_S = 30.0
 RESTART_PARTICIPANTS = 16
-SECONDS_BEFORE_RESTART = 4.0
+RESTART_CHECKPOINT = 4  # the crowd waits before its 4th ranking of 18 for app-2 to go down
 PROCESS_HEADER = "X-Study-Process"
 
 
@@ -92,10 +93,16 @@ async def _read_all(ws: websockets.ClientConnection) -> int:
 
 
 async def _walk_through(
-    base_url: str, n: int, with_viewer: int
+    base_url: str,
+    n: int,
+    with_viewer: int,
+    *,
+    checkpoints: Checkpoints | None = None,
+    responses: list[tuple[str, str, int, str | None]] | None = None,
 ) -> tuple[list[ParticipantRun], list[tuple[str, str, int, str | None]], list[ViewingWalker]]:
-    """The crowd through the proxy; every response's method, path, status and process."""
-    responses: list[tuple[str, str, int, str | None]] = []
+    """The crowd through the proxy (held at `checkpoints` if given); every response's method,
+    path, status and process, appended to `responses` as they come."""
+    responses = [] if responses is None else responses
 
     async def on_end(_session: Any, _context: Any, params: aiohttp.TraceRequestEndParams) -> None:
         headers = params.response.headers
@@ -119,8 +126,10 @@ async def _walk_through(
                 "deadline_s": DEADLINE_S,
             }
             if i >= with_viewer:
-                return Walker(http, **options)
-            viewing = ViewingWalker(http, ws_base=base_url.replace("http", "ws", 1), **options)
+                plain = held(Walker, checkpoints) if checkpoints else Walker
+                return plain(http, **options)
+            viewing_class = held(ViewingWalker, checkpoints) if checkpoints else ViewingWalker
+            viewing = viewing_class(http, ws_base=base_url.replace("http", "ws", 1), **options)
             viewers.append(viewing)
             return viewing
 
@@ -129,6 +138,14 @@ async def _walk_through(
         for viewing in viewers:
             await viewing.close()
     return runs, responses, viewers
+
+
+def _wait_for(condition: Any, timeout_s: float = DEADLINE_S) -> None:
+    """Wait for a state of the crowd (a hang fails after `timeout_s`, a slow machine never)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "the crowd never reached the state waited for"
+        time.sleep(0.05)
 
 
 def _events(database_url: str, kind: str) -> list[tuple[str, Any]]:
@@ -234,17 +251,32 @@ def test_a_process_restarting_behind_the_proxy_keeps_its_participants(mesh_cache
     except ProxyUnavailable as exc:
         pytest.skip(str(exc))
     result: dict[str, Any] = {}
+    checkpoints = Checkpoints([RESTART_CHECKPOINT], RESTART_PARTICIPANTS)
+    live: list[tuple[str, str, int, str | None]] = []
     with scaled:
 
         def walk() -> None:
-            result["walk"] = asyncio.run(_walk_through(scaled.base_url, RESTART_PARTICIPANTS, 0))
+            result["walk"] = asyncio.run(
+                _walk_through(
+                    scaled.base_url,
+                    RESTART_PARTICIPANTS,
+                    0,
+                    checkpoints=checkpoints,
+                    responses=live,
+                )
+            )
 
         walkers = threading.Thread(target=walk)
         walkers.start()
-        time.sleep(SECONDS_BEFORE_RESTART)
-        assert walkers.is_alive(), "the participants finished before the restart"
-        scaled.servers[1].restart()  # SIGKILL app-2, start it again
-        walkers.join(timeout=DEADLINE_S)
+        try:
+            checkpoints.wait_until_held(0)  # everybody mid-study
+            scaled.servers[1].kill()  # SIGKILL app-2...
+            checkpoints.release(0)
+            _wait_for(lambda: any(status == 502 for _m, _p, status, _s in list(live)))
+            scaled.servers[1].start()  # ...and start it again once its participants saw it gone
+        finally:
+            checkpoints.release_all()
+            walkers.join(timeout=DEADLINE_S)
         assert not walkers.is_alive(), "somebody got stuck"
     runs, responses, _viewers = result["walk"]
     assert [run.error for run in runs if run.error] == []
