@@ -113,6 +113,17 @@ class FakeViewer:
             if matches(message):
                 return message
 
+    async def receive_through(
+        self, matches: Callable[[ServerMessage], bool], timeout_s: float = 30.0
+    ) -> list[ServerMessage]:
+        """Every message up to and including the first that matches; TimeoutError if none does
+        in time (a state to wait for, where `receive_all` would guess a duration)."""
+        messages: list[ServerMessage] = []
+        deadline = time.monotonic() + timeout_s
+        while not messages or not matches(messages[-1]):
+            messages.append(await self.next_message(deadline - time.monotonic()))
+        return messages
+
     async def receive_all(self, duration_s: float) -> list[ServerMessage]:
         """Every message that arrives within `duration_s` (and any still unread)."""
         messages: list[ServerMessage] = []

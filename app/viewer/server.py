@@ -115,9 +115,12 @@ class CameraThrottle:
         self,
         report: Callable[[Vec3, Vec3], None],
         interval_s: float = CAMERA_LOG_INTERVAL_S,
+        *,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self._report = report
         self._interval_s = interval_s
+        self._clock = clock  # decides "within the interval"; the held pose waits on a timer
         self._lock = threading.Lock()
         self._last_seen: tuple[Vec3, Vec3] | None = None
         self._last_report_at = -float("inf")
@@ -132,9 +135,9 @@ class CameraThrottle:
             if self._closed or self._same_as_last_seen(pose):
                 return
             self._last_seen = pose
-            wait = self._last_report_at + self._interval_s - time.monotonic()
+            wait = self._last_report_at + self._interval_s - self._clock()
             if wait <= 0 and self._timer is None:
-                self._last_report_at = time.monotonic()
+                self._last_report_at = self._clock()
                 due: tuple[Vec3, Vec3] | None = pose
             else:
                 self._pending, due = pose, None
@@ -144,6 +147,12 @@ class CameraThrottle:
                     self._timer.start()
         if due is not None:
             self._report(*due)
+
+    @property
+    def pending(self) -> tuple[Vec3, Vec3] | None:
+        """The pose held back for the end of the interval, if any."""
+        with self._lock:
+            return self._pending
 
     def close(self) -> None:
         """The client is gone: report the pose held back now, then nothing more."""
@@ -167,7 +176,7 @@ class CameraThrottle:
             pose, self._pending = self._pending, None
             if pose is None or self._closed:
                 return
-            self._last_report_at = time.monotonic()
+            self._last_report_at = self._clock()
         self._report(*pose)
 
 

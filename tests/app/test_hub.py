@@ -224,7 +224,7 @@ def test_the_view_provider_runs_outside_the_hub_lock() -> None:
     def provider(token: str) -> ViewState:
         other = threading.Thread(target=lambda: calls.append(hub.is_playing("x")))
         other.start()
-        other.join(timeout=2)  # would time out if the provider ran under the lock
+        other.join(timeout=30)  # would time out if the provider ran under the lock
         calls.append(not other.is_alive())
         return rest()
 
@@ -240,7 +240,7 @@ def test_stop_delivers_pending_milestones() -> None:
     hub = make_hub(recorder, require_viewer=False)
     hub.start()
     hub.play("known-a", play_id=5, view=rest(), arm_wxyz=samples(2))
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 30
     while hub.is_playing("known-a"):
         assert time.monotonic() < deadline
         time.sleep(0.01)

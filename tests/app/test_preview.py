@@ -235,12 +235,13 @@ def test_a_preview_plays_without_storing_anything(client: TestClient) -> None:
         data={"section": "1", "csrf_token": csrf},
         headers={"Accept": "application/json"},
     )
+    rest = hub.snapshot(preview_id)[1]
     assert played.status_code == 202 and played.json() == {"playing": 1}
-    assert hub.is_playing(preview_id)
     deadline = time.monotonic() + 30
     while hub.is_playing(preview_id):
         assert time.monotonic() < deadline, "the section never ended"
         time.sleep(0.05)
+    assert not np.array_equal(hub.snapshot(preview_id)[1], rest)  # it played: the arm moved
     form = client.post(
         f"/admin/preview/{preview_id}/play",
         data={"section": "2", "csrf_token": csrf, "back": PREVIEW_URL},
@@ -404,6 +405,13 @@ def test_a_preview_section_streams_arm_poses_to_a_real_viewer(live: str) -> None
         cookie = f"study_admin={http.cookies['study_admin']}"
         url = f"ws://{live}/viewer/admin/{preview_id}"
 
+        orientations: set[tuple] = set()
+
+        def shoulder_turned_three_times(m: dict) -> bool:
+            if m["type"] == "SetOrientationMessage" and m["name"].endswith("/right_s0"):
+                orientations.add(tuple(m["wxyz"]))
+            return len(orientations) >= 3
+
         async def watch() -> list[dict]:
             with pytest.raises(websockets.InvalidStatus):  # no cookie: refused
                 await viewer_client.connect(url)
@@ -432,7 +440,7 @@ def test_a_preview_section_streams_arm_poses_to_a_real_viewer(live: str) -> None
                     headers={"Accept": "application/json"},
                 )
                 assert played.status_code == 202, played.text
-                return await viewer.receive_all(2.0)
+                return await viewer.receive_through(shoulder_turned_three_times, timeout_s=60)
             finally:
                 await viewer.close()
 

@@ -186,20 +186,31 @@ def test_processes_starting_at_once_migrate_one_after_the_other() -> None:
     if not POSTGRES_URL:
         pytest.skip("STUDY_TEST_POSTGRES_URL is not set")
     command.downgrade(alembic_config(POSTGRES_URL), "base")
-    go = time.time() + 3  # all three past their imports, then at once
+    # Each says "ready" once past its imports and waits for the word to go: then all at once.
     script = (
-        "import sys, time; from app.core.migrate import upgrade_to_head; "
-        f"time.sleep(max(0, {go} - time.time())); upgrade_to_head(sys.argv[1])"
+        "import sys; from app.core.migrate import upgrade_to_head; "
+        "print('ready', flush=True); sys.stdin.readline(); upgrade_to_head(sys.argv[1])"
     )
     processes = [
         subprocess.Popen(
             [sys.executable, "-c", script, POSTGRES_URL],
             cwd=REPO_ROOT,
+            stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
         )
         for _ in range(3)
     ]
+    for process in processes:
+        assert process.stdout is not None
+        line = b""
+        while line != b"ready\n":  # blocks until that one is ready (a warning may come first)
+            line = process.stdout.readline()
+            assert line, "a migrating process ended before it was ready"
+    for process in processes:
+        assert process.stdin is not None
+        process.stdin.write(b"go\n")
+        process.stdin.flush()
     outputs = [p.communicate(timeout=120)[0].decode(errors="replace") for p in processes]
     assert [p.returncode for p in processes] == [0, 0, 0], outputs
     assert is_at_head(POSTGRES_URL)

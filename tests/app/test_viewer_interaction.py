@@ -50,7 +50,8 @@ from planners import load_layout
 
 LAYOUT = "uncluttered-row"  # objects 1..5
 LAST_OBJECT = 5
-QUIET_S = 0.6  # how long "nothing arrives" is watched for
+QUIET_S = 0.6  # how long "nothing arrives" is watched for (only ever to see that nothing does)
+WAIT_S = 30.0  # how long something awaited may take on a busy machine before the test fails
 LOCKED = CameraSpec(allow_control=False)
 FREE = CameraSpec(allow_control=True)
 
@@ -117,13 +118,34 @@ def locked_rig(bare_assets: RobotAssets) -> Iterator[Rig]:
     rig.hub.stop()
 
 
+# The last message of a scene build (the last object's click binding, after its label).
+scene_built = viewer_client.is_message(
+    "SetSceneNodeClickBindingsMessage", object_node_name(LAST_OBJECT)
+)
+
+
 async def attach(rig: Rig, token: str) -> tuple[viewer_client.FakeViewer, str]:
     """Connect a fake viewer and wait until its scene is built; returns (viewer, owner id)."""
     ws = await viewer_client.open_viewer(rig.url(token))
-    built = await ws.receive_until(
-        viewer_client.is_message("SetSceneNodeClickBindingsMessage", object_node_name(LAST_OBJECT)),
-    )
+    built = await ws.receive_until(scene_built)
     return ws, built["owner"]
+
+
+def camera_moved_to(position: tuple) -> Callable[[viewer_client.ServerMessage], bool]:
+    """The server's order (not the initial viewpoint) to move the camera to `position`."""
+    return lambda m: (
+        m["type"] == "SetCameraPositionMessage"
+        and not m["initial"]
+        and bool(np.allclose(m["position"], position))
+    )
+
+
+def until_reported(cameras: queue.Queue, position: tuple) -> list:
+    """Camera reports, up to the first one of `position` (waits for it)."""
+    reports = []
+    while not reports or reports[-1][3] != position:
+        reports.append(cameras.get(timeout=WAIT_S))
+    return reports
 
 
 def drain(q: queue.Queue) -> list:
@@ -146,7 +168,7 @@ def test_a_click_on_an_object_reaches_on_pick(free_rig: Rig) -> None:
     async def scenario() -> None:
         ws, owner = await attach(free_rig, "known-a")
         await ws.send(viewer_client.click_message(object_node_name(3), owner))
-        assert await asyncio.to_thread(free_rig.picks.get, timeout=5) == ("known-a", 3)
+        assert await asyncio.to_thread(free_rig.picks.get, timeout=WAIT_S) == ("known-a", 3)
         await ws.close()
 
     asyncio.run(scenario())
@@ -159,11 +181,18 @@ def test_every_object_is_clickable_and_the_table_is_not(free_rig: Rig) -> None:
             await ws.send(viewer_client.click_message(object_node_name(object_id), owner))
         await ws.send(viewer_client.click_message("/table/top", owner))
         await ws.send(viewer_client.click_message(f"{object_node_name(2)}/pick", owner))
-        await asyncio.sleep(QUIET_S)
+        # Clicks are handled in order: once this one arrives, the two before it were handled.
+        await ws.send(viewer_client.click_message(object_node_name(1), owner))
+        picks = [
+            await asyncio.to_thread(free_rig.picks.get, timeout=WAIT_S)
+            for _ in range(LAST_OBJECT + 1)
+        ]
         await ws.close()
+        return picks
 
-    asyncio.run(scenario())
-    assert drain(free_rig.picks) == [("known-a", i) for i in range(1, LAST_OBJECT + 1)]
+    picks = asyncio.run(scenario())
+    assert picks == [("known-a", i) for i in range(1, LAST_OBJECT + 1)] + [("known-a", 1)]
+    assert drain(free_rig.picks) == []
 
 
 def test_a_click_reaches_only_the_clicking_participant(free_rig: Rig) -> None:
@@ -173,10 +202,10 @@ def test_a_click_reaches_only_the_clicking_participant(free_rig: Rig) -> None:
         assert owner_a != owner_b
         # b's connection aimed at a's scene: dropped, it never reaches a's objects.
         await ws_b.send(viewer_client.click_message(object_node_name(3), owner_a))
-        await asyncio.sleep(QUIET_S)
-        assert drain(free_rig.picks) == []
+        # Handled in order: the first pick after both is the second click's.
         await ws_b.send(viewer_client.click_message(object_node_name(3), owner_b))
-        assert await asyncio.to_thread(free_rig.picks.get, timeout=5) == ("known-b", 3)
+        assert await asyncio.to_thread(free_rig.picks.get, timeout=WAIT_S) == ("known-b", 3)
+        assert drain(free_rig.picks) == []
         await ws_a.close()
         await ws_b.close()
 
@@ -191,19 +220,24 @@ def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) 
         ws, _ = await attach(free_rig, "known-a")
         await asyncio.sleep(CAMERA_LOG_INTERVAL_S + 0.1)  # the first pose may have been reported
         drain(free_rig.cameras)
-        for position, look_at in poses:  # one move over 0.35 s
+        started = time.monotonic()
+        for position, look_at in poses:  # one move over at least 0.35 s
             await ws.send(viewer_client.camera_message(position, look_at))
             await asyncio.sleep(0.05)
-        received = await ws.receive_all(1.0)
+        spans["move"] = time.monotonic() - started
+        reports = await asyncio.to_thread(until_reported, free_rig.cameras, poses[-1][0])
+        received = await ws.receive_all(QUIET_S)
         await ws.close()
-        return received
+        return reports, received
 
-    received = asyncio.run(scenario())
-    reports = drain(free_rig.cameras)
+    spans: dict[str, float] = {}
+    reports, received = asyncio.run(scenario())
+    reports = [r for r in reports if r[3] != viewer_client.DEFAULT_POSITION]  # not the attach's
     assert [r[1] for r in reports] == ["known-a"] * len(reports)
     assert reports[0][3:] == poses[0]
     assert reports[-1][3:] == poses[-1]  # where the camera came to rest
-    assert len(reports) <= 3
+    # The first at once, then at most one per interval while the move lasted, and the last.
+    assert len(reports) <= 2 + int(spans["move"] / CAMERA_LOG_INTERVAL_S)
     gaps = np.diff([r[0] for r in reports])
     assert np.all(gaps >= CAMERA_LOG_INTERVAL_S - 0.05)
     assert camera_commands(received) == []  # a free camera is left alone
@@ -218,20 +252,23 @@ def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
         ws, _ = await attach(locked_rig, "known-a")
         await ws.send(viewer_client.camera_message(spec.position, spec.look_at))
         await ws.send(viewer_client.camera_message(nudged, spec.look_at))
-        after_nudge = await ws.receive_all(QUIET_S)
+        after_nudge = await ws.receive_all(QUIET_S)  # (nothing is put back)
         await ws.send(viewer_client.camera_message(moved, spec.look_at))
-        after_move = await ws.receive_all(QUIET_S)
+        after_move = await ws.receive_through(camera_moved_to(spec.position), WAIT_S)
+        after_move += await ws.receive_through(
+            viewer_client.is_message("SetCameraLookAtMessage"), WAIT_S
+        )
+        reported = await asyncio.to_thread(until_reported, locked_rig.cameras, moved)
         await ws.close()
-        return camera_commands(after_nudge), camera_commands(after_move)
+        return camera_commands(after_nudge), camera_commands(after_move), reported
 
-    after_nudge, after_move = asyncio.run(scenario())
+    after_nudge, after_move, reported = asyncio.run(scenario())
     assert after_nudge == []
     positions = [m["position"] for m in after_move if m["type"] == "SetCameraPositionMessage"]
     look_ats = [m["look_at"] for m in after_move if m["type"] == "SetCameraLookAtMessage"]
     assert positions and np.allclose(positions[-1], spec.position)
     assert look_ats and np.allclose(look_ats[-1], spec.look_at)
-    reported = [r[3] for r in drain(locked_rig.cameras)]
-    assert moved in reported  # the attempt is logged too
+    assert reported[-1][3] == moved  # the attempt is logged too
 
 
 def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Rig) -> None:
@@ -244,12 +281,11 @@ def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Ri
 
     async def scenario() -> tuple[list, list]:
         ws, _ = await attach(locked_rig, "known-a")
-        await ws.receive_all(QUIET_S)
         locked_rig.hub.show("known-a", ViewState(layout, rest, camera=block_camera))
-        shown = await ws.receive_all(QUIET_S)
+        shown = await ws.receive_through(camera_moved_to(block_camera[0]), WAIT_S)
         await ws.send(viewer_client.camera_message(*block_camera))
         await ws.send(viewer_client.camera_message(moved, block_camera[1]))
-        after_move = await ws.receive_all(QUIET_S)
+        after_move = await ws.receive_through(camera_moved_to(block_camera[0]), WAIT_S)
         await ws.close()
         return camera_commands(shown), camera_commands(after_move)
 
@@ -295,20 +331,24 @@ def test_camera_drift_tolerance() -> None:
 
 def test_the_camera_throttle_reports_first_and_last() -> None:
     reports: queue.Queue[tuple[tuple, tuple]] = queue.Queue()
-    throttle = CameraThrottle(lambda p, look: reports.put((p, look)), interval_s=0.2)
+    now = [100.0]  # the throttle's clock: "within the interval" is decided here, not raced
+    throttle = CameraThrottle(
+        lambda p, look: reports.put((p, look)), interval_s=0.2, clock=lambda: now[0]
+    )
     look = (0.0, 0.0, 0.0)
     throttle.update((1.0, 0.0, 0.0), look)
     throttle.update((1.0, 0.0, 0.0), look)  # unchanged: ignored
     for k in range(2, 5):
         throttle.update((float(k), 0.0, 0.0), look)
     assert drain(reports) == [((1.0, 0.0, 0.0), look)]
-    assert reports.get(timeout=2) == ((4.0, 0.0, 0.0), look)
+    assert throttle.pending == ((4.0, 0.0, 0.0), look)
+    now[0] += 0.2
+    assert reports.get(timeout=WAIT_S) == ((4.0, 0.0, 0.0), look)  # at the interval's end
     throttle.update((5.0, 0.0, 0.0), look)  # within the interval again: held back...
     throttle.close()  # ...and reported when the client goes away
     assert drain(reports) == [((5.0, 0.0, 0.0), look)]
-    throttle.update((6.0, 0.0, 0.0), look)
-    time.sleep(0.3)
-    assert drain(reports) == []
+    throttle.update((6.0, 0.0, 0.0), look)  # after close: neither reported nor held
+    assert drain(reports) == [] and throttle.pending is None
 
 
 # -- labels and rank badges -----------------------------------------------------------------------
@@ -340,7 +380,7 @@ def test_labels_are_tiles_on_the_table_from_the_first_frame(free_rig: Rig) -> No
 
     async def scenario() -> list[viewer_client.ServerMessage]:
         ws = await viewer_client.open_viewer(free_rig.url("known-a"))
-        received = await ws.receive_all(QUIET_S)
+        received = await ws.receive_through(scene_built, WAIT_S)
         await ws.close()
         return received
 
@@ -469,23 +509,33 @@ def test_a_preview_viewer_reports_nothing_and_keeps_a_free_camera(bare_assets: R
     rig = Rig(server, hub, picks, cameras)
     moved = ((1.0, 1.0, 2.0), (0.0, 0.0, 0.5))
 
-    async def scenario() -> list[viewer_client.ServerMessage]:
+    def at_preview_camera(m: viewer_client.ServerMessage) -> bool:
+        return m["type"] == "SetCameraPositionMessage" and tuple(m["position"]) == camera[0]
+
+    def at_preview_look_at(m: viewer_client.ServerMessage) -> bool:  # (sent after the position)
+        return m["type"] == "SetCameraLookAtMessage" and tuple(m["look_at"]) == camera[1]
+
+    async def scenario() -> tuple[list, list]:
         ws = await viewer_client.open_viewer(rig.url(preview))
-        first = await ws.receive_until(viewer_client.is_message("CatmullRomSplineMessage"))
-        assert first["name"] == "/planned_path"
+        received = await ws.receive_through(
+            viewer_client.is_message("CatmullRomSplineMessage"), WAIT_S
+        )
+        assert received[-1]["name"] == "/planned_path"
+        if not any(at_preview_look_at(m) for m in received):
+            received += await ws.receive_through(at_preview_look_at, WAIT_S)
         await ws.send(viewer_client.camera_message(*moved))  # far off the locked viewpoint
-        received = await ws.receive_all(QUIET_S)
+        after_move = await ws.receive_all(QUIET_S)  # (to see that nothing puts it back)
         await ws.close()
         await asyncio.sleep(0.3)
-        return received
+        return received, after_move
 
     try:
-        received = asyncio.run(scenario())
+        received, after_move = asyncio.run(scenario())
     finally:
         server.stop()
         hub.stop()
-    positions = [tuple(m["position"]) for m in received if m["type"] == "SetCameraPositionMessage"]
-    assert camera[0] in positions  # the preview's camera reached the viewer
-    assert LOCKED.position not in positions  # and a move is not put back: a free camera
+    assert any(at_preview_camera(m) for m in received)  # the preview's camera reached the viewer
+    assert camera_commands(after_move) == []  # and a move is not put back: a free camera
+    received += after_move
     assert not any(m["type"] == "SetSceneNodeClickBindingsMessage" for m in received)
     assert asked == [] and events == [] and picks.empty() and cameras.empty()

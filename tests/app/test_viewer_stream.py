@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import msgspec
@@ -35,7 +35,8 @@ from app.viewer.stream import (
 )
 from planners import load_layout
 
-QUIET_S = 0.8  # nothing arrives for this long: the section has been sent
+WAIT_S = 30.0  # what a test waits for may take this long on a busy machine before it fails
+POLL_S = 0.1  # how often a wait looks at the hub's state while no frame comes
 ORIENTATION = "SetOrientationMessage"
 
 
@@ -126,27 +127,54 @@ def quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-async def frames_until_quiet(ws: object, quiet_s: float) -> list[list[dict]]:
-    """The decoded frames that arrive until none has for `quiet_s`."""
+async def frames_until(
+    ws: object, done: Callable[[list[list[dict]]], bool], timeout_s: float = WAIT_S
+) -> list[list[dict]]:
+    """The decoded frames that arrive until `done(frames)` (looked at after each frame, and
+    every POLL_S while none comes); AssertionError if that never happens."""
     frames: list[list[dict]] = []
-    while True:
+    deadline = time.monotonic() + timeout_s
+    while not done(frames):
+        left = deadline - time.monotonic()
+        assert left > 0, "the viewer never got what it waited for"
         try:
-            frame = await asyncio.wait_for(ws.recv(), quiet_s)  # type: ignore[attr-defined]
+            frame = await asyncio.wait_for(ws.recv(), min(left, POLL_S))  # type: ignore[attr-defined]
         except TimeoutError:
-            return frames
+            continue
         frames.append(viewer_client.decode_frame(frame))
+    return frames
 
 
-def watch(rig: Rig, url: str, token: str, samples: np.ndarray) -> list[list[dict]]:
+def has(frames: list[list[dict]], matches: Callable[[dict], bool]) -> bool:
+    return any(matches(m) for frame in frames for m in frame)
+
+
+def watch(
+    rig: Rig, url: str, token: str, samples: np.ndarray, *, relayed: bool = True
+) -> list[list[dict]]:
     """Every frame a viewer at `url` gets: its scene, then the section played to its end."""
+    moving = rig.joint_names[0]
+    last_pose = tuple(samples[-1][0])
+
+    def scene_ready(frames: list[list[dict]]) -> bool:
+        # Attached, and through the relay its stream is open (the ready node came through).
+        ready = not relayed or has(frames, lambda m: m.get("name") == READY_NODE)
+        return bool(frames) and ready and rig.hub.viewer_count(token) == 1
+
+    def section_ended(frames: list[list[dict]]) -> bool:
+        return has(
+            frames,
+            lambda m: (
+                m["type"] == ORIENTATION and m["name"] == moving and tuple(m["wxyz"]) == last_pose
+            ),
+        )
 
     async def scenario() -> list[list[dict]]:
         ws = await viewer_client.connect(url)
         try:
-            frames = await frames_until_quiet(ws, QUIET_S)  # the scene
-            assert rig.hub.viewer_count(token) == 1
+            frames = await frames_until(ws, scene_ready)
             rig.hub.play(token, play_id=1, view=rig.hub.snapshot(token)[0], arm_wxyz=samples)
-            return frames + await frames_until_quiet(ws, QUIET_S)
+            return frames + await frames_until(ws, section_ended)
         finally:
             await ws.close()
 
@@ -202,7 +230,7 @@ def test_a_viewer_connected_without_the_relay_gets_the_same_section_through_vise
     rig: Rig,
 ) -> None:
     samples = section(rig.rest)
-    frames = watch(rig, rig.direct("known-2"), "known-2", samples)
+    frames = watch(rig, rig.direct("known-2"), "known-2", samples, relayed=False)
     seen, _ = poses_seen(frames, rig.joint_names)
     assert np.array_equal(seen[-1], samples[-1])
     assert not any(m.get("name") == READY_NODE for f in frames for m in f)
@@ -213,7 +241,7 @@ def test_the_relay_names_its_stream_upstream_and_forgets_it_afterwards(rig: Rig)
     assert stream_id_from_path("/p/known-3") is None
     frames = watch(rig, rig.relayed("known-3"), "known-3", section(rig.rest, samples=4))
     assert any(m.get("name") == READY_NODE for f in frames for m in f)
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30
     while len(rig.server.streams):
         assert time.monotonic() < deadline, "the relay's stream stayed open"
         time.sleep(0.05)

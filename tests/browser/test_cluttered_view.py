@@ -20,12 +20,14 @@ from app.study.definition_loader import load_definition
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, load_layout
-from tests.browser.test_participant_browser import (
+from tests.browser.pages import (
     STEP_TIMEOUT_MS,
     VIEWPORT,
     play_section,
     red_pixels,
+    screenshot_when,
     shot,
+    until,
     wait_step,
 )
 from tests.conftest import serve_in_thread, with_viewer
@@ -95,9 +97,10 @@ def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str
 
     page.wait_for_selector("#play:not([disabled])", timeout=STEP_TIMEOUT_MS)
     frame = page.locator("#viewer")
-    page.wait_for_timeout(1500)
+    screenshot_when(
+        frame, page, lambda png: red_pixels(png) > 500, "the 3D canvas does not show the objects"
+    )
     shot(page, "cluttered-view")
-    assert red_pixels(frame.screenshot()) > 500, "the 3D canvas does not show the objects"
     assert page.inner_text("#progress-text") == "Practice"
     page.click("#play")
     wait_step(page, "rank")
@@ -127,8 +130,7 @@ def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str
     chosen = [obj.id for obj in layout.objects[:3]]
     for rank, object_id in enumerate(chosen, start=2):
         page.select_option(f"#rank-{rank}", str(object_id))
-    page.wait_for_timeout(1000)
-    assert drafts and drafts[-1] == [None, *chosen, None]
+    until(page, lambda: bool(drafts) and drafts[-1] == [None, *chosen, None], "no draft sent")
     shot(page, "cluttered-badges")
     page.select_option("#rank-1", str(layout.objects[3].id))
     page.select_option("#rank-5", str(layout.objects[4].id))
@@ -152,7 +154,7 @@ def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str
     wait_step(page, "play")
     page.wait_for_selector("#play:not([disabled])", timeout=STEP_TIMEOUT_MS)
     assert page.inner_text("#progress-text") == f"Motion 2 of {definition.n_trials - 1}"
-    page.wait_for_timeout(1500)
+    screenshot_when(frame, page, lambda png: red_pixels(png) > 500, "the row is not drawn")
     shot(page, "uncluttered-view")
 
     # An error shows beside its field: submitting with an empty rank.

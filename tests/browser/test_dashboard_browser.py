@@ -16,7 +16,7 @@ import pytest
 from app.core.config import Settings
 from app.simulate.bot import walk
 from app.simulate.chromium import CHROMIUM
-from tests.browser.test_participant_browser import red_pixels
+from tests.browser.pages import red_pixels
 from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "dashboard"

@@ -8,10 +8,8 @@ downloaded. Screenshots go to test-artifacts/browser/.
 
 from __future__ import annotations
 
-import io
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,12 +17,20 @@ import pytest
 from app.core.config import Settings
 from app.simulate.chromium import CHROMIUM
 from planners import BASE_HEIGHT_IN_WORLD, load_layout
+from tests.browser.pages import (
+    ARTIFACTS,
+    STEP_TIMEOUT_MS,
+    VIEWPORT,
+    changed_pixels,
+    play_section,
+    red_pixels,
+    screenshot_when,
+    shot,
+    wait_step,
+)
 from tests.conftest import ADMIN_PASSWORD
 
-ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
-VIEWPORT = {"width": 1400, "height": 850}
 FOV_Y_DEG = 75.0  # viser's (three.js) default vertical field of view
-STEP_TIMEOUT_MS = 60_000
 
 pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
@@ -45,40 +51,6 @@ def screen_point(
     x_ndc = (d @ right) / (depth * tan_half * width / height)
     y_ndc = (d @ up) / (depth * tan_half)
     return (x_ndc + 1) / 2 * width, (1 - y_ndc) / 2 * height
-
-
-def red_pixels(png: bytes) -> int:
-    from PIL import Image
-
-    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
-    return int(((rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)).sum())
-
-
-def changed_pixels(before: bytes, after: bytes) -> int:
-    """Pixels whose colour differs clearly between two screenshots of the same size."""
-    from PIL import Image
-
-    a, b = (
-        np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int) for png in (before, after)
-    )
-    return int((np.abs(a - b).sum(axis=2) > 60).sum())
-
-
-def shot(page, name: str) -> Path:  # type: ignore[no-untyped-def]
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    path = ARTIFACTS / f"{name}.png"
-    page.screenshot(path=str(path))
-    return path
-
-
-def wait_step(page, kind: str) -> None:  # type: ignore[no-untyped-def]
-    page.wait_for_selector(f"body[data-step='{kind}']", timeout=STEP_TIMEOUT_MS)
-
-
-def play_section(page) -> None:  # type: ignore[no-untyped-def]
-    wait_step(page, "play")
-    page.wait_for_selector("#play:not([disabled])", timeout=STEP_TIMEOUT_MS)
-    page.click("#play")
 
 
 def test_a_participant_takes_the_study_in_chromium(
@@ -123,9 +95,9 @@ def test_a_participant_takes_the_study_in_chromium(
     play_section_ready = page.wait_for_selector("#play:not([disabled])", timeout=STEP_TIMEOUT_MS)
     assert play_section_ready is not None
     frame = page.locator("#viewer")
-    page.wait_for_timeout(1500)
-    at_rest = frame.screenshot()
-    assert red_pixels(at_rest) > 2000, "the 3D canvas does not show the robot"
+    at_rest = screenshot_when(
+        frame, page, lambda png: red_pixels(png) > 2000, "the 3D canvas does not show the robot"
+    )
     # Headless Chromium draws WebGL in software (SwiftShader): viser's canvas without
     # multisampling (the default study's viewer.antialias = "auto").
     drawn = (
@@ -144,9 +116,10 @@ def test_a_participant_takes_the_study_in_chromium(
     shot(page, "03-practice-before-play")
     page.click("#play")
     wait_step(page, "rank")
-    page.wait_for_timeout(500)
     # The section's poses reached viser's own client: the arm is drawn where the section ended.
-    assert changed_pixels(at_rest, frame.screenshot()) > 1000, "the arm did not move"
+    screenshot_when(
+        frame, page, lambda png: changed_pixels(at_rest, png) > 1000, "the arm did not move"
+    )
     shot(page, "04-practice-rank")
 
     # Rank by clicking objects in the 3D view: each click fills the next rank.
@@ -176,8 +149,12 @@ def test_a_participant_takes_the_study_in_chromium(
     page.reload()
     wait_step(page, "rank")
     assert page.inner_text("#progress-text") == before
-    page.wait_for_timeout(1500)
-    assert red_pixels(frame.screenshot()) > 2000, "the 3D view did not come back after reload"
+    screenshot_when(
+        frame,
+        page,
+        lambda png: red_pixels(png) > 2000,
+        "the 3D view did not come back after reload",
+    )
     shot(page, "06-after-reload")
     for rank, object_id in enumerate([1, 2, 3, 4, 5], start=1):  # with the keyboard-able lists
         page.select_option(f"#rank-{rank}", str(object_id))

@@ -11,11 +11,13 @@ import httpx
 import pytest
 
 from app.simulate.chromium import CHROMIUM
-from tests.browser.test_participant_browser import (
+from tests.browser.pages import (
     VIEWPORT,
     play_section,
     red_pixels,
+    screenshot_when,
     shot,
+    until,
     wait_step,
 )
 from tests.conftest import ADMIN_PASSWORD
@@ -83,18 +85,16 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
         page.select_option(f"#rank-{rank}", str(object_id))
     page.click("#submit-ranking")
     wait_step(page, "play")  # a poll may see the stored ranking before the retry is sent
-    for _ in range(100):
-        if len(ranking_bodies) == 2:
-            break
-        page.wait_for_timeout(100)
+    until(page, lambda: len(ranking_bodies) >= 2, "the failed ranking was never sent again")
     page.unroute("**/rankings")
     assert len(ranking_bodies) == 2
     assert ranking_bodies[0] == ranking_bodies[1]  # same ranking, same key
     assert page.inner_text("#error") == ""
 
     frame = page.locator("#viewer")
-    page.wait_for_timeout(1000)
-    assert red_pixels(frame.screenshot()) > 2000, "the 3D view does not show the robot"
+    screenshot_when(
+        frame, page, lambda png: red_pixels(png) > 2000, "the 3D view does not show the robot"
+    )
     context.close()
 
     record = httpx.get(f"{server}/api/admin/participants", auth=("admin", ADMIN_PASSWORD)).json()
