@@ -70,12 +70,15 @@ def serve(args: argparse.Namespace) -> int:
         f"  API docs:          {base}/docs\n",
         flush=True,
     )
+    from app.core.logs import log_config
+
     uvicorn.run(
         app,
         host=settings.host,
         port=settings.port,
         log_level="info",
-        access_log=settings.access_log,  # off by default: it would log client addresses
+        log_config=log_config(),  # no participant token, no client address in any line
+        access_log=settings.access_log,  # off by default
         proxy_headers=True,
         forwarded_allow_ips=settings.forwarded_allow_ips,
         # The only websockets are the viewers', whose frames viser already compresses (zstd):

@@ -24,6 +24,7 @@ from app.core.auth import (
 )
 from app.core.config import Settings
 from app.core.db import Database
+from app.core.ratelimit import RateLimiter
 from app.study.heartbeat import Heartbeats
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
@@ -67,17 +68,44 @@ PicksDep = Annotated[PickBoard, Depends(get_picks)]
 HeartbeatsDep = Annotated[Heartbeats, Depends(get_heartbeats)]
 
 
+def client_address(request: Request) -> str:
+    """The client's address as the rate limits key it (behind a trusted proxy: the proxy's
+    X-Forwarded-For, as uvicorn set it); never stored."""
+    return request.client.host if request.client else "unknown"
+
+
 def enrol_wait_s(request: Request) -> float:
     """0 if this client may enrol someone now, else the seconds to wait (rate limit)."""
     limiter = request.app.state.enrol_limiter
     if limiter is None:
         return 0.0
-    return limiter.acquire(request.client.host if request.client else "unknown")
+    return limiter.acquire(client_address(request))
+
+
+def sign_in_wait_s(request: Request) -> float:
+    """0 if this client may try a password now, else the seconds to wait.
+
+    One limit for every way a password is tried (the sign-in form and HTTP Basic): wrong
+    passwords from an address are counted together, and while it waits both refuse it.
+    """
+    limiter: RateLimiter = request.app.state.login_limiter
+    return limiter.wait_s(client_address(request))
+
+
+def sign_in_failed(request: Request) -> None:
+    """Count a wrong password of this client."""
+    limiter: RateLimiter = request.app.state.login_limiter
+    limiter.acquire(client_address(request))
+
+
+def retry_after(wait_s: float) -> int:
+    """Whole seconds for a Retry-After header (at least 1)."""
+    return max(1, math.ceil(wait_s))
 
 
 def too_many_enrolments(wait_s: float) -> HTTPException:
     """The 429 for a client that enrolled too many people in a short time."""
-    seconds = max(1, math.ceil(wait_s))
+    seconds = retry_after(wait_s)
     return HTTPException(
         status.HTTP_429_TOO_MANY_REQUESTS,
         "too many people started the study from this network in a short time; "
@@ -176,7 +204,16 @@ async def require_admin(
         return session
     if credentials is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "admin sign-in required", BASIC_CHALLENGE)
+    wait = sign_in_wait_s(request)
+    if wait > 0:
+        seconds = retry_after(wait)
+        raise HTTPException(
+            status.HTTP_429_TOO_MANY_REQUESTS,
+            f"too many wrong passwords from this network; try again in {seconds} s",
+            headers={"Retry-After": str(seconds)},
+        )
     if not basic_ok(credentials, password):
+        sign_in_failed(request)
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED, "wrong admin user or password", BASIC_CHALLENGE
         )

@@ -111,7 +111,11 @@ class Settings(BaseSettings):
         description="Proxies whose X-Forwarded-For/-Proto headers are trusted (uvicorn's).",
     )
     access_log: bool = Field(
-        default=False, description="Log every request (with client addresses) to stdout."
+        default=False,
+        description=(
+            "Log every request to stdout (tokens as short hashes; no query strings, no client "
+            "addresses, as in every log line)."
+        ),
     )
     process_name: str | None = Field(
         default=None,

@@ -89,7 +89,8 @@ def test_every_admin_route_refuses_without_sign_in(client: TestClient) -> None:
                 assert response.headers["location"].startswith("/admin/login")
         if method != "WEBSOCKET":  # the token as a Basic password is no key either
             basic = client.request(method, url, auth=("admin", token), follow_redirects=False)
-            assert basic.status_code in (401, 303), (method, path, basic.status_code)
+            # (refused, or once the wrong passwords add up, held back by the rate limit)
+            assert basic.status_code in (401, 303, 429), (method, path, basic.status_code)
 
 
 def test_sign_in_sets_a_strict_http_only_cookie_with_an_expiry(client: TestClient) -> None:
@@ -195,3 +196,22 @@ def test_scripts_use_http_basic_without_csrf(client: TestClient) -> None:
     response = client.put("/api/admin/study/control", json={"state": "closed"}, auth=ADMIN)
     assert response.status_code == 200 and response.json()["state"] == "closed"
     assert client.get("/api/admin/study/control", auth=ADMIN).json()["state"] == "closed"
+
+
+def test_wrong_basic_passwords_are_rate_limited_like_the_sign_in_form(client: TestClient) -> None:
+    statuses = [
+        client.get("/api/admin/participants", auth=("admin", f"guess-{i}")).status_code
+        for i in range(8)
+    ]
+    assert statuses[:5] == [401] * 5 and set(statuses[5:]) == {429}
+    limited = client.get("/api/admin/participants", auth=ADMIN)  # even the right one waits
+    assert limited.status_code == 429 and int(limited.headers["retry-after"]) >= 1
+    assert "too many wrong passwords" in limited.json()["detail"]
+    assert sign_in(client).status_code == 429  # one limit: the form refuses too
+
+
+def test_wrong_sign_ins_also_hold_back_http_basic(client: TestClient) -> None:
+    for _ in range(5):
+        assert sign_in(client, password="guess").status_code == 401
+    client.cookies.clear()
+    assert client.get("/api/admin/participants", auth=ADMIN).status_code == 429

@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
-import math
 import secrets
 from typing import Annotated
 
 from fastapi import APIRouter, Form, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from app.api.deps import AdminPageDep, PageCsrfDep, SettingsDep, SignerDep, admin_password
+from app.api.deps import (
+    AdminPageDep,
+    PageCsrfDep,
+    SettingsDep,
+    SignerDep,
+    admin_password,
+    retry_after,
+    sign_in_failed,
+    sign_in_wait_s,
+)
 from app.api.templating import NO_STORE, render
 from app.core.auth import COOKIE_NAME, COOKIE_PATH, password_matches
 
@@ -72,11 +80,9 @@ def login(
 ) -> Response:
     """Check the password (rate-limited per client, constant time); set the session cookie."""
     expected = admin_password(settings)
-    limiter = request.app.state.login_limiter
-    client = request.client.host if request.client else "unknown"
-    wait = limiter.wait_s(client)
+    wait = sign_in_wait_s(request)
     if wait > 0:
-        seconds = max(1, math.ceil(wait))
+        seconds = retry_after(wait)
         response = _login_page(
             request,
             next_path=next,
@@ -94,7 +100,7 @@ def login(
             status_code=status.HTTP_403_FORBIDDEN,
         )
     if not password_matches(password, expected):
-        limiter.acquire(client)
+        sign_in_failed(request)
         return _login_page(
             request,
             next_path=next,

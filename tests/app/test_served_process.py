@@ -1,0 +1,90 @@
+"""What a real `python -m app serve` process does with logs, files, restarts and a second
+server: the security and privacy properties that only hold (or fail) in a process."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from app.core.migrate import upgrade_to_head
+from app.simulate import viewer_client
+from app.simulate.server import ServerProcess
+from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY
+
+ADMIN = ("admin", ADMIN_PASSWORD)
+SCREEN = {"webgl": True, "width": 1400, "height": 900}
+# uvicorn's client address prefix ("127.0.0.1:54321 - "), as its websocket and access lines had.
+CLIENT_ADDRESS = re.compile(r"\d+\.\d+\.\d+\.\d+:\d+ - ")
+
+
+def server_env(database_url: str, cache_dir: Path, **extra: str) -> dict[str, str]:
+    return {
+        "STUDY_DATABASE_URL": database_url,
+        "STUDY_DEFINITION": str(SMALL_STUDY),
+        "STUDY_CACHE_DIR": str(cache_dir),
+        "STUDY_ADMIN_PASSWORD": ADMIN_PASSWORD,
+        "STUDY_PLAYBACK_SPEED": "50",
+        "STUDY_ENROL_RATE_PER_MINUTE": "0",
+        **extra,
+    }
+
+
+@pytest.fixture
+def serve(tmp_path: Path, mesh_cache: Path) -> Iterator[Callable[..., ServerProcess]]:
+    """Starts `python -m app serve` processes on a migrated SQLite file; stops them after."""
+    database = tmp_path / "study.db"
+    upgrade_to_head(f"sqlite:///{database}")
+    made: list[ServerProcess] = []
+
+    def start(log_name: str = "server.log", **extra: str) -> ServerProcess:
+        server = ServerProcess(
+            server_env(f"sqlite:///{database}", mesh_cache, **extra),
+            log_path=tmp_path / log_name,
+        )
+        made.append(server)
+        server.start()
+        return server
+
+    yield start
+    for server in made:
+        server.stop()
+
+
+def _viewer_scene(url: str) -> None:
+    async def scenario() -> None:
+        ws = await viewer_client.open_viewer(url)
+        await ws.receive_until(viewer_client.is_message("FrameMessage"), timeout_s=60)
+        await ws.close()
+
+    asyncio.run(scenario())
+
+
+@pytest.mark.parametrize("access_log", ["false", "true"])
+def test_no_token_and_no_client_address_in_the_server_log(
+    serve: Callable[..., ServerProcess], tmp_path: Path, access_log: str
+) -> None:
+    server = serve(STUDY_ACCESS_LOG=access_log, STUDY_REQUIRE_VIEWER="false")
+    with httpx.Client(base_url=server.base_url, timeout=30) as http:
+        started = http.post("/start?PROLIFIC_PID=log-test", follow_redirects=False)
+        token = started.headers["location"].rsplit("/", 1)[1]
+        assert http.get(f"/study/{token}").status_code == 200
+        assert http.get(f"/api/participants/{token}").status_code == 200
+        step = http.get(f"/api/participants/{token}").json()["step"]["index"]
+        http.post(
+            f"/api/participants/{token}/answers", json={"step": step, "value": {"agree": True}}
+        )
+        assert http.get(f"/viewer/{token}").status_code == 200
+        assert http.get("/api/participants/not-a-token-but-long-enough").status_code == 404
+    _viewer_scene(f"{server.base_url.replace('http', 'ws', 1)}/viewer/{token}")
+    server.stop()
+    log = (tmp_path / "server.log").read_text()
+    assert "WebSocket /viewer/#" in log  # the websocket line is there, with a hash
+    if access_log == "true":
+        assert "GET /study/#" in log
+    assert token not in log and "log-test" not in log
+    assert not CLIENT_ADDRESS.search(log), CLIENT_ADDRESS.search(log)
