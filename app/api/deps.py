@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import secrets
 from collections.abc import Callable
@@ -29,6 +30,8 @@ from app.study.heartbeat import Heartbeats
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
+
+log = logging.getLogger(__name__)
 
 ADMIN_USER = "admin"
 T = TypeVar("T")
@@ -132,6 +135,15 @@ async def run_write(db: Database, fn: Callable[[Session], T]) -> T:
             return fn(session)
 
     return await db.run(write)
+
+
+async def run_erasure(db: Database, fn: Callable[[Session], T]) -> T:
+    """An erasure (`fn`) in one write transaction, then its rows out of the files too."""
+    result = await run_write(db, fn)
+    busy = await db.run(db.purge_deleted)
+    if busy is not None and busy[0]:
+        log.warning("after an erasure the write-ahead log could not be emptied yet (readers)")
+    return result
 
 
 def participant_or_404(session: Session, token: str, *, for_update: bool = False) -> Row:

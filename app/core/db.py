@@ -154,6 +154,24 @@ class Database:
             if lock is not None:
                 lock.release()
 
+    def purge_deleted(self) -> tuple[int, int, int] | None:
+        """After an erasure: no copy of the deleted rows left in the files (SQLite).
+
+        Deleted content is overwritten as it is deleted (`secure_delete`, on every connection);
+        the write-ahead log still holds the pages as they were, so it is copied into the
+        database and emptied (a TRUNCATE checkpoint, which waits for readers as a writer does).
+        Returns SQLite's (busy, log frames, checkpointed frames); None on PostgreSQL, whose
+        deleted rows stay in its files until VACUUM (see the README).
+        """
+        if not self.is_sqlite:
+            return None
+        raw = self.engine.raw_connection()
+        try:
+            busy, log, done = raw.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+        finally:
+            raw.close()
+        return int(busy), int(log), int(done)
+
     def dispose(self) -> None:
         """Stop the workers and close every pooled connection."""
         if self._workers is not None:
@@ -205,6 +223,7 @@ def make_engine(
         cursor.execute("PRAGMA journal_mode=WAL")  # readers never wait for the writer
         cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
         cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute("PRAGMA secure_delete=ON")  # an erased row is overwritten, not left
         cursor.execute(f"PRAGMA synchronous={sqlite_synchronous.upper()}")
         cursor.close()
 

@@ -88,3 +88,35 @@ def test_no_token_and_no_client_address_in_the_server_log(
         assert "GET /study/#" in log
     assert token not in log and "log-test" not in log
     assert not CLIENT_ADDRESS.search(log), CLIENT_ADDRESS.search(log)
+
+
+def _walk_to_first_play(http: httpx.Client, params: str) -> str:
+    """A new participant (the link's parameters) past consent, check and instructions."""
+    started = http.post(f"/start?{params}", follow_redirects=False)
+    token = started.headers["location"].rsplit("/", 1)[1]
+    for value in ({"agree": True}, SCREEN, {}):
+        step = http.get(f"/api/participants/{token}").json()["step"]["index"]
+        answered = http.post(
+            f"/api/participants/{token}/answers", json={"step": step, "value": value}
+        )
+        assert answered.status_code == 201, answered.text
+    return token
+
+
+def test_an_erasure_leaves_no_copy_in_the_database_files(
+    serve: Callable[..., ServerProcess], tmp_path: Path
+) -> None:
+    server = serve(STUDY_VIEWER_ENABLED="false", STUDY_REQUIRE_VIEWER="false")
+    with httpx.Client(base_url=server.base_url, timeout=30) as http:
+        token = _walk_to_first_play(http, "PROLIFIC_PID=erase-me-5f1e2d3c")
+        other = _walk_to_first_play(http, "PROLIFIC_PID=keep-me-9a8b7c6d")
+        files = [tmp_path / "study.db", tmp_path / "study.db-wal"]
+        assert any(token.encode() in path.read_bytes() for path in files if path.exists())
+        erased = http.delete(f"/api/admin/participants/{token}", auth=ADMIN)
+        assert erased.status_code == 200, erased.text
+        for path in files:
+            data = path.read_bytes() if path.exists() else b""
+            assert token.encode() not in data, path.name
+            assert b"erase-me-5f1e2d3c" not in data, path.name
+        assert other.encode() in (tmp_path / "study.db").read_bytes()  # the others stay
+        assert http.get(f"/api/participants/{other}").status_code == 200

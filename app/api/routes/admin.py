@@ -13,7 +13,15 @@ from fastapi import APIRouter, HTTPException, Query, status
 from pydantic import BaseModel, Field
 
 from app import crud
-from app.api.deps import AdminDep, CsrfDep, DatabaseDep, RuntimeDep, SettingsDep, run_write
+from app.api.deps import (
+    AdminDep,
+    CsrfDep,
+    DatabaseDep,
+    RuntimeDep,
+    SettingsDep,
+    run_erasure,
+    run_write,
+)
 from app.core.db import Database
 from app.experimenter import actions, overview
 from app.models import Answer, Participant, utcnow
@@ -171,9 +179,9 @@ async def study_overview(db: DatabaseDep, runtime: RuntimeDep, settings: Setting
     return await db.run(read)
 
 
-async def _act(db: Database, fn: Any) -> Any:
+async def _act(db: Database, fn: Any, *, erases: bool = False) -> Any:
     try:
-        return await run_write(db, fn)
+        return await (run_erasure if erases else run_write)(db, fn)
     except actions.ParticipantNotFound as exc:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
     except actions.ActionRefused as exc:
@@ -213,7 +221,7 @@ async def include(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
 )
 async def erase(token: str, db: DatabaseDep) -> ErasureOut:
     """Erase every row of a participant (GDPR); the audit log keeps row counts only."""
-    erasure = await _act(db, lambda s: actions.erase(s, token=token))
+    erasure = await _act(db, lambda s: actions.erase(s, token=token), erases=True)
     return ErasureOut(rows=erasure.rows)
 
 
@@ -234,7 +242,7 @@ async def erase_kind(
             "only simulated participants are deleted all at once (kind=simulated); erase "
             "a live or pilot participant one by one, by token",
         )
-    erasure = await _act(db, lambda s: actions.erase_simulated(s))
+    erasure = await _act(db, lambda s: actions.erase_simulated(s), erases=True)
     return KindErasureOut(kind=kind, deleted=erasure.rows["participants"], rows=erasure.rows)
 
 

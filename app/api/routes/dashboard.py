@@ -18,6 +18,7 @@ from app.api.deps import (
     PageCsrfDep,
     RuntimeDep,
     SettingsDep,
+    run_erasure,
     run_write,
 )
 from app.api.templating import redirect_with_flash as _redirect
@@ -236,9 +237,9 @@ def _confirmed(confirm: str | None) -> None:
         raise HTTPException(422, "tick the confirmation box to do this")
 
 
-async def _act(db: Database, fn: Any) -> Any:
+async def _act(db: Database, fn: Any, *, erases: bool = False) -> Any:
     try:
-        return await run_write(db, fn)
+        return await (run_erasure if erases else run_write)(db, fn)
     except actions.ActionRefused as exc:
         raise HTTPException(422, str(exc)) from exc
 
@@ -284,7 +285,7 @@ async def erase_participant(
     def erase(s: Any) -> actions.Erasure:
         return actions.erase(s, token=actions.find_token(s, token_or_external_id=who))
 
-    erasure = await _act(db, erase)
+    erasure = await _act(db, erase, erases=True)
     rows = sum(erasure.rows.values())
     return _redirect("/admin/study", f"The participant's data was erased ({rows} rows).")
 
@@ -297,7 +298,7 @@ async def erase_simulated(
 ) -> RedirectResponse:
     """Delete every simulated participant with all their rows, in one transaction."""
     _confirmed(confirm)
-    erasure = await _act(db, lambda s: actions.erase_simulated(s))
+    erasure = await _act(db, lambda s: actions.erase_simulated(s), erases=True)
     rows = sum(erasure.rows.values())
     return _redirect(
         "/admin/study",
