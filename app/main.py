@@ -19,6 +19,7 @@ from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
+from pydantic_core import to_jsonable_python
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api.deps import SignInRequired
@@ -47,7 +48,7 @@ from app.experimenter.analysis_cache import AnalysisCache
 from app.experimenter.pilot import PowerJobs
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
-from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict
+from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict, SubmissionConflict
 from app.study.heartbeat import Heartbeats
 from app.study.playback import PlaybackRecorder, recover_interrupted_plays, view_of_token
 from app.study.runtime import build_runtime
@@ -227,7 +228,10 @@ def _add_error_handlers(app: FastAPI) -> None:
 
     async def _refused(_request: Request, exc: Exception) -> JSONResponse:
         code = next(code for kind, code in REFUSALS.items() if isinstance(exc, kind))
-        return JSONResponse({"detail": str(exc)}, status_code=code)
+        body: dict[str, Any] = {"detail": str(exc)}
+        if isinstance(exc, SubmissionConflict):  # what the server kept for that step
+            body["stored"] = to_jsonable_python(exc.stored)  # as the 200 body gives it
+        return JSONResponse(body, status_code=code)
 
     for refusal in REFUSALS:
         app.add_exception_handler(refusal, _refused)

@@ -54,6 +54,26 @@ class ErrorOut(BaseModel):
     detail: str | list[ErrorItem]
 
 
+class SubmissionConflictOut(ErrorOut):
+    """A ranking or answer for a step already answered otherwise: what is stored is kept."""
+
+    stored: dict[str, Any] | None = Field(
+        default=None,
+        description="The stored ranking or answer of that step (as the 200/201 body gives it).",
+    )
+
+
+SUBMISSION_CONFLICT: dict[int | str, dict[str, Any]] = {
+    409: {
+        "model": SubmissionConflictOut,
+        "description": (
+            "Valid, but not what the current step allows; for a step already answered (also "
+            "with the same idempotency key and another body), the stored answer is in `stored`."
+        ),
+    }
+}
+
+
 def error_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI entries for these error statuses, all with the ErrorOut body."""
     descriptions = {

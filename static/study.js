@@ -86,6 +86,7 @@ async function call(method, url, body, { retry = true } = {}) {
           const error = new Error(detail);
           error.status = response.status;
           error.retried = attempts > 1;
+          error.stored = data.stored || null; // a step answered before: what the server kept
           throw error;
         }
         return data;
@@ -167,9 +168,30 @@ function movedOn(err) {
   return err.status === 409 && err.retried;
 }
 
+// A 409 that carries the stored answer: this step was answered before (another tab, a reload
+// in the middle of a submission), and that answer counts, not the one just sent.
+function kept(err) {
+  return err.status === 409 && err.stored ? err.stored : null;
+}
+
+// Tells the participant, above the step that follows, which answer was kept.
+function showKept(text) {
+  const note = el("p", { className: "kept", textContent: text });
+  note.setAttribute("role", "status");
+  $("step").prepend(note);
+}
+
+function ordinal(rank) { return ORDINALS[rank - 1] || `${rank}th`; }
+
+function rankingWords(ranking, objects) {
+  const labels = new Map(objects.map((obj) => [obj.id, obj.label]));
+  return ranking.map((id, i) => `${ordinal(i + 1)} ${labels.get(id) ?? id}`).join(", ");
+}
+
 async function answer(value) {
   const s = state;
   setError("");
+  let stored = null;
   try {
     await call("POST", `${api}/answers`, {
       step: s.step.index,
@@ -178,9 +200,11 @@ async function answer(value) {
       client_response_time_ms: Math.round(performance.now() - shownAt),
     });
   } catch (err) {
-    if (!movedOn(err)) throw err;
+    stored = kept(err);
+    if (!movedOn(err) && !stored) throw err;
   }
   await refresh();
+  if (stored) showKept("You had answered this page before; that answer was kept.");
 }
 
 // While an answer is on its way (retries included), no other answer to the step can be given.
@@ -361,6 +385,12 @@ function renderRank(s) {
         client_response_time_ms: Math.round(performance.now() - shownAt),
       });
     } catch (err) {
+      const stored = kept(err);
+      if (stored) {
+        await refresh();
+        showKept(`You had ranked this section before; that ranking was kept: ${rankingWords(stored.ranking, objects)}.`);
+        return;
+      }
       if (!movedOn(err)) {
         setError(err.message, submit);
         submit.disabled = false;

@@ -2,9 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 
 class StepConflict(Exception):
     """The request is valid but not what the participant's current step allows (HTTP 409)."""
+
+
+class SubmissionConflict(StepConflict):
+    """A ranking or answer for a step already answered with something else: the stored one
+    stays, and is sent back with the refusal (HTTP 409 with `stored`)."""
+
+    def __init__(self, message: str, *, stored: Mapping[str, Any]) -> None:
+        super().__init__(message)
+        self.stored = dict(stored)
 
 
 class InvalidAnswer(Exception):

@@ -3,7 +3,8 @@
 Routes stay thin and call these. Every check happens before anything is written, and each
 function runs in the caller's single write transaction (whose data access locks the
 participant's row), so a rejected request stores nothing. A retried submission (same
-idempotency key, or the same answer again) returns what was stored.
+idempotency key and the same body, or the same answer again) returns what was stored; anything
+else for a step already answered is refused with the stored answer (SubmissionConflict).
 
 `participant` is the row of `crud.get_participant_row`; it is not updated in place.
 """
@@ -22,7 +23,7 @@ from sqlalchemy.orm import Session
 from app import crud
 from app.models import utcnow
 from app.study.answers import ANSWER_STEPS, normalise_answer
-from app.study.errors import InvalidAnswer, StepConflict
+from app.study.errors import InvalidAnswer, StepConflict, SubmissionConflict
 from app.study.flow import Step
 from app.study.page import played_elsewhere
 from app.study.runtime import StudyRuntime
@@ -193,10 +194,19 @@ def submit_ranking(
     row = trial_at(session, participant.id, trial)
     stored = crud.get_ranking(session, trial_id=row.id, section=section)
     if stored is not None:
-        same_key = idempotency_key is not None and stored.idempotency_key == idempotency_key
-        if same_key or stored.ranking == ranking:
-            return Stored(_ranking_fields(trial, stored), created=False)
-        raise StepConflict(f"trial {trial}, section {section} was already ranked")
+        kept = _ranking_fields(trial, stored)
+        if stored.ranking == ranking:  # a retry, or the same ranking sent again
+            return Stored(kept, created=False)
+        if idempotency_key is not None and stored.idempotency_key == idempotency_key:
+            raise SubmissionConflict(
+                f"this idempotency key already stored another ranking of trial {trial}, "
+                f"section {section}; that one is kept and this one was not stored",
+                stored=kept,
+            )
+        raise SubmissionConflict(
+            f"trial {trial}, section {section} was already ranked; that ranking is kept",
+            stored=kept,
+        )
     _require_step(runtime, participant, Step("rank", trial, section))
     _validate_ranking(runtime, row.block, ranking)
     now = utcnow()
@@ -280,15 +290,22 @@ def submit_answer(
     step = runtime.steps[step_index]
     stored = crud.get_answer(session, participant_id=participant.id, step_index=step_index)
     if stored is not None:
-        same_key = idempotency_key is not None and stored.idempotency_key == idempotency_key
-        if same_key:
-            return Stored(_answer_fields(stored), created=False)
+        kept = _answer_fields(stored)
         try:
             if stored.value == normalise_answer(runtime.definition, step, value):
-                return Stored(_answer_fields(stored), created=False)
+                return Stored(kept, created=False)  # a retry, or the same answer sent again
         except InvalidAnswer:
             pass
-        raise StepConflict(f"step {step_index} ({describe(step)}) was already answered")
+        if idempotency_key is not None and stored.idempotency_key == idempotency_key:
+            raise SubmissionConflict(
+                f"this idempotency key already stored another answer to step {step_index} "
+                f"({describe(step)}); that one is kept and this one was not stored",
+                stored=kept,
+            )
+        raise SubmissionConflict(
+            f"step {step_index} ({describe(step)}) was already answered; that answer is kept",
+            stored=kept,
+        )
     check_active(runtime, participant)
     if step_index != participant.step_index:
         raise StepConflict(

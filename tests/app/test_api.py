@@ -180,7 +180,54 @@ def test_a_retried_answer_is_stored_once(client: TestClient) -> None:
         f"/api/participants/{token}/answers", json={"step": 0, "value": {"agree": False}}
     )
     assert changed.status_code == 409 and "already answered" in changed.json()["detail"]
+    assert changed.json()["stored"] == first.json()  # what is kept, for the page to show
     assert _state(client, token)["step"]["kind"] == "check"
+
+
+def test_the_same_key_with_another_answer_is_refused_with_the_stored_one(
+    client: TestClient,
+) -> None:
+    token = _enrol(client)
+    url = f"/api/participants/{token}/answers"
+    first = client.post(
+        url, json={"step": 0, "value": {"agree": True}, "idempotency_key": "answer-key-1"}
+    )
+    assert first.status_code == 201
+    other = client.post(
+        url, json={"step": 0, "value": {"agree": False}, "idempotency_key": "answer-key-1"}
+    )
+    assert other.status_code == 409
+    assert "idempotency key already stored another answer" in other.json()["detail"]
+    assert other.json()["stored"] == first.json()
+    broken = client.post(
+        url, json={"step": 0, "value": {"nonsense": 1}, "idempotency_key": "answer-key-1"}
+    )
+    assert broken.status_code == 409 and broken.json()["stored"] == first.json()
+    (participant,) = _admin_record(client)["participants"]
+    assert participant["status"] != "declined"  # the first answer stands
+
+
+def test_the_same_key_with_another_ranking_is_refused_with_the_stored_one(
+    client: TestClient,
+) -> None:
+    token = _enrol(client)
+    _to_first_play(client, token)
+    _play_until_rank(client, token)
+    url = f"/api/participants/{token}/rankings"
+    body = {"trial": 0, "section": 1, "ranking": [3, 1, 2, 5, 4], "idempotency_key": "rank-key-1"}
+    first = client.post(url, json=body)
+    assert first.status_code == 201
+    assert client.post(url, json=body).json() == first.json()  # same key, same body: 200
+    other = client.post(url, json={**body, "ranking": [1, 2, 3, 4, 5]})
+    assert other.status_code == 409
+    assert "idempotency key already stored another ranking" in other.json()["detail"]
+    assert other.json()["stored"] == first.json()
+    fresh_key = client.post(
+        url, json={**body, "ranking": [1, 2, 3, 4, 5], "idempotency_key": "rank-key-2"}
+    )
+    assert fresh_key.status_code == 409 and fresh_key.json()["stored"]["ranking"] == [3, 1, 2, 5, 4]
+    (participant,) = _admin_record(client)["participants"]
+    assert [r["ranking"] for r in participant["trials"][0]["rankings"]] == [[3, 1, 2, 5, 4]]
 
 
 def test_rankings_are_validated_with_clear_messages(client: TestClient) -> None:

@@ -91,6 +91,27 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
     assert ranking_bodies[0] == ranking_bodies[1]  # same ranking, same key
     assert page.inner_text("#error") == ""
 
+    # Section 2 is ranked in another tab just before this page's ranking arrives: the server
+    # keeps the first (409 with it) and the page says which ranking counts.
+    def ranked_elsewhere_first(route) -> None:  # type: ignore[no-untyped-def]
+        body = json.loads(route.request.post_data or "{}")
+        other = {**body, "ranking": [5, 4, 3, 2, 1], "idempotency_key": "another-tab-key"}
+        httpx.post(route.request.url, json=other).raise_for_status()
+        route.continue_()
+
+    play_section(page)
+    wait_step(page, "rank")
+    page.route("**/rankings", ranked_elsewhere_first)
+    for rank, object_id in enumerate([1, 2, 3, 4, 5], start=1):
+        page.select_option(f"#rank-{rank}", str(object_id))
+    page.click("#submit-ranking")
+    wait_step(page, "play")
+    page.unroute("**/rankings")
+    kept = page.wait_for_selector(".kept")
+    assert kept is not None and "that ranking was kept: 1st" in kept.inner_text()
+    shot(page, "11-kept-ranking")
+    assert page.inner_text("#error") == ""
+
     frame = page.locator("#viewer")
     screenshot_when(
         frame, page, lambda png: red_pixels(png) > 2000, "the 3D view does not show the robot"
@@ -101,6 +122,7 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
     (participant,) = record["participants"]
     assert [a["kind"] for a in participant["answers"]] == ["consent", "check", "instructions"]
     practice = participant["trials"][0]
-    assert [r["ranking"] for r in practice["rankings"]] == [[2, 1, 3, 4, 5]]  # stored once
+    # Section 1 stored once; section 2 as the other tab ranked it.
+    assert [r["ranking"] for r in practice["rankings"]] == [[2, 1, 3, 4, 5], [5, 4, 3, 2, 1]]
     violations = [text for text in console if "Content Security Policy" in text]
     assert violations == []

@@ -28,6 +28,7 @@ from app.api.deps import (
 from app.core.db import Database, DatabaseBusy
 from app.models import utcnow
 from app.schemas import (
+    SUBMISSION_CONFLICT,
     AnswerOut,
     AnswerRequest,
     DraftRequest,
@@ -197,7 +198,7 @@ async def play_section(
     "/{token}/rankings",
     status_code=status.HTTP_201_CREATED,
     response_model=RankingOut,
-    responses={**RETRY_RESPONSE, **error_responses(409)},
+    responses={**RETRY_RESPONSE, **SUBMISSION_CONFLICT},
 )
 async def submit_ranking(
     token: str, body: RankingRequest, response: Response, db: DatabaseDep, runtime: RuntimeDep
@@ -246,7 +247,7 @@ async def show_draft(
     "/{token}/answers",
     status_code=status.HTTP_201_CREATED,
     response_model=AnswerOut,
-    responses={**RETRY_RESPONSE, **error_responses(409)},
+    responses={**RETRY_RESPONSE, **SUBMISSION_CONFLICT},
 )
 async def submit_answer(
     token: str, body: AnswerRequest, response: Response, db: DatabaseDep, runtime: RuntimeDep
