@@ -31,6 +31,7 @@ from app.api.routes import (
     dashboard_downloads,
     dashboard_pilot,
     dashboard_viewer,
+    docs,
     favicon,
     health,
     pages,
@@ -177,6 +178,8 @@ def create_app(
         version="0.1.0",
         description="Participant flow, 3D viewer relay and experimenter API of a legibility study.",
         lifespan=lifespan,
+        docs_url=None,  # served by routes/docs.py from installed files, not a CDN
+        redoc_url=None,
     )
     _add_error_handlers(app)
     app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
@@ -195,6 +198,8 @@ def create_app(
     app.include_router(health.router)
     app.include_router(favicon.router)
     app.include_router(pages.router)
+    app.include_router(docs.router)
+    app.mount(docs.DOCS_ASSETS_PATH, docs.docs_assets(), name="docs-assets")
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     return app
 

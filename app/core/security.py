@@ -26,13 +26,13 @@ VIEWER_CSP = (
     "connect-src 'self' ws: wss: data: blob:; worker-src 'self' blob:; "
     "frame-ancestors 'self'; base-uri 'none'; object-src 'none'"
 )
-# FastAPI's API docs (/docs, /redoc) are an inline script over Swagger UI or ReDoc from a CDN.
+# The API docs (/docs, /redoc; app/api/routes/docs.py): scripts and styles of this server only;
+# Swagger UI and ReDoc set styles inline, ReDoc runs a worker from a blob: URL.
 DOCS_PREFIXES = ("/docs", "/redoc")
 DOCS_CSP = (
-    "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
-    "font-src 'self' https://fonts.gstatic.com; img-src 'self' data: https:; "
-    "worker-src 'self' blob:; frame-ancestors 'none'; base-uri 'none'; object-src 'none'"
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data:; font-src 'self' data:; connect-src 'self'; worker-src 'self' blob:; "
+    "frame-ancestors 'none'; form-action 'self'; base-uri 'none'; object-src 'none'"
 )
 COMMON_HEADERS: tuple[tuple[bytes, bytes], ...] = (
     (b"x-content-type-options", b"nosniff"),

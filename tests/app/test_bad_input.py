@@ -3,6 +3,7 @@ a busy database, security headers, and no client addresses stored."""
 
 from __future__ import annotations
 
+import re
 import sqlite3
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,7 +17,7 @@ from sqlalchemy.exc import OperationalError
 from app.core import db as db_module
 from app.core.config import Settings
 from app.core.ratelimit import RateLimiter
-from app.core.security import PAGE_CSP, VIEWER_CSP
+from app.core.security import DOCS_CSP, PAGE_CSP, VIEWER_CSP
 from app.main import create_app
 from tests.conftest import ADMIN_PASSWORD, serve_in_thread
 
@@ -238,3 +239,18 @@ def test_no_client_address_is_stored(settings: Settings, tmp_path: Path) -> None
     everything = b"".join(p.read_bytes() for p in stored.parent.glob(stored.name + "*"))
     assert b"test-browser" in everything  # the database was read
     assert b"203.0.113.7" not in everything and b"127.0.0.1" not in everything
+
+
+def test_the_api_docs_are_served_from_this_server_alone(client: TestClient) -> None:
+    for path in ("/docs", "/redoc"):
+        page = client.get(path)
+        assert page.status_code == 200
+        csp = page.headers["content-security-policy"]
+        assert csp == DOCS_CSP and "http" not in csp and "'unsafe-inline'" not in csp.split(";")[1]
+        assert "<script>" not in page.text  # no inline script
+        linked = re.findall(r'(?:src|href)="([^"]+)"', page.text)
+        assert linked and all(url.startswith("/") and not url.startswith("//") for url in linked)
+        for url in linked:
+            asset = client.get(url)
+            assert asset.status_code == 200 and len(asset.content) > 200, url
+    assert client.get("/openapi.json").json()["info"]["title"] == "Legible motion study"
