@@ -42,10 +42,16 @@ def serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from app.core.migrate import upgrade_to_head
+    from app.core.server_lock import ServerAlreadyRunning, hold_database
     from app.main import create_app
 
     overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
     settings = Settings(**overrides) if overrides else Settings()
+    try:
+        lock = hold_database(settings.database_url)  # noqa: F841 - held while this process lives
+    except ServerAlreadyRunning as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     settings, password_note = _admin_password(settings)
     from app.study.definition_loader import load_definition
     from app.study.runtime import build_runtime

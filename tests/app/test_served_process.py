@@ -120,3 +120,19 @@ def test_an_erasure_leaves_no_copy_in_the_database_files(
             assert b"erase-me-5f1e2d3c" not in data, path.name
         assert other.encode() in (tmp_path / "study.db").read_bytes()  # the others stay
         assert http.get(f"/api/participants/{other}").status_code == 200
+
+
+def test_a_second_server_on_the_same_sqlite_file_exits_at_once(
+    serve: Callable[..., ServerProcess], tmp_path: Path
+) -> None:
+    first = serve(STUDY_VIEWER_ENABLED="false")
+    with pytest.raises(RuntimeError, match="exited with 2 while starting"):
+        serve("second.log", STUDY_VIEWER_ENABLED="false")
+    log = (tmp_path / "second.log").read_text()
+    assert "error: another server (process " in log and "is already serving" in log
+    assert "one process per SQLite file" in log
+    assert "Database migrated" not in log  # it stopped before touching anything
+    assert httpx.get(f"{first.base_url}/healthz").status_code == 200  # the first serves on
+    first.kill()  # SIGKILL: the operating system releases the lock...
+    again = serve("again.log", STUDY_VIEWER_ENABLED="false")  # ...so a restart is not blocked
+    assert httpx.get(f"{again.base_url}/healthz").status_code == 200

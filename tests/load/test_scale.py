@@ -29,7 +29,7 @@ import websockets
 from alembic import command
 from sqlalchemy import create_engine, text
 
-from app.core.migrate import alembic_config
+from app.core.migrate import alembic_config, upgrade_to_head
 from app.simulate import viewer_client
 from app.simulate.proxy import ProxyUnavailable, ScaledOut, nginx_binary
 from app.simulate.server import ServerProcess
@@ -328,11 +328,17 @@ def _playback(http: httpx.Client, token: str) -> str:
 
 
 def test_a_restart_clears_only_its_own_sections_and_a_stopped_process_is_taken_over(
-    backend_url: str, mesh_cache: Path
+    mesh_cache: Path,
 ) -> None:
     """Each section waits for a 3D view that never comes, so it stays unfinished: a restart
     of one process clears its own, not the other's; the sections of a process that stopped
-    for good are taken over by the other one, and play there."""
+    for good are taken over by the other one, and play there. (PostgreSQL: a second process
+    on one SQLite file refuses to start, tests/app/test_served_process.py.)"""
+    if not POSTGRES_URL:
+        pytest.skip("STUDY_TEST_POSTGRES_URL is not set")
+    backend_url = POSTGRES_URL
+    command.downgrade(alembic_config(backend_url), "base")
+    upgrade_to_head(backend_url)
     env = server_env(
         backend_url, mesh_cache, STUDY_VIEWER_ENABLED="true", STUDY_REQUIRE_VIEWER="true"
     )
