@@ -184,7 +184,11 @@ def create_app(
     _add_error_handlers(app)
     app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
     # Outermost: on every response, 413s too.
-    app.add_middleware(SecurityHeadersMiddleware, process_name=settings.process)
+    app.add_middleware(
+        SecurityHeadersMiddleware,
+        process_name=settings.process_name,  # set only where several processes serve a study
+        https=settings.secure_cookies,
+    )
     app.include_router(participants.router)
     app.include_router(admin.router)
     app.include_router(dashboard_auth.router)

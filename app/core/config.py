@@ -120,10 +120,10 @@ class Settings(BaseSettings):
     process_name: str | None = Field(
         default=None,
         description=(
-            "Names this server process: sent as X-Study-Process on every response and stored "
-            "with every section it plays, so that at a restart it clears only its own "
-            "interrupted sections. Default: host name and port. Unique per process when "
-            "several serve one database."
+            "Names this server process: stored with every section it plays, so that at a "
+            "restart it clears only its own interrupted sections, and (only when set) sent as "
+            "X-Study-Process on every response. Default: host name and port, not sent. Unique "
+            "per process when several serve one database."
         ),
     )
 

@@ -43,16 +43,26 @@ COMMON_HEADERS: tuple[tuple[bytes, bytes], ...] = (
 
 
 PROCESS_HEADER = b"x-study-process"
+API_PREFIX = "/api/"
+# The API's answers carry tokens, platform ids and answers: no cache (browser, proxy) keeps them.
+NO_STORE = (b"cache-control", b"no-store")
+HSTS = (b"strict-transport-security", b"max-age=31536000")
 
 
 class SecurityHeadersMiddleware:
-    """Adds the CSP, framing and sniffing headers to every HTTP response, and the name of the
-    process that answered (X-Study-Process: which of several processes behind a proxy)."""
+    """Adds the CSP, framing and sniffing headers to every HTTP response; `Cache-Control:
+    no-store` to every API answer that sets no cache policy of its own; HSTS when the study is
+    reached over https; and, where several processes serve one study (a `process_name` is
+    given), the name of the one that answered (X-Study-Process)."""
 
-    def __init__(self, app: ASGIApp, *, process_name: str | None = None) -> None:
+    def __init__(
+        self, app: ASGIApp, *, process_name: str | None = None, https: bool = False
+    ) -> None:
         self.app = app
-        self.common = COMMON_HEADERS + (
-            ((PROCESS_HEADER, process_name.encode("ascii")),) if process_name else ()
+        self.common = (
+            COMMON_HEADERS
+            + (((PROCESS_HEADER, process_name.encode("ascii")),) if process_name else ())
+            + ((HSTS,) if https else ())
         )
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -68,9 +78,14 @@ class SecurityHeadersMiddleware:
             *self.common,
         )
 
+        api = path.startswith(API_PREFIX)
+
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
-                message["headers"] = [*message.get("headers", ()), *extra]
+                headers = [*message.get("headers", ()), *extra]
+                if api and not any(name.lower() == b"cache-control" for name, _ in headers):
+                    headers.append(NO_STORE)
+                message["headers"] = headers
             await send(message)
 
         await self.app(scope, receive, send_with_headers)

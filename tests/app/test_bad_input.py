@@ -223,6 +223,31 @@ def test_every_response_carries_the_security_headers(client: TestClient) -> None
     assert "frame-ancestors 'self'" in VIEWER_CSP
     over = client.post("/api/participants", content=b"x" * (LIMIT + 1))
     assert over.status_code == 413 and over.headers["x-content-type-options"] == "nosniff"
+    assert "strict-transport-security" not in headers  # plain http
+
+
+def test_api_answers_with_participant_data_are_never_cached(client: TestClient) -> None:
+    enrolled = client.post("/api/participants", json={"url_params": {"PROLIFIC_PID": "p-1"}})
+    token = enrolled.json()["token"]
+    answers = [
+        enrolled,
+        client.get(f"/api/participants/{token}"),
+        client.post(
+            f"/api/participants/{token}/answers", json={"step": 0, "value": {"agree": True}}
+        ),
+        client.get("/api/participants/unknown-token"),
+        client.get("/api/admin/participants", auth=("admin", ADMIN_PASSWORD)),
+        client.get("/api/admin/participants"),  # 401
+    ]
+    for response in answers:
+        assert response.headers["cache-control"] == "no-store", response.request.url
+
+
+def test_hsts_when_participants_come_over_https(settings: Settings) -> None:
+    https = settings.model_copy(update={"public_url": "https://study.example.org"})
+    with TestClient(create_app(https), base_url="https://testserver") as client:
+        for path in ("/", "/healthz", "/api/participants/x", "/admin/login"):
+            assert client.get(path).headers["strict-transport-security"] == "max-age=31536000"
 
 
 def test_no_client_address_is_stored(settings: Settings, tmp_path: Path) -> None:

@@ -96,15 +96,16 @@ def test_a_process_name_that_cannot_be_a_header_is_refused(name: str) -> None:
         Settings(process_name=name)
 
 
-def test_every_response_names_the_process(settings: Settings) -> None:
+def test_every_response_names_the_process_where_several_serve(settings: Settings) -> None:
     named = settings.model_copy(update={"process_name": "app-7"})
     with TestClient(create_app(named)) as client:
         assert client.get("/healthz").headers["x-study-process"] == "app-7"
         assert client.get("/api/participants/nope").headers["x-study-process"] == "app-7"
         enrolled = client.post("/api/participants", json={"url_params": {}})
         assert enrolled.headers["x-study-process"] == "app-7"
-    with TestClient(create_app(settings)) as client:  # unnamed: host and port
-        assert client.get("/healthz").headers["x-study-process"] == settings.process
+    with TestClient(create_app(settings)) as client:  # one process: nothing about the host
+        assert "x-study-process" not in client.get("/healthz").headers
+        assert "x-study-process" not in client.get("/api/participants/nope").headers
 
 
 # -- restarts and takeovers ------------------------------------------------------------------------
