@@ -30,6 +30,7 @@ from sqlalchemy.orm import Session, selectinload
 
 from app.models import (
     Answer,
+    DashboardSession,
     Event,
     Participant,
     PowerRun,
@@ -579,3 +580,53 @@ def power_runs(session: Session, *, limit: int = 50) -> list[PowerRun]:
 def get_power_run(session: Session, *, run_id: int) -> PowerRun | None:
     """One stored power simulation, or None."""
     return session.get(PowerRun, run_id)
+
+
+# -- dashboard sign-ins ----------------------------------------------------------------------
+
+
+def add_dashboard_session(
+    session: Session, *, key: str, created_at: datetime, expires_at: datetime
+) -> None:
+    """Record a sign-in (its id's hash); sign-ins expired by now are dropped on the way."""
+    session.execute(delete(DashboardSession).where(DashboardSession.expires_at < created_at))
+    session.add(DashboardSession(id=key, created_at=created_at, expires_at=expires_at))
+
+
+def dashboard_session_live(session: Session, *, key: str, now: datetime) -> bool:
+    """Whether this sign-in exists, has not expired and was not signed out."""
+    return (
+        session.scalar(
+            select(func.count())
+            .select_from(DashboardSession)
+            .where(
+                DashboardSession.id == key,
+                DashboardSession.expires_at > now,
+                DashboardSession.revoked_at.is_(None),
+            )
+        )
+        == 1
+    )
+
+
+def revoke_dashboard_sessions(session: Session, *, now: datetime, key: str | None = None) -> int:
+    """Sign out one sign-in (`key`), or every live one; how many were live."""
+    statement = update(DashboardSession).where(
+        DashboardSession.revoked_at.is_(None), DashboardSession.expires_at > now
+    )
+    if key is not None:
+        statement = statement.where(DashboardSession.id == key)
+    result = session.execute(statement.values(revoked_at=now))
+    return int(result.rowcount)  # type: ignore[attr-defined]
+
+
+def count_dashboard_sessions(session: Session, *, now: datetime) -> int:
+    """Sign-ins that are live now."""
+    return int(
+        session.scalar(
+            select(func.count())
+            .select_from(DashboardSession)
+            .where(DashboardSession.revoked_at.is_(None), DashboardSession.expires_at > now)
+        )
+        or 0
+    )

@@ -22,7 +22,7 @@ from fastapi.staticfiles import StaticFiles
 from pydantic_core import to_jsonable_python
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.api.deps import SignInRequired
+from app.api.deps import SignInRequired, signed_in
 from app.api.routes import (
     admin,
     dashboard,
@@ -39,8 +39,9 @@ from app.api.routes import (
     viewer,
 )
 from app.api.routes.pages import STATIC_DIR
+from app.api.sign_ins import DatabaseSessions
 from app.api.templating import render
-from app.core.auth import COOKIE_NAME, SessionSigner
+from app.core.auth import SessionSigner, SessionStore
 from app.core.config import Settings, get_settings
 from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
@@ -156,7 +157,7 @@ def create_app(
                 "STUDY_PLAYBACK_HZ": str(settings.playback_hz),
             },
         )
-        app.state.signer = session_signer(settings)
+        app.state.signer = session_signer(settings, DatabaseSessions(db))
         app.state.login_limiter = RateLimiter(settings.login_attempts_per_minute)
         if freeze_heap:
             # What is built by now (motions, meshes, the viewer server, libraries) lives as long
@@ -208,11 +209,13 @@ def create_app(
     return app
 
 
-def session_signer(settings: Settings) -> SessionSigner:
+def session_signer(settings: Settings, store: SessionStore) -> SessionSigner:
     """The dashboard's cookie signer: STUDY_SECRET_KEY, else a random key for this process."""
     key = settings.secret_key.get_secret_value() if settings.secret_key else None
     return SessionSigner(
-        key or secrets.token_urlsafe(32), max_age_s=int(settings.admin_session_hours * 3600)
+        key or secrets.token_urlsafe(32),
+        max_age_s=int(settings.admin_session_hours * 3600),
+        store=store,
     )
 
 
@@ -251,7 +254,7 @@ def _add_error_handlers(app: FastAPI) -> None:
         path = request.url.path
         if path.startswith(DASHBOARD_PREFIX) and request.method in ("GET", "POST"):
             back = "/admin" if request.method == "GET" else path.rsplit("/", 1)[0] or "/admin"
-            session = request.app.state.signer.check(request.cookies.get(COOKIE_NAME))
+            session = await signed_in(request, request.app.state.signer, request.app.state.db)
             return render(
                 request,
                 "problem.html",

@@ -75,6 +75,13 @@ class Participant(Base):
     # Excluded people stay in the data, flagged, and out of the analysis and balance counts.
     excluded_at: Mapped[datetime | None] = mapped_column(default=None)
     exclusion_reason: Mapped[str | None] = mapped_column(String(500), default=None)
+    # Hash of the enrolling browser's (or client's) resume secret: only it resumes by the
+    # external id. A one-time resume link (its code's hash, until when) moves it elsewhere.
+    resume_hash: Mapped[str | None] = mapped_column(String(64), default=None)
+    resume_code_hash: Mapped[str | None] = mapped_column(
+        String(64), unique=True, index=True, default=None
+    )
+    resume_code_expires_at: Mapped[datetime | None] = mapped_column(default=None)
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="participant", order_by="Trial.position", cascade="all, delete-orphan"
@@ -201,6 +208,19 @@ class StudyControl(Base):
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
     # Key of the keyed hash that replaces external ids in exports (hex; made at the first one).
     export_key: Mapped[str | None] = mapped_column(String(128), default=None)
+    # Key that signs pilot and simulated links (hex; made when the first one is asked for).
+    link_key: Mapped[str | None] = mapped_column(String(128), default=None)
+
+
+class DashboardSession(Base):
+    """A dashboard sign-in: the session id's hash, until when, and whether it was ended."""
+
+    __tablename__ = "admin_sessions"
+
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(index=True)
+    revoked_at: Mapped[datetime | None] = mapped_column(default=None)
 
 
 class AuditEntry(Base):

@@ -8,7 +8,7 @@ import secrets
 from collections.abc import Callable
 from typing import Annotated, TypeVar
 
-from fastapi import Depends, HTTPException, Request, status
+from fastapi import Depends, HTTPException, Request, WebSocket, status
 from fastapi.security import HTTPBasic, HTTPBasicCredentials
 from sqlalchemy import Row
 from sqlalchemy.orm import Session
@@ -26,6 +26,7 @@ from app.core.auth import (
 from app.core.config import Settings
 from app.core.db import Database
 from app.core.ratelimit import RateLimiter
+from app.models import utcnow
 from app.study.heartbeat import Heartbeats
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
@@ -186,9 +187,14 @@ def admin_password(settings: Settings) -> str:
     return settings.admin_password.get_secret_value()
 
 
-def signed_in(request: Request, signer: SessionSigner) -> AdminSession | None:
-    """The dashboard session of the request's cookie, if any."""
-    return signer.check(request.cookies.get(COOKIE_NAME))
+async def signed_in(
+    request: Request | WebSocket, signer: SessionSigner, db: Database
+) -> AdminSession | None:
+    """The dashboard session of the request's cookie, if any (looked up in the database)."""
+    cookie = request.cookies.get(COOKIE_NAME)
+    if not cookie:
+        return None
+    return await db.run(lambda: signer.check(cookie, now=utcnow()))
 
 
 def basic_ok(credentials: HTTPBasicCredentials | None, password: str) -> bool:
@@ -203,6 +209,7 @@ async def require_admin(
     request: Request,
     settings: SettingsDep,
     signer: SignerDep,
+    db: DatabaseDep,
     credentials: Annotated[HTTPBasicCredentials | None, Depends(_basic)],
 ) -> AdminSession | None:
     """The API's guard: a dashboard session, or HTTP Basic as 'admin' (scripts); else 401.
@@ -211,7 +218,7 @@ async def require_admin(
     its CSRF token (see `require_csrf`).
     """
     password = admin_password(settings)
-    session = signed_in(request, signer)
+    session = await signed_in(request, signer, db)
     if session is not None:
         return session
     if credentials is None:
@@ -233,14 +240,11 @@ async def require_admin(
 
 
 async def require_admin_page(
-    request: Request,
-    settings: SettingsDep,
-    signer: SignerDep,
-    credentials: Annotated[HTTPBasicCredentials | None, Depends(_basic)],
+    request: Request, settings: SettingsDep, signer: SignerDep, db: DatabaseDep
 ) -> AdminSession:
     """The dashboard pages' guard: a session, else the login page (no Basic: forms need CSRF)."""
     admin_password(settings)
-    session = signed_in(request, signer)
+    session = await signed_in(request, signer, db)
     if session is None:
         path = request.url.path
         query = request.url.query

@@ -1,16 +1,19 @@
 """The experimenter's sign-in: one password, a signed session cookie, a CSRF token per session.
 
-The cookie holds a signed, timestamped {session id, CSRF token}; nothing is stored server-side
-except the ids of sessions signed out before they expired (per process). The signing key is
-STUDY_SECRET_KEY, or a random one per process (sessions then end when the server restarts).
+The cookie holds a signed, timestamped {session id, CSRF token}. Every sign-in is also kept in
+the database (the session id's hash and when it expires, `SessionStore`), so a sign-out, or
+"sign out everywhere", holds across restarts and for every process that shares the key. The
+signing key is STUDY_SECRET_KEY, or a random one per process (sessions then end when the server
+restarts).
 """
 
 from __future__ import annotations
 
+import hashlib
 import secrets
-import threading
-import time
 from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Protocol
 
 from itsdangerous import BadSignature, SignatureExpired, URLSafeTimedSerializer
 
@@ -30,36 +33,65 @@ class AdminSession:
     session_id: str
     csrf_token: str
 
+    @property
+    def key(self) -> str:
+        """What the database keeps of the session: its id's hash, never the id."""
+        return session_key(self.session_id)
+
+
+def session_key(session_id: str) -> str:
+    return hashlib.sha256(session_id.encode("utf-8")).hexdigest()
+
 
 def password_matches(given: str, expected: str) -> bool:
     """Constant-time comparison of the typed password with the configured one."""
     return secrets.compare_digest(given.encode("utf-8"), expected.encode("utf-8"))
 
 
-class SessionSigner:
-    """Issues and checks session cookies; remembers sign-outs until the sessions would expire."""
+class SessionStore(Protocol):
+    """Where sign-ins live (the database's admin_sessions table, shared by every process)."""
 
-    def __init__(self, secret_key: str, *, max_age_s: int) -> None:
+    def add(self, key: str, *, created_at: datetime, expires_at: datetime) -> None: ...
+
+    def is_live(self, key: str, *, now: datetime) -> bool: ...
+
+    def revoke(self, key: str, *, now: datetime) -> None: ...
+
+    def revoke_all(self, *, now: datetime) -> int: ...
+
+
+class SessionSigner:
+    """Issues and checks session cookies; sign-ins and sign-outs are kept in `store`."""
+
+    def __init__(self, secret_key: str, *, max_age_s: int, store: SessionStore) -> None:
         if not secret_key:
             raise ValueError("secret_key must not be empty")
         if max_age_s <= 0:
             raise ValueError("max_age_s must be positive")
         self.max_age_s = max_age_s
+        self.store = store
         self._serializer = URLSafeTimedSerializer(secret_key, salt=SALT)
-        self._lock = threading.Lock()
-        self._signed_out: dict[str, float] = {}  # session id -> when it would expire anyway
 
-    def issue(self) -> tuple[AdminSession, str]:
-        """A new session and its cookie value."""
+    def issue(self, *, now: datetime) -> tuple[AdminSession, str]:
+        """A new session (recorded in the store) and its cookie value."""
         session = AdminSession(
             session_id=secrets.token_urlsafe(SESSION_ID_BYTES),
             csrf_token=secrets.token_urlsafe(CSRF_BYTES),
         )
+        self.store.add(
+            session.key, created_at=now, expires_at=now + timedelta(seconds=self.max_age_s)
+        )
         value = self._serializer.dumps({"sid": session.session_id, "csrf": session.csrf_token})
         return session, value
 
-    def check(self, cookie: str | None) -> AdminSession | None:
+    def check(self, cookie: str | None, *, now: datetime) -> AdminSession | None:
         """The session of a cookie value, or None (missing, forged, expired or signed out)."""
+        session = self._verify(cookie)
+        if session is None or not self.store.is_live(session.key, now=now):
+            return None
+        return session
+
+    def _verify(self, cookie: str | None) -> AdminSession | None:
         if not cookie:
             return None
         try:
@@ -71,17 +103,15 @@ class SessionSigner:
         sid, csrf = data.get("sid"), data.get("csrf")
         if not isinstance(sid, str) or not isinstance(csrf, str):
             return None
-        with self._lock:
-            if sid in self._signed_out:
-                return None
         return AdminSession(session_id=sid, csrf_token=csrf)
 
-    def sign_out(self, session: AdminSession) -> None:
-        """Refuse this session from now on (its cookie stays valid nowhere else)."""
-        now = time.monotonic()
-        with self._lock:
-            self._signed_out = {s: t for s, t in self._signed_out.items() if t > now}
-            self._signed_out[session.session_id] = now + self.max_age_s
+    def sign_out(self, session: AdminSession, *, now: datetime) -> None:
+        """Refuse this session from now on, in every process."""
+        self.store.revoke(session.key, now=now)
+
+    def sign_out_everywhere(self, *, now: datetime) -> int:
+        """Refuse every session signed in until now (this one too); how many were live."""
+        return self.store.revoke_all(now=now)
 
 
 def csrf_matches(session: AdminSession, given: str | None) -> bool:

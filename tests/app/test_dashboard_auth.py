@@ -10,6 +10,7 @@ from typing import Any
 import pytest
 from fastapi.routing import APIRoute, APIWebSocketRoute
 from fastapi.testclient import TestClient
+from pydantic import SecretStr
 from starlette.routing import Mount
 from starlette.websockets import WebSocketDisconnect
 
@@ -215,3 +216,33 @@ def test_wrong_sign_ins_also_hold_back_http_basic(client: TestClient) -> None:
         assert sign_in(client, password="guess").status_code == 401
     client.cookies.clear()
     assert client.get("/api/admin/participants", auth=ADMIN).status_code == 429
+
+
+def test_a_sign_out_holds_in_every_process_sharing_the_key(settings: Settings) -> None:
+    keyed = settings.model_copy(update={"secret_key": SecretStr("one-key-for-both")})
+    with TestClient(create_app(keyed)) as one, TestClient(create_app(keyed)) as other:
+        sign_in(one)
+        cookie = one.cookies.get(COOKIE_NAME)
+        other.cookies.set(COOKIE_NAME, cookie)
+        assert other.get("/admin", follow_redirects=False).status_code == 200  # one key, one db
+        one.post("/admin/logout", data={"csrf_token": csrf_token(one)})
+        assert other.get("/admin", follow_redirects=False).status_code == 303
+
+
+def test_sign_out_everywhere_ends_every_sign_in(client: TestClient, settings: Settings) -> None:
+    sign_in(client)
+    first = client.cookies.get(COOKIE_NAME)
+    client.cookies.clear()
+    sign_in(client)
+    assert "2 browser(s) signed in now" in client.get("/admin/study").text
+    assert client.post("/admin/logout-everywhere", data={"csrf_token": "wrong"}).status_code == 403
+    ended = client.post(
+        "/admin/logout-everywhere", data={"csrf_token": csrf_token(client)}, follow_redirects=False
+    )
+    assert ended.status_code == 303 and ended.headers["location"] == "/admin/login"
+    for cookie in (first, client.cookies.get(COOKIE_NAME) or ""):
+        client.cookies.set(COOKIE_NAME, cookie)
+        assert client.get("/admin", follow_redirects=False).status_code == 303
+    client.cookies.clear()
+    sign_in(client)  # a new sign-in works again
+    assert "1 browser(s) signed in now" in client.get("/admin/study").text

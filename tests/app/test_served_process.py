@@ -11,9 +11,11 @@ from pathlib import Path
 import httpx
 import pytest
 
+from app.core.auth import COOKIE_NAME
 from app.core.migrate import upgrade_to_head
 from app.simulate import viewer_client
 from app.simulate.server import ServerProcess
+from tests.app.admin_session import csrf_token, sign_in
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY
 
 ADMIN = ("admin", ADMIN_PASSWORD)
@@ -136,3 +138,20 @@ def test_a_second_server_on_the_same_sqlite_file_exits_at_once(
     first.kill()  # SIGKILL: the operating system releases the lock...
     again = serve("again.log", STUDY_VIEWER_ENABLED="false")  # ...so a restart is not blocked
     assert httpx.get(f"{again.base_url}/healthz").status_code == 200
+
+
+def test_a_sign_out_holds_after_a_restart(serve: Callable[..., ServerProcess]) -> None:
+    keyed = {"STUDY_SECRET_KEY": "a-key-shared-by-the-processes", "STUDY_VIEWER_ENABLED": "false"}
+    server = serve(**keyed)
+    with httpx.Client(base_url=server.base_url, timeout=30) as http:
+        assert sign_in(http).status_code == 303
+        cookie = http.cookies[COOKIE_NAME]
+        kept = httpx.Client(base_url=server.base_url, cookies={COOKIE_NAME: cookie})
+        assert kept.get("/admin").status_code == 200
+        out = http.post("/admin/logout", data={"csrf_token": csrf_token(http)})
+        assert out.status_code in (200, 303)
+    server.kill()
+    server.start()  # a new process with the same key: the signed-out cookie stays refused
+    refused = kept.get("/admin", follow_redirects=False)
+    assert refused.status_code == 303 and refused.headers["location"].startswith("/admin/login")
+    kept.close()

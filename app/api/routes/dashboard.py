@@ -12,6 +12,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Form, HTTPException, Query, Request, status
 from fastapi.responses import HTMLResponse, PlainTextResponse, RedirectResponse
 
+from app import crud
 from app.api.deps import (
     AdminPageDep,
     DatabaseDep,
@@ -316,16 +317,17 @@ async def study_page(
 ) -> HTMLResponse:
     """Study control, the definition with its hash, layouts with xi, completers, audit log."""
 
-    def read() -> tuple[actions.Control, list[str], list[Any], int]:
+    def read() -> tuple[actions.Control, list[str], list[Any], int, int]:
         with db.read() as s:
             return (
                 actions.get_control(s),
                 actions.completer_external_ids(s),
                 actions.audit_log(s),
                 actions.count_simulated(s),
+                crud.count_dashboard_sessions(s, now=utcnow()),
             )
 
-    control, completers, audit, simulated = await db.run(read)
+    control, completers, audit, simulated, sign_ins = await db.run(read)
     return render(
         request,
         "study.html",
@@ -335,6 +337,7 @@ async def study_page(
         completers=completers,
         audit=audit,
         simulated=simulated,
+        sign_ins=sign_ins,
         states=list(StudyState),
         info=study_info.describe(runtime),
         flash=flash,

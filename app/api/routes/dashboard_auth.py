@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.api.deps import (
     AdminPageDep,
+    DatabaseDep,
     PageCsrfDep,
     SettingsDep,
     SignerDep,
@@ -17,9 +18,11 @@ from app.api.deps import (
     retry_after,
     sign_in_failed,
     sign_in_wait_s,
+    signed_in,
 )
 from app.api.templating import NO_STORE, render
 from app.core.auth import COOKIE_NAME, COOKIE_PATH, password_matches
+from app.models import utcnow
 
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
 
@@ -61,10 +64,16 @@ def _login_page(
 
 
 @router.get("/login", response_model=None)
-def login_form(request: Request, settings: SettingsDep, next: str | None = None) -> Response:
+async def login_form(
+    request: Request,
+    settings: SettingsDep,
+    signer: SignerDep,
+    db: DatabaseDep,
+    next: str | None = None,
+) -> Response:
     """The sign-in form (a signed-in experimenter goes straight on)."""
     admin_password(settings)
-    if request.app.state.signer.check(request.cookies.get(COOKIE_NAME)) is not None:
+    if await signed_in(request, signer, db) is not None:
         return RedirectResponse(_safe_next(next), status_code=status.HTTP_303_SEE_OTHER)
     return _login_page(request, next_path=next or "/admin")
 
@@ -107,7 +116,7 @@ def login(
             problem="Wrong password.",
             status_code=status.HTTP_401_UNAUTHORIZED,
         )
-    _session, value = signer.issue()
+    _session, value = signer.issue(now=utcnow())
     signed_in = RedirectResponse(
         _safe_next(next), status_code=status.HTTP_303_SEE_OTHER, headers=NO_STORE
     )
@@ -124,10 +133,21 @@ def login(
     return signed_in
 
 
-@router.post("/logout", dependencies=[PageCsrfDep])
-def logout(session: AdminPageDep, signer: SignerDep) -> Response:
-    """End the session: its cookie is refused from now on and deleted."""
-    signer.sign_out(session)
+def _signed_out() -> Response:
     response = RedirectResponse("/admin/login", status_code=status.HTTP_303_SEE_OTHER)
     response.delete_cookie(COOKIE_NAME, path=COOKIE_PATH)
     return response
+
+
+@router.post("/logout", dependencies=[PageCsrfDep])
+def logout(session: AdminPageDep, signer: SignerDep) -> Response:
+    """End the session: its cookie is refused from now on, by every process, and deleted."""
+    signer.sign_out(session, now=utcnow())
+    return _signed_out()
+
+
+@router.post("/logout-everywhere", dependencies=[PageCsrfDep])
+def logout_everywhere(session: AdminPageDep, signer: SignerDep) -> Response:
+    """End every dashboard sign-in (every browser, every process), this one included."""
+    signer.sign_out_everywhere(now=utcnow())
+    return _signed_out()

@@ -14,9 +14,8 @@ from urllib.parse import urlparse
 from fastapi import APIRouter, Form, HTTPException, Request, Response, WebSocket, status
 from fastapi.responses import JSONResponse, RedirectResponse
 
-from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep
+from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep, signed_in
 from app.api.templating import render
-from app.core.auth import COOKIE_NAME
 from app.experimenter.preview import (
     XI_VARIANT_WORDS,
     PreviewNotFound,
@@ -154,10 +153,6 @@ def _safe_back(back: str) -> str:
 # -- the 3D frame ----------------------------------------------------------------------------
 
 
-def _signed_in(app_state, cookies: dict[str, str]) -> bool:  # type: ignore[no-untyped-def]
-    return app_state.signer.check(cookies.get(COOKIE_NAME)) is not None
-
-
 def _same_origin(headers: Mapping[str, str], public_url: str | None) -> bool:
     """A browser's websocket says where its page came from: it must be this server (as the
     Host header or the public URL names it). The SameSite=Strict cookie is the main check."""
@@ -171,9 +166,10 @@ def _same_origin(headers: Mapping[str, str], public_url: str | None) -> bool:
 
 
 @viewer_router.get("/{preview_id}")
-def preview_viewer_page(request: Request, preview_id: str) -> Response:
+async def preview_viewer_page(request: Request, preview_id: str) -> Response:
     """viser's client for an open preview; it connects back to this path by websocket."""
-    if not _signed_in(request.app.state, request.cookies):
+    state = request.app.state
+    if await signed_in(request, state.signer, state.db) is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "admin sign-in required")
     if not _viewer_on(request):
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, "the 3D server is disabled")
@@ -196,7 +192,7 @@ def preview_viewer_page(request: Request, preview_id: str) -> Response:
 async def preview_viewer_socket(websocket: WebSocket, preview_id: str) -> None:
     """Relay to the internal viser server; refused without a sign-in or an open preview."""
     state = websocket.app.state
-    if not _signed_in(state, websocket.cookies) or not _same_origin(
+    if await signed_in(websocket, state.signer, state.db) is None or not _same_origin(
         websocket.headers, state.settings.public_url
     ):
         await websocket.close(code=CLOSE_NOT_SIGNED_IN)
