@@ -56,7 +56,7 @@ _STEP_COLUMNS = (
 _PARTICIPANT_BY_TOKEN = select(*_STEP_COLUMNS).where(Participant.token == bindparam("token"))
 # Locks the row on PostgreSQL (SQLite's write transaction holds the whole database already).
 _PARTICIPANT_BY_TOKEN_FOR_UPDATE = _PARTICIPANT_BY_TOKEN.with_for_update()
-_PARTICIPANT_BY_EXTERNAL_ID = select(*_STEP_COLUMNS).where(
+_PARTICIPANT_BY_EXTERNAL_ID = select(*_STEP_COLUMNS, Participant.resume_hash).where(
     Participant.external_id == bindparam("external_id")
 )
 _TRIAL = select(
@@ -159,6 +159,7 @@ def create_participant(
     external_id: str | None,
     url_params: dict[str, Any],
     user_agent: str | None,
+    resume_hash: str | None = None,
 ) -> int:
     """Insert a participant together with their complete trial schedule; returns their id.
 
@@ -182,6 +183,7 @@ def create_participant(
             "external_id": external_id,
             "block_order": block_order,
             "status": ParticipantStatus.ACTIVE,
+            "resume_hash": resume_hash,
         },
     )
     participant_id = _new_id(result)
@@ -222,7 +224,7 @@ def get_participant_rows(
 
 
 def get_participant_row_by_external_id(session: Session, *, external_id: str) -> Row | None:
-    """The participant enrolled under this recruitment id (step columns), or None."""
+    """The participant enrolled under this recruitment id (step columns and resume_hash)."""
     return (
         session.connection()
         .execute(_PARTICIPANT_BY_EXTERNAL_ID, {"external_id": external_id})
@@ -629,4 +631,36 @@ def count_dashboard_sessions(session: Session, *, now: datetime) -> int:
             .where(DashboardSession.revoked_at.is_(None), DashboardSession.expires_at > now)
         )
         or 0
+    )
+
+
+# -- resuming on another device ----------------------------------------------------------------
+
+
+def set_resume_code(
+    session: Session, *, participant_id: int, code_hash: str, expires_at: datetime
+) -> None:
+    """Give the participant a one-time resume link (its code's hash), replacing any earlier."""
+    session.execute(
+        update(Participant)
+        .where(Participant.id == participant_id)
+        .values(resume_code_hash=code_hash, resume_code_expires_at=expires_at)
+    )
+
+
+def get_participant_by_resume_code(session: Session, *, code_hash: str) -> Row | None:
+    """The participant whose resume link has this code's hash (with its expiry), or None."""
+    return session.execute(
+        select(Participant.id, Participant.token, Participant.resume_code_expires_at).where(
+            Participant.resume_code_hash == code_hash
+        )
+    ).one_or_none()
+
+
+def move_resume(session: Session, *, participant_id: int, resume_hash: str) -> None:
+    """Bind resuming to another browser's secret; the resume link is used up."""
+    session.execute(
+        update(Participant)
+        .where(Participant.id == participant_id)
+        .values(resume_hash=resume_hash, resume_code_hash=None, resume_code_expires_at=None)
     )

@@ -50,7 +50,14 @@ from app.experimenter.analysis_cache import AnalysisCache
 from app.experimenter.pilot import PowerJobs
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
-from app.study.errors import EnrolmentRefused, InvalidAnswer, StepConflict, SubmissionConflict
+from app.study.errors import (
+    AlreadyStarted,
+    EnrolmentRefused,
+    InvalidAnswer,
+    ResumeLinkInvalid,
+    StepConflict,
+    SubmissionConflict,
+)
 from app.study.heartbeat import Heartbeats
 from app.study.playback import PlaybackRecorder, recover_interrupted_plays, view_of_token
 from app.study.runtime import build_runtime
@@ -66,6 +73,8 @@ DASHBOARD_PREFIX = "/admin/"
 # The study's refusals, whose messages are written for the participant, and their statuses.
 REFUSALS: dict[type[Exception], int] = {
     StepConflict: 409,
+    AlreadyStarted: 409,
+    ResumeLinkInvalid: 404,
     InvalidAnswer: 422,
     EnrolmentRefused: 403,
 }

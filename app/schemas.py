@@ -106,6 +106,16 @@ class EnrolRequest(BaseModel):
             " characters)."
         ),
     )
+    resume_key: str | None = Field(
+        default=None,
+        min_length=16,
+        max_length=128,
+        pattern=r"^[A-Za-z0-9_-]+$",
+        description=(
+            "A secret of the client's choosing, sent again to resume by the link's external id "
+            "(a retried enrolment); without it the resume cookie serves (a browser's)."
+        ),
+    )
 
 
 class Enrolled(BaseModel):

@@ -31,4 +31,3 @@ class DatabaseSessions:
     def revoke_all(self, *, now: datetime) -> int:
         with self.db.write() as session:
             return crud.revoke_dashboard_sessions(session, now=now)
-

@@ -1,4 +1,5 @@
-"""What an experimenter does: exclude and include, erase a person's data, control enrolment.
+"""What an experimenter does: exclude and include, hand out a resume link, erase a person's
+data, control enrolment.
 
 Each function runs inside the caller's write transaction and logs what it did: exclusions as
 the participant's events; erasures and study control in the audit log, without personal data
@@ -7,9 +8,10 @@ the participant's events; erasures and study control in the audit log, without p
 
 from __future__ import annotations
 
+import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import delete, func, select
@@ -27,9 +29,11 @@ from app.models import (
     Trial,
     utcnow,
 )
+from app.study import enrolment
 from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
 
 MAX_REASON_LENGTH = 500
+RESUME_CODE_BYTES = 24
 AUDIT_SHOWN = 200
 
 
@@ -87,6 +91,29 @@ def exclude(session: Session, *, token: str, reason: str, at: datetime | None = 
     session.add(
         Event(participant_id=participant.id, at=at, kind="excluded", detail={"reason": reason})
     )
+
+
+def make_resume_link(session: Session, *, token: str, at: datetime | None = None) -> str:
+    """A one-time code that moves the participant's resuming to another browser (they changed
+    device); it works for RESUME_LINK_HOURS and replaces any earlier one. Logged in their
+    events; only its hash is stored."""
+    participant = _participant(session, token)
+    at = at or utcnow()
+    if participant.status != ParticipantStatus.ACTIVE:
+        raise ActionRefused(f"this participant has {participant.status}: nothing to continue")
+    code = secrets.token_urlsafe(RESUME_CODE_BYTES)
+    expires = at + timedelta(hours=enrolment.RESUME_LINK_HOURS)
+    participant.resume_code_hash = enrolment.resume_hash(code)
+    participant.resume_code_expires_at = expires
+    session.add(
+        Event(
+            participant_id=participant.id,
+            at=at,
+            kind="resume_link_made",
+            detail={"expires_at": expires.isoformat()},
+        )
+    )
+    return code
 
 
 def include(session: Session, *, token: str, reason: str, at: datetime | None = None) -> None:

@@ -123,6 +123,7 @@ class Walker:
         self.attach_viewer = attach_viewer
         self.viewer: asyncio.Task[None] | None = None
         self.run = ParticipantRun(url_params=dict(url_params or {}))
+        self.resume_key = secrets.token_urlsafe(24)
 
     async def request(
         self,
@@ -173,10 +174,11 @@ class Walker:
         return f"/api/participants/{self.run.token}{suffix}"
 
     async def enrol(self) -> None:
-        # A retried enrolment is safe only for links with an external id (it resumes).
-        response = await self.request(
-            "enrol", "POST", "/api/participants", {"url_params": self.run.url_params}
-        )
+        # A retried enrolment is safe only for links with an external id: it resumes, since the
+        # retry carries the same resume key (the crowd's walkers share one cookie jar, so the
+        # browser's cookie would not tell them apart).
+        body = {"url_params": self.run.url_params, "resume_key": self.resume_key}
+        response = await self.request("enrol", "POST", "/api/participants", body)
         expect_status(response, 200, 201)
         self.run.token = response.json()["token"]
 

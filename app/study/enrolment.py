@@ -2,20 +2,32 @@
 
 from __future__ import annotations
 
+import hashlib
 import secrets
 from collections.abc import Mapping
 from datetime import UTC, datetime
 
+from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app import crud
 from app.study.assignment import assign_schedule
-from app.study.errors import EnrolmentRefused, NotEnrolling
+from app.study.errors import AlreadyStarted, EnrolmentRefused, NotEnrolling, ResumeLinkInvalid
 from app.study.runtime import StudyRuntime
 from app.vocabulary import ParticipantKind, StudyState
 
 TOKEN_BYTES = 24  # 192 bits: unguessable participant links
+# Resuming by a link's external id: the enrolling browser keeps a secret (a cookie, or an API
+# client's `resume_key`); the database keeps its hash. Only that secret resumes.
+RESUME_COOKIE = "study_resume"
+RESUME_COOKIE_MAX_AGE_S = 90 * 24 * 3600
+RESUME_SECRET_BYTES = 24
+RESUME_LINK_HOURS = 24  # a resume link the experimenter hands out works this long, once
+ALREADY_STARTED = (
+    "this id has already started the study in another browser; please continue in the "
+    "browser where you began, or contact the researcher for a link to continue here"
+)
 SEED_MAX = 2**31 - 1
 # Link parameters that identify a person across visits (first one present wins).
 EXTERNAL_ID_PARAMS = ("PROLIFIC_PID", "participant_label")
@@ -29,14 +41,32 @@ def new_token() -> str:
     return secrets.token_urlsafe(TOKEN_BYTES)
 
 
+def new_resume_secret() -> str:
+    """A browser's secret for resuming (kept in its cookie)."""
+    return secrets.token_urlsafe(RESUME_SECRET_BYTES)
+
+
+def resume_hash(secret: str) -> str:
+    """What the database keeps of a resume secret or a resume link's code."""
+    return hashlib.sha256(secret.encode("utf-8")).hexdigest()
+
+
+def may_resume(participant: Row, secret: str | None) -> bool:
+    """Whether this resume secret is the one the participant enrolled (or moved) with."""
+    stored = participant.resume_hash
+    return bool(stored and secret) and secrets.compare_digest(stored, resume_hash(secret or ""))
+
+
 def external_id_of(url_params: Mapping[str, str], required: str | None = None) -> str | None:
     """The recruitment platform's id of the person, if the link carries one.
 
-    With `required` (STUDY_REQUIRE_EXTERNAL_ID) only that parameter counts.
+    With `required` (STUDY_REQUIRE_EXTERNAL_ID) only that parameter counts. Ids are kept and
+    compared exactly as the link gives them ("bob" and " bob" are two people); a blank value is
+    no id.
     """
     for name in (required,) if required else EXTERNAL_ID_PARAMS:
-        value = url_params.get(name, "").strip()
-        if value:
+        value = url_params.get(name, "")
+        if value.strip():
             return f"{name}:{value}"
     return None
 
@@ -82,6 +112,7 @@ def enrol(
     runtime: StudyRuntime,
     url_params: dict[str, str],
     user_agent: str | None,
+    resume_secret: str | None,
     kind: str | None = None,
     require_param: str | None = None,
     quota_seen_after: datetime | None = None,
@@ -89,10 +120,12 @@ def enrol(
     """Create a participant with a fresh seed and their complete schedule; (token, created).
 
     A link whose external id (PROLIFIC_PID, participant_label) already enrolled resumes that
-    participant instead. With `require_param`, a link without that parameter is refused. New
-    live participants are refused while the study is paused or closed or its quota is reached
-    (participants in progress count when seen after `quota_seen_after`); pilots and simulated
-    participants are not, so a study can be piloted before it opens.
+    participant instead, but only for the browser that enrolled them (the same
+    `resume_secret`); anyone else with the id is refused (AlreadyStarted) and learns nothing of
+    them. With `require_param`, a link without that parameter is refused. New live participants
+    are refused while the study is paused or closed or its quota is reached (participants in
+    progress count when seen after `quota_seen_after`); pilots and simulated participants are
+    not, so a study can be piloted before it opens.
     """
     external_id = external_id_of(url_params, require_param)
     if require_param and external_id is None:
@@ -103,8 +136,7 @@ def enrol(
     if external_id is not None:
         existing = crud.get_participant_row_by_external_id(session, external_id=external_id)
         if existing is not None:
-            crud.add_event(session, participant_id=existing.id, kind="resumed_by_link")
-            return existing.token, False
+            return _resume(session, existing, resume_secret)
     kind = kind or kind_of(url_params)
     if kind == ParticipantKind.LIVE:
         check_enrolling(session, quota_seen_after=quota_seen_after)
@@ -134,12 +166,13 @@ def enrol(
                 external_id=external_id,
                 url_params=url_params,
                 user_agent=user_agent,
+                resume_hash=resume_hash(resume_secret) if resume_secret else None,
             )
     except IntegrityError:
         winner = crud.get_participant_row_by_external_id(session, external_id=external_id or "")
         if winner is None:
             raise
-        return winner.token, False
+        return _resume(session, winner, resume_secret)
     crud.add_event(
         session,
         participant_id=participant_id,
@@ -147,3 +180,33 @@ def enrol(
         detail={"seed": seed, "block_order": list(schedule.block_order), "kind": kind},
     )
     return token, True
+
+
+def _resume(session: Session, participant: Row, secret: str | None) -> tuple[str, bool]:
+    if not may_resume(participant, secret):
+        raise AlreadyStarted(ALREADY_STARTED)
+    crud.add_event(session, participant_id=participant.id, kind="resumed_by_link")
+    return participant.token, False
+
+
+def redeem_resume_link(session: Session, *, code: str, secret: str, now: datetime) -> str:
+    """Move resuming to the browser with `secret` (a participant on another device); the
+    link is used up. Returns the participant's token; ResumeLinkInvalid if the link is not
+    (or no longer) valid."""
+    participant = crud.get_participant_by_resume_code(session, code_hash=resume_hash(code))
+    expires = participant.resume_code_expires_at if participant is not None else None
+    if participant is None or expires is None or expires <= now:
+        raise ResumeLinkInvalid(
+            "this link to continue the study is not valid (any more); please ask the "
+            "researcher for a new one"
+        )
+    crud.move_resume(session, participant_id=participant.id, resume_hash=resume_hash(secret))
+    crud.add_event(session, participant_id=participant.id, kind="resumed_by_experimenter_link")
+    return str(participant.token)
+
+
+def check_resume_link(session: Session, *, code: str, now: datetime) -> bool:
+    """Whether a resume link is valid now (reads only: the page before the button)."""
+    participant = crud.get_participant_by_resume_code(session, code_hash=resume_hash(code))
+    expires = participant.resume_code_expires_at if participant is not None else None
+    return expires is not None and expires > now

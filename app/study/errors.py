@@ -35,3 +35,16 @@ class NotEnrolling(EnrolmentRefused):
     def __init__(self, message: str, *, title: str) -> None:
         super().__init__(message)
         self.title = title
+
+
+class AlreadyStarted(Exception):
+    """The link's external id has started the study in another browser (HTTP 409): only that
+    browser resumes; nothing of the first participant is given away."""
+
+    title = "This id has already started the study"
+
+
+class ResumeLinkInvalid(Exception):
+    """A resume link that is unknown, used or expired (HTTP 404)."""
+
+    title = "This link does not work any more"

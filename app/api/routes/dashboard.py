@@ -27,6 +27,7 @@ from app.api.templating import render
 from app.core.db import Database
 from app.experimenter import actions, overview, participants, records, study_info
 from app.models import utcnow
+from app.study import enrolment
 from app.study.runtime import StudyRuntime
 from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
 
@@ -257,6 +258,30 @@ async def exclude_participant(
     _confirmed(confirm)
     await _act(db, lambda s: actions.exclude(s, token=token, reason=reason))
     return _redirect(f"/admin/participants/{token}", "Participant excluded.")
+
+
+@router.post("/participants/{token}/resume-link", dependencies=[PageCsrfDep])
+async def resume_link(
+    request: Request,
+    token: str,
+    session: AdminPageDep,
+    db: DatabaseDep,
+    runtime: RuntimeDep,
+    settings: SettingsDep,
+) -> HTMLResponse:
+    """A one-time link for a participant who changed device (shown once: only its hash is
+    kept)."""
+    code = await _act(db, lambda s: actions.make_resume_link(s, token=token))
+    return render(
+        request,
+        "resume_link.html",
+        session=session,
+        nav="participants",
+        token=token,
+        link=f"{settings.base_url}/resume/{code}",
+        hours=enrolment.RESUME_LINK_HOURS,
+        **_common(runtime),
+    )
 
 
 @router.post("/participants/{token}/include", dependencies=[PageCsrfDep])

@@ -18,10 +18,11 @@ from app.api.deps import (
     enrol_wait_s,
     too_many_enrolments,
 )
+from app.api.resume import keep_resume_secret, resume_secret
 from app.models import utcnow
 from app.schemas import check_url_params
 from app.study import enrolment
-from app.study.errors import EnrolmentRefused, NotEnrolling
+from app.study.errors import AlreadyStarted, EnrolmentRefused, NotEnrolling, ResumeLinkInvalid
 from app.vocabulary import ParticipantKind
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
@@ -58,27 +59,44 @@ def _url_params(request: Request) -> dict[str, str]:
 INCOMPLETE_LINK = "This study link is incomplete"
 
 
+def _sentence(exc: Exception) -> str:
+    text = str(exc)
+    return f"{text[0].upper()}{text[1:]}."
+
+
 @router.get("/", response_class=HTMLResponse)
 async def welcome(request: Request, settings: SettingsDep, db: DatabaseDep) -> HTMLResponse:
-    """The link an experimenter shares. Creates nothing: only the Start button (a POST) does."""
-    params = _url_params(request)
-    if enrolment.kind_of(params) == ParticipantKind.LIVE:
+    """The link an experimenter shares. Creates nothing: only the Start button (a POST) does.
 
-        def check() -> None:
-            with db.read() as session:
-                external_id = enrolment.external_id_of(params, settings.require_external_id)
-                if external_id is not None and crud.get_participant_row_by_external_id(
-                    session, external_id=external_id
-                ):
-                    return  # a returning participant resumes whatever the study's state
+    It gives the browser its resume secret (a cookie), so that Start, and a later visit from the
+    same link, resume the participant this browser enrolled.
+    """
+    params = _url_params(request)
+    secret, new_secret = resume_secret(request)
+
+    def check() -> None:
+        with db.read() as session:
+            external_id = enrolment.external_id_of(params, settings.require_external_id)
+            existing = (
+                crud.get_participant_row_by_external_id(session, external_id=external_id)
+                if external_id is not None
+                else None
+            )
+            if existing is not None:
+                if not enrolment.may_resume(existing, None if new_secret else secret):
+                    raise AlreadyStarted(enrolment.ALREADY_STARTED)
+                return  # a returning participant resumes whatever the study's state
+            if enrolment.kind_of(params) == ParticipantKind.LIVE:
                 enrolment.check_enrolling(
                     session, quota_seen_after=settings.stalled_before(utcnow())
                 )
 
-        try:
-            await db.run(check)
-        except NotEnrolling as exc:
-            return _notice(exc.title, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
+    try:
+        await db.run(check)
+    except NotEnrolling as exc:
+        return _notice(exc.title, _sentence(exc), 403)
+    except AlreadyStarted as exc:
+        return _notice(exc.title, _sentence(exc), 409)
     required = settings.require_external_id
     if required and not params.get(required, "").strip():
         return _notice(
@@ -88,7 +106,10 @@ async def welcome(request: Request, settings: SettingsDep, db: DatabaseDep) -> H
             status.HTTP_403_FORBIDDEN,
         )
     action = "/start" + (f"?{urlencode(params)}" if params else "")
-    return HTMLResponse(_page("welcome.html", START_ACTION=action), headers=NO_INDEX)
+    page = HTMLResponse(_page("welcome.html", START_ACTION=action), headers=NO_INDEX)
+    if new_secret:
+        keep_resume_secret(page, secret, settings)
+    return page
 
 
 @router.post("/start", response_model=None)
@@ -105,11 +126,12 @@ async def start(
         error = too_many_enrolments(wait)
         return _notice(
             "Please wait a moment",
-            f"{error.detail[0].upper()}{error.detail[1:]}.",
+            _sentence(Exception(error.detail)),
             429,
             headers=error.headers,
         )
     user_agent = request.headers.get("user-agent", "")[:512] or None
+    secret, new_secret = resume_secret(request)
 
     def write() -> tuple[str, bool]:
         with db.write() as session:
@@ -118,6 +140,7 @@ async def start(
                 runtime=runtime,
                 url_params=params,
                 user_agent=user_agent,
+                resume_secret=secret,
                 require_param=settings.require_external_id,
                 quota_seen_after=settings.stalled_before(utcnow()),
             )
@@ -125,8 +148,62 @@ async def start(
     try:
         token, _created = await db.run(write)
     except EnrolmentRefused as exc:
-        return _notice(exc.title, f"{str(exc)[0].upper()}{str(exc)[1:]}.", 403)
-    return RedirectResponse(f"/study/{token}", status_code=status.HTTP_303_SEE_OTHER)
+        return _notice(exc.title, _sentence(exc), 403)
+    except AlreadyStarted as exc:
+        return _notice(exc.title, _sentence(exc), 409)
+    redirect = RedirectResponse(f"/study/{token}", status_code=status.HTTP_303_SEE_OTHER)
+    if new_secret:
+        keep_resume_secret(redirect, secret, settings)
+    return redirect
+
+
+@router.get("/resume/{code}", response_class=HTMLResponse)
+async def resume_page(code: str, db: DatabaseDep) -> HTMLResponse:
+    """A resume link from the experimenter: a button to continue in this browser (a POST, so a
+    link preview does not use it up)."""
+
+    def valid() -> bool:
+        with db.read() as session:
+            return enrolment.check_resume_link(session, code=code, now=utcnow())
+
+    if len(code) > MAX_CODE_LENGTH or not await db.run(valid):
+        return _invalid_resume_link()
+    return HTMLResponse(_page("resume.html", RESUME_ACTION=f"/resume/{code}"), headers=NO_INDEX)
+
+
+@router.post("/resume/{code}", response_model=None)
+async def resume(
+    code: str, request: Request, db: DatabaseDep, settings: SettingsDep
+) -> RedirectResponse | HTMLResponse:
+    """Continue the study in this browser: resuming by the platform's link moves here too."""
+    if len(code) > MAX_CODE_LENGTH:
+        return _invalid_resume_link()
+    secret, new_secret = resume_secret(request)
+
+    def write() -> str:
+        with db.write() as session:
+            return enrolment.redeem_resume_link(session, code=code, secret=secret, now=utcnow())
+
+    try:
+        token = await db.run(write)
+    except ResumeLinkInvalid:
+        return _invalid_resume_link()
+    redirect = RedirectResponse(f"/study/{token}", status_code=status.HTTP_303_SEE_OTHER)
+    if new_secret:
+        keep_resume_secret(redirect, secret, settings)
+    return redirect
+
+
+MAX_CODE_LENGTH = 64
+
+
+def _invalid_resume_link() -> HTMLResponse:
+    return _notice(
+        ResumeLinkInvalid.title,
+        "This link to continue the study is not valid (any more): it works once, for "
+        f"{enrolment.RESUME_LINK_HOURS} hours. Please ask the researcher for a new one.",
+        status.HTTP_404_NOT_FOUND,
+    )
 
 
 @router.get("/study/{token}", response_class=HTMLResponse)

@@ -25,6 +25,7 @@ from app.api.deps import (
     SettingsDep,
     participant_or_404,
 )
+from app.api.resume import keep_resume_secret, resume_secret
 from app.core.db import Database, DatabaseBusy
 from app.models import utcnow
 from app.schemas import (
@@ -34,6 +35,7 @@ from app.schemas import (
     DraftRequest,
     Enrolled,
     EnrolRequest,
+    ErrorOut,
     ParticipantState,
     PlayRequest,
     RankingOut,
@@ -63,8 +65,16 @@ USER_AGENT_MAX = 512
     status_code=status.HTTP_201_CREATED,
     response_model=Enrolled,
     responses={
-        200: {"description": "The link's external id enrolled before: resumed."},
+        200: {
+            "description": "The link's external id enrolled before, with this resume secret: "
+            "resumed."
+        },
         **error_responses(403, 429),
+        409: {
+            "model": ErrorOut,
+            "description": "The link's external id has started the study with another resume "
+            "secret (another browser): refused, nothing of that participant is sent.",
+        },
     },
 )
 async def enrol(
@@ -76,7 +86,16 @@ async def enrol(
     settings: SettingsDep,
     _guard: EnrolGuardDep,
 ) -> Enrolled:
-    """Create a participant and store their complete schedule (or resume by external id)."""
+    """Create a participant and store their complete schedule (or resume by external id).
+
+    Resuming by a link's external id needs the secret of whoever enrolled it: `resume_key`
+    (API clients choose one and send it again), or the browser's resume cookie (set here when
+    neither is sent). Anyone else with the id gets a 409 and nothing of that participant.
+    """
+    if body.resume_key is not None:
+        secret, new_cookie = body.resume_key, False
+    else:
+        secret, new_cookie = resume_secret(request)
 
     def write() -> tuple[str, bool]:
         with db.write() as session:
@@ -85,11 +104,14 @@ async def enrol(
                 runtime=runtime,
                 url_params=body.url_params,
                 user_agent=request.headers.get("user-agent", "")[:USER_AGENT_MAX] or None,
+                resume_secret=secret,
                 require_param=settings.require_external_id,
                 quota_seen_after=settings.stalled_before(utcnow()),
             )
 
     token, created = await db.run(write)
+    if new_cookie:
+        keep_resume_secret(response, secret, settings)
     if not created:
         response.status_code = status.HTTP_200_OK
     return Enrolled(
