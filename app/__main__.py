@@ -23,18 +23,33 @@ GENERATED_PASSWORD_FILE = Path("data") / "admin-password"
 
 
 def _admin_password(settings: Settings) -> tuple[Settings, str]:
-    """Use STUDY_ADMIN_PASSWORD, else a generated one kept in data/admin-password."""
+    """Use STUDY_ADMIN_PASSWORD, else a generated one kept in data/admin-password.
+
+    The password is printed once, when it is made; later starts name the file. The file is
+    created readable by its owner only from the start (never world-readable, not even for a
+    moment), and a second process starting at the same time reads the first one's.
+    """
     if settings.admin_password is not None:
         return settings, "(from STUDY_ADMIN_PASSWORD)"
-    if GENERATED_PASSWORD_FILE.exists():
+    GENERATED_PASSWORD_FILE.parent.mkdir(parents=True, exist_ok=True)
+    password = secrets.token_urlsafe(12)
+    # Written whole to a file of our own (mode 0600 from its creation), then linked into place:
+    # the link fails if the file exists, so it appears complete or not at all.
+    draft = GENERATED_PASSWORD_FILE.with_name(f".{GENERATED_PASSWORD_FILE.name}.{os.getpid()}")
+    descriptor = os.open(draft, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(descriptor, "w") as file:
+        file.write(password + "\n")
+    try:
+        os.link(draft, GENERATED_PASSWORD_FILE)
+    except FileExistsError:
         password = GENERATED_PASSWORD_FILE.read_text().strip()
+        note = f"(kept in {GENERATED_PASSWORD_FILE}, readable by its owner only)"
     else:
-        password = secrets.token_urlsafe(12)
-        GENERATED_PASSWORD_FILE.parent.mkdir(parents=True, exist_ok=True)
-        GENERATED_PASSWORD_FILE.write_text(password + "\n")
-        GENERATED_PASSWORD_FILE.chmod(0o600)
+        note = f"{password}   (generated now, kept in {GENERATED_PASSWORD_FILE}; shown only once)"
+    finally:
+        draft.unlink()
     settings = settings.model_copy(update={"admin_password": SecretStr(password)})
-    return settings, f"{password}   (generated, kept in {GENERATED_PASSWORD_FILE})"
+    return settings, note
 
 
 def serve(args: argparse.Namespace) -> int:

@@ -33,11 +33,17 @@ class ServerProcess:
     """`python -m app serve` with these STUDY_ settings; `start`, `kill`, `stop`, `restart`."""
 
     def __init__(
-        self, env: Mapping[str, str], *, port: int | None = None, log_path: Path | None = None
+        self,
+        env: Mapping[str, str],
+        *,
+        port: int | None = None,
+        log_path: Path | None = None,
+        cwd: Path = REPO_ROOT,
     ) -> None:
         self.port = port or free_port()
         self.env = {**os.environ, **env, "STUDY_HOST": "127.0.0.1", "STUDY_PORT": str(self.port)}
         self.log_path = log_path
+        self.cwd = cwd  # where relative paths (data/, the generated password) are
         self.process: subprocess.Popen[bytes] | None = None
         self.starts = 0
 
@@ -52,7 +58,7 @@ class ServerProcess:
         log = open(self.log_path, "ab") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
         self.process = subprocess.Popen(
             [sys.executable, "-m", "app", "serve"],
-            cwd=REPO_ROOT,
+            cwd=self.cwd,
             env=self.env,
             stdout=log,
             stderr=subprocess.STDOUT,

@@ -4,7 +4,9 @@ server: the security and privacy properties that only hold (or fail) in a proces
 from __future__ import annotations
 
 import asyncio
+import os
 import re
+import stat
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -155,3 +157,24 @@ def test_a_sign_out_holds_after_a_restart(serve: Callable[..., ServerProcess]) -
     refused = kept.get("/admin", follow_redirects=False)
     assert refused.status_code == 303 and refused.headers["location"].startswith("/admin/login")
     kept.close()
+
+
+def test_a_generated_password_is_private_and_printed_once(tmp_path: Path, mesh_cache: Path) -> None:
+    database = tmp_path / "study.db"
+    upgrade_to_head(f"sqlite:///{database}")
+    env = server_env(f"sqlite:///{database}", mesh_cache, STUDY_VIEWER_ENABLED="false")
+    del env["STUDY_ADMIN_PASSWORD"]
+    assert "STUDY_ADMIN_PASSWORD" not in os.environ
+    logs = []
+    for start in range(2):
+        log = tmp_path / f"start-{start}.log"
+        server = ServerProcess(env, log_path=log, cwd=tmp_path)
+        server.start()
+        server.stop()
+        logs.append(log.read_text())
+    kept = tmp_path / "data" / "admin-password"
+    password = kept.read_text().strip()
+    assert stat.S_IMODE(kept.stat().st_mode) == 0o600
+    assert sorted(p.name for p in kept.parent.iterdir()) == ["admin-password"]  # no draft left
+    assert password in logs[0] and "generated now" in logs[0]
+    assert password not in logs[1] and "kept in data/admin-password" in logs[1]
