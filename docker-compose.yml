@@ -72,7 +72,7 @@ services:
       STUDY_DATABASE_URL: postgresql+psycopg://study:${POSTGRES_PASSWORD:-study}@postgres:5432/study
       # The proxy's address on the compose network is not known in advance; the app ports are
       # reachable only from that network.
-      STUDY_FORWARDED_ALLOW_IPS: "*"
+      STUDY_TRUSTED_PROXIES: "*"
     volumes:
       - study-data-scale:/app/data
     depends_on:

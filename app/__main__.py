@@ -100,8 +100,9 @@ def serve(args: argparse.Namespace) -> int:
         log_level="info",
         log_config=log_config(),  # no participant token, no client address in any line
         access_log=settings.access_log,  # off by default
-        proxy_headers=True,
-        forwarded_allow_ips=settings.forwarded_allow_ips,
+        # Forwarded headers only from the proxies named in STUDY_TRUSTED_PROXIES (default none).
+        proxy_headers=bool(settings.proxies),
+        forwarded_allow_ips=settings.proxies or None,
         # The only websockets are the viewers', whose frames viser already compresses (zstd):
         # deflating them again took a third of the CPU of sending the arm's poses.
         ws_per_message_deflate=False,

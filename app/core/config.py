@@ -99,16 +99,23 @@ class Settings(BaseSettings):
         ge=0,
         description=(
             "New participants per client address and minute (bursts of as many); 0: no limit. "
-            "Behind a proxy the address comes from X-Forwarded-For (STUDY_FORWARDED_ALLOW_IPS)."
+            "Behind a proxy the address comes from X-Forwarded-For (STUDY_TRUSTED_PROXIES)."
         ),
     )
     require_external_id: str | None = Field(
         default=None,
         description="Enrol only links that carry this parameter, e.g. PROLIFIC_PID.",
     )
-    forwarded_allow_ips: str = Field(
-        default="127.0.0.1",
-        description="Proxies whose X-Forwarded-For/-Proto headers are trusted (uvicorn's).",
+    trusted_proxies: str = Field(
+        default="",
+        description=(
+            "Addresses of the reverse proxies whose X-Forwarded-For/-Proto headers are "
+            "believed (comma-separated, e.g. 127.0.0.1 for nginx on this machine); default: "
+            "none, so no client can pick the address the rate limits see."
+        ),
+    )
+    forwarded_allow_ips: str | None = Field(
+        default=None, description="Older name of STUDY_TRUSTED_PROXIES (used when that is unset)."
     )
     access_log: bool = Field(
         default=False,
@@ -171,6 +178,11 @@ class Settings(BaseSettings):
     def stalled_before(self, now: datetime) -> datetime:
         """Participants in progress not seen since this time count as stalled."""
         return now - timedelta(minutes=self.stalled_minutes)
+
+    @property
+    def proxies(self) -> str:
+        """The trusted proxies (STUDY_TRUSTED_PROXIES, else the older STUDY_FORWARDED_ALLOW_IPS)."""
+        return (self.trusted_proxies or self.forwarded_allow_ips or "").strip()
 
     @property
     def secure_cookies(self) -> bool:

@@ -203,7 +203,8 @@ class ScaledOut:
             raise ValueError("n must be at least 1")
         self.servers = [
             ServerProcess(
-                {**env, "STUDY_PROCESS_NAME": f"app-{i}"},
+                # nginx on this machine: its X-Forwarded-For is believed (as the recipe says)
+                {**env, "STUDY_PROCESS_NAME": f"app-{i}", "STUDY_TRUSTED_PROXIES": "127.0.0.1"},
                 log_path=log_dir / f"{log_prefix}-app-{i}.log" if log_dir else None,
             )
             for i in range(1, n + 1)

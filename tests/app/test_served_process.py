@@ -178,3 +178,28 @@ def test_a_generated_password_is_private_and_printed_once(tmp_path: Path, mesh_c
     assert sorted(p.name for p in kept.parent.iterdir()) == ["admin-password"]  # no draft left
     assert password in logs[0] and "generated now" in logs[0]
     assert password not in logs[1] and "kept in data/admin-password" in logs[1]
+
+
+def _wrong_passwords(base_url: str, forwarded: bool) -> list[int]:
+    """Six wrong Basic passwords, each 'from' another address if `forwarded`."""
+    statuses = []
+    for i in range(6):
+        headers = {"X-Forwarded-For": f"198.51.100.{i}"} if forwarded else {}
+        response = httpx.get(
+            f"{base_url}/api/admin/participants", auth=("admin", f"guess-{i}"), headers=headers
+        )
+        statuses.append(response.status_code)
+    return statuses
+
+
+def test_x_forwarded_for_counts_only_from_a_trusted_proxy(
+    serve: Callable[..., ServerProcess],
+) -> None:
+    default = serve("default.log", STUDY_VIEWER_ENABLED="false")
+    # Rotating the header from localhost does not escape the limit: it is not believed.
+    assert _wrong_passwords(default.base_url, forwarded=True)[-1] == 429
+    default.stop()
+    behind = serve("behind.log", STUDY_VIEWER_ENABLED="false", STUDY_TRUSTED_PROXIES="127.0.0.1")
+    # Behind a trusted proxy each forwarded address is a client of its own.
+    assert _wrong_passwords(behind.base_url, forwarded=True) == [401] * 6
+    assert _wrong_passwords(behind.base_url, forwarded=False)[-1] == 429
