@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
-from fastapi import Request, status
-from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi import Request
+from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
 from app.core.auth import CSRF_FIELD, AdminSession
@@ -16,7 +16,6 @@ from app.experimenter.numbers import FILTERS as ANALYSIS_FILTERS
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 NO_STORE = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
-FLASH_MAX = 300
 
 templates = Jinja2Templates(directory=TEMPLATE_DIR)  # autoescapes .html templates
 
@@ -69,13 +68,4 @@ def render(
         {"admin_session": session, "csrf_token": session.csrf_token if session else "", **context},
         status_code=status_code,
         headers=NO_STORE,
-    )
-
-
-def redirect_with_flash(path: str, flash: str) -> RedirectResponse:
-    """Back to a page, which shows `flash` once (it travels in the URL, no personal data)."""
-    separator = "&" if "?" in path else "?"
-    return RedirectResponse(
-        f"{path}{separator}{urlencode({'flash': flash[:FLASH_MAX]})}",
-        status_code=status.HTTP_303_SEE_OTHER,
     )

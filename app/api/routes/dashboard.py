@@ -22,7 +22,7 @@ from app.api.deps import (
     run_erasure,
     run_write,
 )
-from app.api.templating import redirect_with_flash as _redirect
+from app.api.flash import flash_text, redirect_done
 from app.api.templating import render
 from app.core.db import Database
 from app.experimenter import actions, overview, participants, records, study_info
@@ -47,7 +47,6 @@ async def overview_page(
     db: DatabaseDep,
     runtime: RuntimeDep,
     settings: SettingsDep,
-    flash: str | None = None,
 ) -> HTMLResponse:
     """The funnel, block-order balance, durations and drop-outs; refreshes itself."""
 
@@ -74,7 +73,7 @@ async def overview_page(
         summary=summary,
         control=control,
         settings=settings,
-        flash=flash,
+        flash=flash_text(request),
         **_common(runtime),
     )
 
@@ -144,7 +143,6 @@ async def participants_list(
     per_page: Annotated[int, Query(ge=1, le=participants.PER_PAGE_MAX)] = (
         participants.PER_PAGE_DEFAULT
     ),
-    flash: str | None = None,
 ) -> HTMLResponse:
     """Participants, paginated, sortable and filterable."""
     query = _participant_query(
@@ -190,7 +188,7 @@ async def participants_list(
         kinds=list(ParticipantKind),
         sort_keys=participants.SORT_KEYS,
         activities=participants.ACTIVITIES,
-        flash=flash,
+        flash=flash_text(request),
         **_common(runtime),
     )
 
@@ -218,7 +216,6 @@ async def participant_page(
     db: DatabaseDep,
     runtime: RuntimeDep,
     camera: bool = False,
-    flash: str | None = None,
 ) -> HTMLResponse:
     """One participant: schedule, plays, rankings, answers, browser check, events."""
     detail = await _detail(db, runtime, token, camera)
@@ -229,7 +226,7 @@ async def participant_page(
         nav="participants",
         p=detail,
         show_camera=camera,
-        flash=flash,
+        flash=flash_text(request),
         **_common(runtime),
     )
 
@@ -257,7 +254,7 @@ async def exclude_participant(
     """Exclude a participant (kept in the data, flagged; out of analysis and balance)."""
     _confirmed(confirm)
     await _act(db, lambda s: actions.exclude(s, token=token, reason=reason))
-    return _redirect(f"/admin/participants/{token}", "Participant excluded.")
+    return redirect_done(f"/admin/participants/{token}", "excluded")
 
 
 @router.post("/participants/{token}/resume-link", dependencies=[PageCsrfDep])
@@ -295,7 +292,7 @@ async def include_participant(
     """Include an excluded participant again."""
     _confirmed(confirm)
     await _act(db, lambda s: actions.include(s, token=token, reason=reason))
-    return _redirect(f"/admin/participants/{token}", "Participant included again.")
+    return redirect_done(f"/admin/participants/{token}", "included")
 
 
 @router.post("/erase", dependencies=[PageCsrfDep])
@@ -313,7 +310,7 @@ async def erase_participant(
 
     erasure = await _act(db, erase, erases=True)
     rows = sum(erasure.rows.values())
-    return _redirect("/admin/study", f"The participant's data was erased ({rows} rows).")
+    return redirect_done("/admin/study", "erased", rows=rows)
 
 
 @router.post("/erase-simulated", dependencies=[PageCsrfDep])
@@ -326,9 +323,8 @@ async def erase_simulated(
     _confirmed(confirm)
     erasure = await _act(db, lambda s: actions.erase_simulated(s), erases=True)
     rows = sum(erasure.rows.values())
-    return _redirect(
-        "/admin/study",
-        f"{erasure.rows['participants']} simulated participant(s) deleted ({rows} rows).",
+    return redirect_done(
+        "/admin/study", "erased_simulated", participants=erasure.rows["participants"], rows=rows
     )
 
 
@@ -338,7 +334,6 @@ async def study_page(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
-    flash: str | None = None,
 ) -> HTMLResponse:
     """Study control, the definition with its hash, layouts with xi, completers, audit log."""
 
@@ -365,7 +360,7 @@ async def study_page(
         sign_ins=sign_ins,
         states=list(StudyState),
         info=study_info.describe(runtime),
-        flash=flash,
+        flash=flash_text(request),
         **_common(runtime),
     )
 
@@ -384,8 +379,11 @@ async def set_study_control(
             raise HTTPException(422, "the quota must be a whole number, or empty for none")
         quota_value = int(quota)
     control = await _act(db, lambda s: actions.set_control(s, state=state, quota=quota_value))
-    quota_words = f", quota {control.quota}" if control.quota else ", no quota"
-    return _redirect("/admin/study", f"The study is {control.state}{quota_words}.")
+    if control.quota:
+        return redirect_done(
+            "/admin/study", "study_control_quota", state=control.state, quota=control.quota
+        )
+    return redirect_done("/admin/study", "study_control", state=control.state)
 
 
 @router.get("/completers.txt", response_class=PlainTextResponse)

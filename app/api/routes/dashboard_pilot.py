@@ -13,7 +13,8 @@ from fastapi import APIRouter, Form, HTTPException, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep
-from app.api.templating import NO_STORE, redirect_with_flash, render
+from app.api.flash import flash_text, redirect_done
+from app.api.templating import NO_STORE, render
 from app.experimenter import actions, pilot
 from app.experimenter.pilot import PowerJobs
 from app.simulate.power import (
@@ -63,7 +64,6 @@ async def pilot_page(
     db: DatabaseDep,
     runtime: RuntimeDep,
     run: int | None = None,
-    flash: str | None = None,
 ) -> HTMLResponse:
     """Stored power simulations, the chosen (else the newest) one in full, and the form."""
     study_hash = runtime.definition.hash
@@ -84,7 +84,7 @@ async def pilot_page(
         "pilot.html",
         session=session,
         nav="pilot",
-        flash=flash,
+        flash=flash_text(request),
         stored=stored,
         result=result,
         chosen_id=chosen_id,
@@ -124,9 +124,7 @@ async def start_power(
     )
     if not started:
         raise HTTPException(status.HTTP_409_CONFLICT, "a power simulation is running already")
-    return redirect_with_flash(
-        "/admin/pilot", "Power simulation started; this page shows its progress."
-    )
+    return redirect_done("/admin/pilot", "power_started")
 
 
 @router.get("/pilot/power/{run_id}.png")
