@@ -228,11 +228,33 @@ def session_signer(settings: Settings, store: SessionStore) -> SessionSigner:
     )
 
 
-def _problems(exc: RequestValidationError) -> list[dict[str, Any]]:
-    """Pydantic's errors without the input (and its context), which may be megabytes long."""
+# Where a problem is: the request's parts, then the API's own field names. Any other name in a
+# location is one the client sent (a link parameter, an unknown field) and is not repeated back.
+REQUEST_PARTS = frozenset({"body", "query", "path", "header", "cookie"})
+SENT_NAME = "(a name in the request)"
+
+
+def schema_names(app: FastAPI) -> frozenset[str]:
+    """Every field and parameter name of the API's OpenAPI schema."""
+    schema = app.openapi()
+    names = set(REQUEST_PARTS)
+    for component in schema.get("components", {}).get("schemas", {}).values():
+        names.update(component.get("properties", {}))
+    for operations in schema.get("paths", {}).values():
+        for operation in operations.values():
+            names.update(p["name"] for p in operation.get("parameters", []) if "name" in p)
+    return frozenset(names)
+
+
+def _problems(exc: RequestValidationError, known: frozenset[str]) -> list[dict[str, Any]]:
+    """Pydantic's errors without the input (and its context), which may be megabytes long, and
+    without any name the client chose."""
     return [
         {
-            "loc": [part if isinstance(part, int) else str(part)[:64] for part in error["loc"]],
+            "loc": [
+                part if isinstance(part, int) else str(part) if str(part) in known else SENT_NAME
+                for part in error["loc"]
+            ],
             "msg": str(error["msg"])[:300],
             "type": str(error["type"]),
         }
@@ -243,9 +265,13 @@ def _problems(exc: RequestValidationError) -> list[dict[str, Any]]:
 def _add_error_handlers(app: FastAPI) -> None:
     """Every error is JSON {"detail": ...} with a readable message and nothing echoed back."""
 
+    known: list[frozenset[str]] = []  # the schema's names, read at the first malformed request
+
     @app.exception_handler(RequestValidationError)
     async def _malformed(_request: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse({"detail": _problems(exc)}, status_code=422)
+        if not known:
+            known.append(schema_names(app))
+        return JSONResponse({"detail": _problems(exc, known[0])}, status_code=422)
 
     async def _refused(_request: Request, exc: Exception) -> JSONResponse:
         code = next(code for kind, code in REFUSALS.items() if isinstance(exc, kind))

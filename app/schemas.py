@@ -27,15 +27,13 @@ def check_url_params(params: dict[str, str]) -> dict[str, str]:
     states the same limits, so its errors name the parameter)."""
     if len(params) > MAX_URL_PARAMS:
         raise ValueError(f"the link has more than {MAX_URL_PARAMS} parameters ({len(params)})")
-    too_long = [
-        name[:MAX_URL_PARAM_NAME_LENGTH]
+    if any(
+        not 0 < len(name) <= MAX_URL_PARAM_NAME_LENGTH or len(value) > MAX_URL_PARAM_LENGTH
         for name, value in params.items()
-        if not 0 < len(name) <= MAX_URL_PARAM_NAME_LENGTH or len(value) > MAX_URL_PARAM_LENGTH
-    ]
-    if too_long:
-        raise ValueError(
-            f"link parameters with an empty or too long name (over {MAX_URL_PARAM_NAME_LENGTH}"
-            f" characters) or value (over {MAX_URL_PARAM_LENGTH}): {', '.join(too_long[:5])}"
+    ):
+        raise ValueError(  # (which one is not repeated back: the link is not ours)
+            f"the link has a parameter with an empty or too long name (over "
+            f"{MAX_URL_PARAM_NAME_LENGTH} characters) or value (over {MAX_URL_PARAM_LENGTH})"
         )
     return params
 

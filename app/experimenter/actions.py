@@ -252,7 +252,7 @@ def set_control(
 ) -> Control:
     """Open, pause or close the study and set the live quota; logged in the audit log."""
     if state not in tuple(StudyState):
-        raise ActionRefused(f"state must be one of {', '.join(StudyState)}, got {state!r}")
+        raise ActionRefused(f"state must be one of {', '.join(StudyState)}")
     if quota is not None and (isinstance(quota, bool) or not 1 <= quota <= 1_000_000):
         raise ActionRefused("the quota must be a whole number from 1 to 1000000, or empty")
     at = at or utcnow()

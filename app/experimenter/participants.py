@@ -41,17 +41,13 @@ class ParticipantQuery:
 
     def __post_init__(self) -> None:
         if self.status is not None and self.status not in tuple(ParticipantStatus):
-            raise ValueError(
-                f"status must be one of {', '.join(ParticipantStatus)}, got {self.status!r}"
-            )
+            raise ValueError(f"status must be one of {', '.join(ParticipantStatus)}")
         if self.kind is not None and self.kind not in tuple(ParticipantKind):
-            raise ValueError(f"kind must be one of {', '.join(ParticipantKind)}, got {self.kind!r}")
+            raise ValueError(f"kind must be one of {', '.join(ParticipantKind)}")
         if self.activity is not None and self.activity not in ACTIVITIES:
-            raise ValueError(
-                f"activity must be one of {', '.join(ACTIVITIES)}, got {self.activity!r}"
-            )
+            raise ValueError(f"activity must be one of {', '.join(ACTIVITIES)}")
         if self.sort not in SORT_KEYS:
-            raise ValueError(f"sort must be one of {', '.join(SORT_KEYS)}, got {self.sort!r}")
+            raise ValueError(f"sort must be one of {', '.join(SORT_KEYS)}")
         if self.page < 1:
             raise ValueError(f"page must be at least 1, got {self.page}")
         if not 1 <= self.per_page <= PER_PAGE_MAX:

@@ -206,9 +206,9 @@ def build_preview(runtime: StudyRuntime, block: str, target_id: int, planner: st
     try:
         motion = runtime.motion(block, target_id, planner)
     except KeyError:
-        raise PreviewNotFound(
-            f"the study has no motion toward object {target_id} of block {block!r} "
-            f"planned by {planner!r}"
+        raise PreviewNotFound(  # (the request's values are not repeated back)
+            "the study has no such motion: choose a block, a target of its layout and a "
+            "planner of the study from the lists"
         ) from None
     layout = runtime.layouts[block]
     xis = xi_of(layout)

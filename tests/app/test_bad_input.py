@@ -279,3 +279,22 @@ def test_the_api_docs_are_served_from_this_server_alone(client: TestClient) -> N
             asset = client.get(url)
             assert asset.status_code == 200 and len(asset.content) > 200, url
     assert client.get("/openapi.json").json()["info"]["title"] == "Legible motion study"
+
+
+def test_errors_do_not_repeat_names_or_values_the_client_chose(client: TestClient) -> None:
+    chosen = "<b>call-us-now</b>"
+    for path, body in [
+        ("/api/participants", {"url_params": {chosen: "x" * 300}}),
+        ("/api/participants", {chosen: 1}),
+        (f"/api/participants/{_token(client)}/answers", {"step": 0, "value": {}, chosen: 2}),
+    ]:
+        response = client.post(path, json=body)
+        assert response.status_code == 422
+        assert "call-us-now" not in response.text, response.text
+        assert all(
+            part == "(a name in the request)" or isinstance(part, int) or part.isidentifier()
+            for problem in response.json()["detail"]
+            for part in problem["loc"]
+        )
+    page = client.post(f"/start?{chosen}={'v' * 300}", follow_redirects=False)
+    assert page.status_code == 422 and "call-us-now" not in page.text

@@ -269,7 +269,7 @@ def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, c
         form = {"csrf_token": token, "runs": "5", "seed": "1", "observer": "goal_inference"}
         for sizes, message in (
             ("", "at least one"),
-            ("10 x", "not a whole number"),
+            ("10 x", "each sample size is a whole number"),
             ("1", "must lie in 2.."),
             ("5 5", "each sample size once"),
         ):

@@ -255,7 +255,7 @@ def test_a_preview_plays_without_storing_anything(client: TestClient) -> None:
     hub.flush_milestones()
     assert row_counts(client) == before  # nobody created, nothing stored
     bad = client.get("/admin/preview?block=uncluttered&target=77&planner=straight_line")
-    assert bad.status_code == 404 and "no motion" in bad.text
+    assert bad.status_code == 404 and "no such motion" in bad.text
     assert client.get("/viewer/admin/preview.abc").status_code == 503  # viewer disabled here
 
 

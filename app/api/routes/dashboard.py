@@ -84,7 +84,7 @@ def _day(value: str | None, *, end: bool) -> datetime | None:
     try:
         day = date.fromisoformat(value)
     except ValueError as exc:
-        raise HTTPException(422, f"dates are written YYYY-MM-DD, got {value[:20]!r}") from exc
+        raise HTTPException(422, "dates are written YYYY-MM-DD, e.g. 2026-12-21") from exc
     return datetime.combine(day, time.max if end else time.min, tzinfo=UTC)
 
 

@@ -119,7 +119,9 @@ async def analysis_figure(
 ) -> Response:
     """One figure of the analysis page as a PNG (the models are not fitted for it)."""
     if name not in figures.FIGURES:
-        raise HTTPException(404, f"there is no figure {name[:40]!r}")
+        raise HTTPException(
+            404, f"there is no such figure; the figures: {', '.join(figures.FIGURES)}"
+        )
     result, _n = await _analysis(request, db, runtime, selection, models=False)
     png = await asyncio.to_thread(figures.figure_png, result, name)
     return Response(png, media_type="image/png", headers=NO_STORE)

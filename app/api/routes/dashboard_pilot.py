@@ -47,7 +47,7 @@ def parse_sizes(text: str) -> list[int]:
     sizes = []
     for part in parts:
         if not part.isdigit():
-            raise ValueError(f"{part[:20]!r} is not a whole number of participants")
+            raise ValueError("each sample size is a whole number of participants")
         size = int(part)
         if not 2 <= size <= MAX_N:
             raise ValueError(f"sample sizes must lie in 2..{MAX_N}, got {size}")
@@ -117,7 +117,7 @@ async def start_power(
     if observer not in OBSERVERS:
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            f"unknown observer {observer[:40]!r}; the observers: {', '.join(OBSERVERS)}",
+            f"unknown observer; the observers: {', '.join(OBSERVERS)}",
         )
     started = await asyncio.to_thread(
         _jobs(request).start, ns=ns, runs=runs, seed=seed, observer=observer
