@@ -26,6 +26,7 @@ from sqlalchemy import (
     select,
     update,
 )
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import (
@@ -324,6 +325,26 @@ def count_toward_quota(session: Session, *, kind: str, seen_after: datetime) -> 
 def get_study_control(session: Session) -> StudyControl | None:
     """The study's control row (open/paused/closed, quota), or None if never set."""
     return session.get(StudyControl, STUDY_CONTROL_ID)
+
+
+def ensure_link_key(session: Session, *, new_key: str) -> str:
+    """The key that signs pilot and simulated links: the stored one, else `new_key` stored now
+    (with an open study's control row if there is none yet). Safe when processes start at once."""
+    row = session.get(StudyControl, STUDY_CONTROL_ID, with_for_update=True)
+    if row is not None and row.link_key:
+        return str(row.link_key)
+    if row is None:
+        try:
+            with session.begin_nested():
+                session.add(StudyControl(id=STUDY_CONTROL_ID, link_key=new_key))
+            return new_key
+        except IntegrityError:  # another process made the row first
+            row = session.get(StudyControl, STUDY_CONTROL_ID, with_for_update=True)
+            assert row is not None
+            if row.link_key:
+                return str(row.link_key)
+    row.link_key = new_key
+    return new_key
 
 
 def get_play(session: Session, *, trial_id: int, section: int) -> Row | None:

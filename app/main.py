@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 from pydantic_core import to_jsonable_python
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from app import crud
 from app.api.deps import SignInRequired, signed_in
 from app.api.routes import (
     admin,
@@ -50,6 +51,7 @@ from app.experimenter.analysis_cache import AnalysisCache
 from app.experimenter.pilot import PowerJobs
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
+from app.study.enrolment import new_link_key
 from app.study.errors import (
     AlreadyStarted,
     EnrolmentRefused,
@@ -107,6 +109,8 @@ def create_app(
         runtime = build_runtime(
             definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir
         )
+        with db.write() as session:  # made once, shared by every process through the database
+            link_key = crud.ensure_link_key(session, new_key=new_link_key())
         interrupted = recover_interrupted_plays(db, process=settings.process)
         if interrupted:
             log.warning("%d section(s) were cut off by a restart and can be replayed", interrupted)
@@ -146,6 +150,7 @@ def create_app(
         hub.start()
         app.state.settings = settings
         app.state.db = db
+        app.state.link_key = link_key
         app.state.runtime = runtime
         app.state.hub = hub
         app.state.viewer = viewer_server

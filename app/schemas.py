@@ -387,3 +387,12 @@ class CompletersOut(BaseModel):
         description="The platform ids (without the parameter name) of completed live "
         "participants, excluded ones left out, oldest completion first"
     )
+
+
+class SignedLinksOut(BaseModel):
+    """Signed links for pilots and simulated participants, and their link parameters."""
+
+    pilot_url: str
+    simulated_url: str
+    pilot: dict[str, str] = Field(description="The link parameter of a pilot (e.g. for the API).")
+    simulated: dict[str, str] = Field(description="The link parameter of a simulated participant.")

@@ -64,7 +64,12 @@ async def get_heartbeats(request: Request) -> Heartbeats:
     return request.app.state.heartbeats
 
 
+async def get_link_key(request: Request) -> str:
+    return request.app.state.link_key
+
+
 DatabaseDep = Annotated[Database, Depends(get_database)]
+LinkKeyDep = Annotated[str, Depends(get_link_key)]  # signs pilot and simulated links
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RuntimeDep = Annotated[StudyRuntime, Depends(get_runtime)]
 HubDep = Annotated[PlaybackHub, Depends(get_hub)]

@@ -1,7 +1,7 @@
 """`python -m app simulate`: simulated participants take the study through its HTTP API.
 
-Each one enrols from a `simulated=1` link (kind "simulated": counted apart from live
-participants, left out of the analysis, deleted all at once on the dashboard), consents,
+Each one enrols from the study's signed `simulated=` link (kind "simulated": counted apart from
+live participants, left out of the analysis, deleted all at once on the dashboard), consents,
 passes the browser check, plays and ranks every section (as the chosen observer ranks, see
 app/simulate/observers.py), answers the questions and reaches the completion code, with the
 page's requests, polling and retries (app/simulate/walker.py). A section held for the 3D view
@@ -40,7 +40,6 @@ from app.simulate.observers import Observer, Seen, observer_named, shown_motion
 from app.simulate.server import ServerProcess
 from app.simulate.summary import accuracy_rows, accuracy_table
 from app.simulate.walker import PAGE_POLL_S, GaveUp, ParticipantRun, Walker, expect_status
-from app.study.enrolment import SIMULATED_PARAM
 
 if TYPE_CHECKING:
     from app.study.runtime import StudyRuntime
@@ -272,17 +271,21 @@ class Outcome:
     records: list[dict[str, Any]] = field(default_factory=list)
 
 
-async def _preflight(base_url: str, *, admin: Mapping[str, str], study_hash: str | None) -> None:
+async def _preflight(
+    base_url: str, *, admin: Mapping[str, str], study_hash: str | None
+) -> dict[str, str]:
     """Refused unless a study server answers at base_url, takes the admin password and (when
-    `study_hash` is given) serves that study. Reads only: nobody is enrolled."""
+    `study_hash` is given) serves that study; the signed link parameter of simulated
+    participants. Reads only: nobody is enrolled."""
     timeout = aiohttp.ClientTimeout(total=PREFLIGHT_TIMEOUT_S)
     async with aiohttp.ClientSession(base_url, timeout=timeout) as http:
         try:
             async with http.get("/healthz") as response:
                 status = response.status
                 health = await response.json(content_type=None) if status in (200, 503) else None
-            async with http.get("/api/admin/study/control", headers=admin) as response:
+            async with http.get("/api/admin/study/signed-links", headers=admin) as response:
                 admin_status = response.status
+                links = await response.json(content_type=None) if admin_status == 200 else {}
         except (TimeoutError, aiohttp.ClientError, ValueError) as exc:
             reason = str(exc) or type(exc).__name__
             raise Refused(f"no study server answers at {base_url} ({reason})") from None
@@ -306,6 +309,7 @@ async def _preflight(base_url: str, *, admin: Mapping[str, str], study_hash: str
                 "motions it watches from the local definition: point STUDY_DEFINITION at the "
                 "server's definition file"
             )
+    return dict(links["simulated"])
 
 
 async def simulate(
@@ -319,7 +323,7 @@ async def simulate(
     """Check the server (Refused), then walk the plan's participants through it."""
     admin = basic_auth("admin", admin_password)
     study_hash = runtime.definition.hash if runtime is not None else None
-    await _preflight(base_url, admin=admin, study_hash=study_hash)
+    simulated_link = await _preflight(base_url, admin=admin, study_hash=study_hash)
     tally = Tally(the_plan.participants, progress)
 
     def participant(http: aiohttp.ClientSession, **options: Any) -> Walker:
@@ -331,7 +335,7 @@ async def simulate(
         runs, report = await run_crowd(
             base_url,
             the_plan.participants,
-            url_params=lambda _index: {SIMULATED_PARAM: "1"},
+            url_params=lambda _index: dict(simulated_link),
             seed=the_plan.seed,
             poll_s=PAGE_POLL_S if the_plan.base_url else OWN_POLL_S,
             concurrency=the_plan.concurrency,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import hmac
 import secrets
 from collections.abc import Mapping
 from datetime import UTC, datetime
@@ -33,7 +34,9 @@ SEED_MAX = 2**31 - 1
 EXTERNAL_ID_PARAMS = ("PROLIFIC_PID", "participant_label")
 PILOT_PARAM = "pilot"
 SIMULATED_PARAM = "simulated"  # the link of `python -m app simulate`'s participants
-TRUE_WORDS = frozenset({"1", "true", "yes"})
+TEST_LINK_PARAMS = {ParticipantKind.PILOT: PILOT_PARAM, ParticipantKind.SIMULATED: SIMULATED_PARAM}
+LINK_KEY_BYTES = 32
+LINK_SIGNATURE_CHARS = 32
 
 
 def new_token() -> str:
@@ -71,12 +74,35 @@ def external_id_of(url_params: Mapping[str, str], required: str | None = None) -
     return None
 
 
-def kind_of(url_params: Mapping[str, str]) -> ParticipantKind:
-    """ "simulated" or "pilot" when the link says so (simulated=1, pilot=1), else "live"."""
-    if url_params.get(SIMULATED_PARAM, "").lower() in TRUE_WORDS:
-        return ParticipantKind.SIMULATED
-    pilot = url_params.get(PILOT_PARAM, "").lower() in TRUE_WORDS
-    return ParticipantKind.PILOT if pilot else ParticipantKind.LIVE
+def new_link_key() -> str:
+    """A key to sign pilot and simulated links with (hex)."""
+    return secrets.token_hex(LINK_KEY_BYTES)
+
+
+def link_signature(link_key: str, kind: str) -> str:
+    """The value of a signed `pilot=` or `simulated=` link parameter (made on the dashboard and
+    by `python -m app simulate`): nobody without the key can make one."""
+    digest = hmac.new(bytes.fromhex(link_key), f"test-link:{kind}".encode(), hashlib.sha256)
+    return digest.hexdigest()[:LINK_SIGNATURE_CHARS]
+
+
+def signed_link_params(link_key: str, kind: str) -> dict[str, str]:
+    """The link parameters that enrol a participant of this kind (pilot or simulated)."""
+    if kind not in TEST_LINK_PARAMS:
+        raise ValueError("test links are for pilot and simulated participants")
+    return {TEST_LINK_PARAMS[ParticipantKind(kind)]: link_signature(link_key, kind)}
+
+
+def kind_of(url_params: Mapping[str, str], link_key: str | None) -> ParticipantKind:
+    """ "simulated" or "pilot" for a link signed with the study's key (`signed_link_params`),
+    else "live": an unsigned `pilot=1` is a live participant like any other, subject to the
+    study's state and quota."""
+    if link_key:
+        for kind in (ParticipantKind.SIMULATED, ParticipantKind.PILOT):
+            given = url_params.get(TEST_LINK_PARAMS[kind], "")
+            if secrets.compare_digest(given.encode(), link_signature(link_key, kind).encode()):
+                return kind
+    return ParticipantKind.LIVE
 
 
 def check_enrolling(session: Session, *, quota_seen_after: datetime | None) -> None:
@@ -113,6 +139,7 @@ def enrol(
     url_params: dict[str, str],
     user_agent: str | None,
     resume_secret: str | None,
+    link_key: str | None,
     kind: str | None = None,
     require_param: str | None = None,
     quota_seen_after: datetime | None = None,
@@ -137,7 +164,7 @@ def enrol(
         existing = crud.get_participant_row_by_external_id(session, external_id=external_id)
         if existing is not None:
             return _resume(session, existing, resume_secret)
-    kind = kind or kind_of(url_params)
+    kind = kind or kind_of(url_params, link_key)
     if kind == ParticipantKind.LIVE:
         check_enrolling(session, quota_seen_after=quota_seen_after)
     seed = secrets.randbelow(SEED_MAX)

@@ -32,3 +32,10 @@ def csrf_token(client: TestClient | httpx.Client, page: str = "/admin") -> str:
     match = CSRF.search(client.get(page).text)
     assert match, "the page has no CSRF token (not signed in?)"
     return match.group(1)
+
+
+def signed_link(client: TestClient | httpx.Client, kind: str) -> dict[str, str]:
+    """The study's signed link parameter of a pilot or simulated participant (admin API)."""
+    links = client.get("/api/admin/study/signed-links", auth=("admin", ADMIN_PASSWORD))
+    assert links.status_code == 200, links.text
+    return dict(links.json()[kind])

@@ -25,7 +25,7 @@ from app.models import (
 )
 from app.simulate.bot import advance_to_first_play
 from app.study.runtime import StudyRuntime
-from tests.app.admin_session import csrf_token, sign_in
+from tests.app.admin_session import csrf_token, sign_in, signed_link
 from tests.conftest import ADMIN_PASSWORD
 
 ADMIN = ("admin", ADMIN_PASSWORD)
@@ -312,11 +312,14 @@ def test_pause_and_close_refuse_new_live_participants_only(client: TestClient) -
         assert page.status_code == 403 and words in page.text
         again = client.post("/api/participants", json={"url_params": {"PROLIFIC_PID": "r1"}})
         assert again.status_code == 200  # a returning participant resumes
-        pilot = client.post("/api/participants", json={"url_params": {"pilot": "1"}})
+        unsigned = client.post("/api/participants", json={"url_params": {"pilot": "1"}})
+        assert unsigned.status_code == 403 and words in unsigned.json()["detail"]  # a live one
+        pilot = client.post("/api/participants", json={"url_params": signed_link(client, "pilot")})
         assert pilot.status_code == 201
-        simulated = client.post("/api/participants", json={"url_params": {"simulated": "1"}})
+        simulated_link = signed_link(client, "simulated")
+        simulated = client.post("/api/participants", json={"url_params": simulated_link})
         assert simulated.status_code == 201
-        assert client.get("/", params={"simulated": "1"}).status_code == 200
+        assert client.get("/", params=simulated_link).status_code == 200
     client.put("/api/admin/study/control", json={"state": "open"}, auth=ADMIN)
     assert client.post("/api/participants", json={}).status_code == 201
     kinds = [
@@ -348,7 +351,9 @@ def test_the_quota_counts_completed_and_in_progress_live_participants(
     assert client.post("/api/participants", json={}).status_code == 201  # the third
     full = client.post("/api/participants", json={})
     assert full.status_code == 403 and "all the participants it needs" in full.json()["detail"]
-    assert client.post("/api/participants", json={"url_params": {"pilot": "1"}}).status_code == 201
+    assert client.post("/api/participants", json={"url_params": {"pilot": "1"}}).status_code == 403
+    pilot = client.post("/api/participants", json={"url_params": signed_link(client, "pilot")})
+    assert pilot.status_code == 201
     bad = client.put("/api/admin/study/control", json={"state": "open", "quota": 0}, auth=ADMIN)
     assert bad.status_code == 422
 

@@ -103,7 +103,7 @@ def test_the_command_serves_the_study_walks_participants_and_summarises(tmp_path
     assert not (tmp_path / "not-this-one.db").exists()  # the own server has its own database
     people, rankings, correct = _stored(f"sqlite:///{kept}")
     assert [(p.kind, p.status) for p in people] == [("simulated", "completed")] * 4
-    assert all(p.url_params == {"simulated": "1"} for p in people)
+    assert all(set(p.url_params) == {"simulated"} for p in people)  # the signed link
     assert sum(rankings.values()) == 4 * 2  # one trial ranked after sections 1 and 2
     _agrees(done.stdout, rankings, correct)
     assert "Top-1 accuracy of the 8 stored rankings of the 4 who completed" in done.stdout

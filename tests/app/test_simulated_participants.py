@@ -9,7 +9,7 @@ from app.core.db import Database
 from app.experimenter.actions import ERASED_TABLES
 from app.models import Answer, AuditEntry, Event, Participant, Ranking, SectionPlay, Trial
 from app.simulate.bot import walk
-from tests.app.admin_session import csrf_token, sign_in
+from tests.app.admin_session import csrf_token, sign_in, signed_link
 from tests.conftest import ADMIN_PASSWORD
 
 ADMIN = ("admin", ADMIN_PASSWORD)
@@ -52,10 +52,11 @@ def _rows_by_kind(db: Database) -> dict[str, dict[str, int]]:
 def _study_with_every_kind(client: TestClient) -> dict[str, dict[str, int]]:
     """A simulated participant who completed, one who consented (enrolled by the welcome page's
     Start button), a pilot and live ones with answers; the rows per kind."""
-    walk(client, url_params={"simulated": "1"})  # the walk also enrols a live participant
-    started = client.post("/start", params={"simulated": "true"}, follow_redirects=False)
+    simulated = signed_link(client, "simulated")
+    walk(client, url_params=simulated)  # the walk also enrols a live participant
+    started = client.post("/start", params=simulated, follow_redirects=False)
     tokens = [started.headers["location"].removeprefix("/study/")]
-    for params in ({"pilot": "1"}, {"PROLIFIC_PID": "real-1"}):
+    for params in (signed_link(client, "pilot"), {"PROLIFIC_PID": "real-1"}):
         tokens.append(client.post("/api/participants", json={"url_params": params}).json()["token"])
     for token in tokens:
         answer = {"step": 0, "value": {"agree": True}}
@@ -142,12 +143,13 @@ def test_the_admin_api_deletes_the_simulated_kind_in_one_call(client: TestClient
 
 
 def test_one_participants_record_by_token(client: TestClient) -> None:
-    run = walk(client, url_params={"simulated": "1"})
+    simulated = signed_link(client, "simulated")
+    run = walk(client, url_params=simulated)
     record = client.get(f"/api/admin/participants/{run.token}", auth=ADMIN)
     assert record.status_code == 200
     body = record.json()
     assert body["token"] == run.token and body["kind"] == "simulated"
-    assert body["status"] == "completed" and body["url_params"] == {"simulated": "1"}
+    assert body["status"] == "completed" and body["url_params"] == simulated
     listed = client.get("/api/admin/participants", auth=ADMIN).json()["participants"]
     assert body == next(p for p in listed if p["token"] == run.token)
     unknown = client.get("/api/admin/participants/not-a-token", auth=ADMIN)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 from typing import Annotated, Any
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, HTTPException, Query, status
 from pydantic import BaseModel, Field
@@ -17,6 +18,7 @@ from app.api.deps import (
     AdminDep,
     CsrfDep,
     DatabaseDep,
+    LinkKeyDep,
     RuntimeDep,
     SettingsDep,
     run_erasure,
@@ -35,8 +37,10 @@ from app.schemas import (
     KindErasureOut,
     OverviewOut,
     ReasonRequest,
+    SignedLinksOut,
     error_responses,
 )
+from app.study.enrolment import signed_link_params
 from app.vocabulary import ParticipantKind
 
 router = APIRouter(
@@ -267,6 +271,20 @@ async def put_control(body: ControlRequest, db: DatabaseDep) -> Any:
     """Open, pause or close the study and set (or clear, with null) the live quota."""
     control = await _act(db, lambda s: actions.set_control(s, state=body.state, quota=body.quota))
     return asdict(control)
+
+
+@router.get("/study/signed-links", response_model=SignedLinksOut)
+async def signed_links(link_key: LinkKeyDep, settings: SettingsDep) -> SignedLinksOut:
+    """Links that enrol pilots and simulated participants (in every state of the study, counted
+    apart from live participants). Signed with the study's key: nobody else can make them."""
+    pilot = signed_link_params(link_key, ParticipantKind.PILOT)
+    simulated = signed_link_params(link_key, ParticipantKind.SIMULATED)
+    return SignedLinksOut(
+        pilot_url=f"{settings.base_url}/?{urlencode(pilot)}",
+        simulated_url=f"{settings.base_url}/?{urlencode(simulated)}",
+        pilot=pilot,
+        simulated=simulated,
+    )
 
 
 @router.get("/completers", response_model=CompletersOut)

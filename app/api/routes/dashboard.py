@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from datetime import UTC, date, datetime, time
 from typing import Annotated, Any
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Form, HTTPException, Query, Request, status
 from fastapi.responses import HTMLResponse, PlainTextResponse, RedirectResponse
@@ -16,6 +17,7 @@ from app import crud
 from app.api.deps import (
     AdminPageDep,
     DatabaseDep,
+    LinkKeyDep,
     PageCsrfDep,
     RuntimeDep,
     SettingsDep,
@@ -334,6 +336,8 @@ async def study_page(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
+    settings: SettingsDep,
+    link_key: LinkKeyDep,
 ) -> HTMLResponse:
     """Study control, the definition with its hash, layouts with xi, completers, audit log."""
 
@@ -348,6 +352,7 @@ async def study_page(
             )
 
     control, completers, audit, simulated, sign_ins = await db.run(read)
+    pilot = enrolment.signed_link_params(link_key, ParticipantKind.PILOT)
     return render(
         request,
         "study.html",
@@ -358,6 +363,7 @@ async def study_page(
         audit=audit,
         simulated=simulated,
         sign_ins=sign_ins,
+        pilot_url=f"{settings.base_url}/?{urlencode(pilot)}",
         states=list(StudyState),
         info=study_info.describe(runtime),
         flash=flash_text(request),

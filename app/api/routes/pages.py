@@ -13,6 +13,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from app import crud
 from app.api.deps import (
     DatabaseDep,
+    LinkKeyDep,
     RuntimeDep,
     SettingsDep,
     enrol_wait_s,
@@ -65,7 +66,9 @@ def _sentence(exc: Exception) -> str:
 
 
 @router.get("/", response_class=HTMLResponse)
-async def welcome(request: Request, settings: SettingsDep, db: DatabaseDep) -> HTMLResponse:
+async def welcome(
+    request: Request, settings: SettingsDep, db: DatabaseDep, link_key: LinkKeyDep
+) -> HTMLResponse:
     """The link an experimenter shares. Creates nothing: only the Start button (a POST) does.
 
     It gives the browser its resume secret (a cookie), so that Start, and a later visit from the
@@ -86,7 +89,7 @@ async def welcome(request: Request, settings: SettingsDep, db: DatabaseDep) -> H
                 if not enrolment.may_resume(existing, None if new_secret else secret):
                     raise AlreadyStarted(enrolment.ALREADY_STARTED)
                 return  # a returning participant resumes whatever the study's state
-            if enrolment.kind_of(params) == ParticipantKind.LIVE:
+            if enrolment.kind_of(params, link_key) == ParticipantKind.LIVE:
                 enrolment.check_enrolling(
                     session, quota_seen_after=settings.stalled_before(utcnow())
                 )
@@ -114,7 +117,11 @@ async def welcome(request: Request, settings: SettingsDep, db: DatabaseDep) -> H
 
 @router.post("/start", response_model=None)
 async def start(
-    request: Request, db: DatabaseDep, runtime: RuntimeDep, settings: SettingsDep
+    request: Request,
+    db: DatabaseDep,
+    runtime: RuntimeDep,
+    settings: SettingsDep,
+    link_key: LinkKeyDep,
 ) -> RedirectResponse | HTMLResponse:
     """Enrol a participant (keeping the link's parameters) and send them to their own page.
 
@@ -141,6 +148,7 @@ async def start(
                 url_params=params,
                 user_agent=user_agent,
                 resume_secret=secret,
+                link_key=link_key,
                 require_param=settings.require_external_id,
                 quota_seen_after=settings.stalled_before(utcnow()),
             )

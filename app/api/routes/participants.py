@@ -20,6 +20,7 @@ from app.api.deps import (
     EnrolGuardDep,
     HeartbeatsDep,
     HubDep,
+    LinkKeyDep,
     PicksDep,
     RuntimeDep,
     SettingsDep,
@@ -84,6 +85,7 @@ async def enrol(
     db: DatabaseDep,
     runtime: RuntimeDep,
     settings: SettingsDep,
+    link_key: LinkKeyDep,
     _guard: EnrolGuardDep,
 ) -> Enrolled:
     """Create a participant and store their complete schedule (or resume by external id).
@@ -105,6 +107,7 @@ async def enrol(
                 url_params=body.url_params,
                 user_agent=request.headers.get("user-agent", "")[:USER_AGENT_MAX] or None,
                 resume_secret=secret,
+                link_key=link_key,
                 require_param=settings.require_external_id,
                 quota_seen_after=settings.stalled_before(utcnow()),
             )
