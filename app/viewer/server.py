@@ -12,6 +12,7 @@ database), and their camera is always free.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import io
 import logging
@@ -36,6 +37,8 @@ UPSTREAM_PATH_PREFIX = "/p/"
 KEY_LIGHT_POSITION = (3.0, -2.0, 4.0)
 # Camera reports: at most one per client per interval, plus the pose it came to rest at.
 CAMERA_LOG_INTERVAL_S = 0.5
+# The close code for a connection to the internal server that names no participant or preview.
+CLOSE_NOT_A_VIEWER = 4404
 # A locked camera further than this from the viewpoint is put back.
 CAMERA_SNAP_TOLERANCE_M = 0.003
 CAMERA_SNAP_TOLERANCE_DEG = 0.5
@@ -57,6 +60,19 @@ def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -
     if connection.request is None:
         raise KeyError(client.client_id)
     return str(connection.request.path)
+
+
+def refuse_client(server: viser.ViserServer, client: viser.ClientHandle, reason: str) -> None:
+    """Close a client's websocket (from any thread): it named no live participant or preview.
+
+    The internal server listens on loopback for the relay; whoever else connects to it there
+    is closed as soon as they announce themselves. Private attributes, as above.
+    """
+    websock = server._websock_server  # noqa: SLF001
+    connection = websock._live_connections.get(client.client_id)  # noqa: SLF001
+    loop = websock._background_event_loop  # noqa: SLF001
+    if connection is not None and loop is not None and not loop.is_closed():
+        asyncio.run_coroutine_threadsafe(connection.close(CLOSE_NOT_A_VIEWER, reason), loop)
 
 
 def stream_id_from_path(path: str) -> str | None:
@@ -250,7 +266,8 @@ class ViewerServer:
         stream = self.streams.get(stream_id_from_path(path))
         snapshot = self._hub.snapshot(token) if token else None
         if token is None or snapshot is None:
-            log.warning("viewer client %s has no known participant", client.client_id)
+            log.warning("viewer client %s has no known participant: closed", client.client_id)
+            refuse_client(self.server, client, "no such participant")
             return
         preview = is_preview_token(token)
         if preview:

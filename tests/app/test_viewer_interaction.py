@@ -7,6 +7,7 @@ sends the messages viser's browser client sends; the robot has no meshes, so thi
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import io
 import queue
 import re
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import websockets
 from PIL import Image
 
 from app.simulate import viewer_client
@@ -42,6 +44,7 @@ from app.viewer.scene import (
 )
 from app.viewer.server import (
     CAMERA_LOG_INTERVAL_S,
+    CLOSE_NOT_A_VIEWER,
     CameraThrottle,
     ViewerServer,
     camera_drifted,
@@ -539,3 +542,33 @@ def test_a_preview_viewer_reports_nothing_and_keeps_a_free_camera(bare_assets: R
     received += after_move
     assert not any(m["type"] == "SetSceneNodeClickBindingsMessage" for m in received)
     assert asked == [] and events == [] and picks.empty() and cameras.empty()
+
+
+# -- the internal server alone -----------------------------------------------------------------
+def test_the_internal_server_closes_a_connection_that_names_no_participant(
+    free_rig: Rig,
+) -> None:
+    """The relay checks tokens; a client reaching the internal (loopback) port directly with a
+    path of no live participant is closed once it announces itself, and gets no scene."""
+
+    async def scenario(path: str) -> tuple[int | None, list[viewer_client.ServerMessage]]:
+        ws = await websockets.connect(
+            f"ws://127.0.0.1:{free_rig.server.port}{path}",
+            subprotocols=[viewer_client.SUBPROTOCOL],
+            max_size=None,
+        )
+        await ws.send(viewer_client.camera_message())
+        received: list[viewer_client.ServerMessage] = []
+        with contextlib.suppress(websockets.ConnectionClosed):
+            async for frame in ws:  # until the server closes it (a hang fails the timeout)
+                received.extend(viewer_client.decode_frame(frame))
+        return ws.close_code, received
+
+    for path in ("/", "/p/someone-unknown", "/anything/else"):
+        code, received = asyncio.run(asyncio.wait_for(scenario(path), WAIT_S))
+        assert code == CLOSE_NOT_A_VIEWER, path
+        # Only what every connection gets (viser's world axes, the lights): no table, no robot.
+        names = {str(m.get("name")) for m in received if "name" in m}
+        assert {name.strip("/").split("/")[0] for name in names} <= {"", "WorldAxes", "lights"}, (
+            names
+        )
