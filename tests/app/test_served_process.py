@@ -9,6 +9,7 @@ import re
 import stat
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from urllib.parse import urlencode
 
 import httpx
 import pytest
@@ -17,7 +18,7 @@ from app.core.auth import COOKIE_NAME
 from app.core.migrate import upgrade_to_head
 from app.simulate import viewer_client
 from app.simulate.server import ServerProcess
-from tests.app.admin_session import csrf_token, sign_in
+from tests.app.admin_session import csrf_token, sign_in, signed_link
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY
 
 ADMIN = ("admin", ADMIN_PASSWORD)
@@ -124,6 +125,14 @@ def test_an_erasure_leaves_no_copy_in_the_database_files(
             assert b"erase-me-5f1e2d3c" not in data, path.name
         assert other.encode() in (tmp_path / "study.db").read_bytes()  # the others stay
         assert http.get(f"/api/participants/{other}").status_code == 200
+        # Delete simulated leaves nothing of them either.
+        link = urlencode(signed_link(http, "simulated"))
+        simulated = [_walk_to_first_play(http, link) for _ in range(2)]
+        deleted = http.delete("/api/admin/participants", params={"kind": "simulated"}, auth=ADMIN)
+        assert deleted.status_code == 200 and deleted.json()["deleted"] == 2
+        for path in files:
+            data = path.read_bytes() if path.exists() else b""
+            assert not any(token.encode() in data for token in simulated), path.name
 
 
 def test_a_second_server_on_the_same_sqlite_file_exits_at_once(
