@@ -40,7 +40,9 @@ def response_columns(ranking_size: int) -> tuple[Column, ...]:
     return (
         PARTICIPANT_ID,
         Column("kind", "string", "Who the participant is", allowed=_kinds()),
-        Column("is_pilot", "boolean", "kind is pilot (from a ?pilot=1 link)", allowed="true|false"),
+        Column(
+            "is_pilot", "boolean", "kind is pilot (the signed pilot link)", allowed="true|false"
+        ),
         Column("is_simulated", "boolean", "kind is simulated", allowed="true|false"),
         Column("is_excluded", "boolean", "Excluded by an experimenter (stays in the data)",
                allowed="true|false"),

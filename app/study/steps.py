@@ -194,18 +194,11 @@ def submit_ranking(
     row = trial_at(session, participant.id, trial)
     stored = crud.get_ranking(session, trial_id=row.id, section=section)
     if stored is not None:
-        kept = _ranking_fields(trial, stored)
-        if stored.ranking == ranking:  # a retry, or the same ranking sent again
-            return Stored(kept, created=False)
-        if idempotency_key is not None and stored.idempotency_key == idempotency_key:
-            raise SubmissionConflict(
-                f"this idempotency key already stored another ranking of trial {trial}, "
-                f"section {section}; that one is kept and this one was not stored",
-                stored=kept,
-            )
-        raise SubmissionConflict(
-            f"trial {trial}, section {section} was already ranked; that ranking is kept",
-            stored=kept,
+        return _already_stored(
+            _ranking_fields(trial, stored),
+            same_body=stored.ranking == ranking,
+            same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
+            what=f"ranking of trial {trial}, section {section}",
         )
     _require_step(runtime, participant, Step("rank", trial, section))
     _validate_ranking(runtime, row.block, ranking)
@@ -230,6 +223,20 @@ def submit_ranking(
     )
     advance(session, runtime=runtime, participant=participant, at=now)
     return Stored(fields, created=True)
+
+
+def _already_stored(kept: dict[str, Any], *, same_body: bool, same_key: bool, what: str) -> Stored:
+    """A step answered before: the same body again (a retry) gets the stored row; anything
+    else is refused with it (SubmissionConflict), also under the same idempotency key."""
+    if same_body:
+        return Stored(kept, created=False)
+    if same_key:
+        raise SubmissionConflict(
+            f"this idempotency key already stored another {what}; that one is kept and this "
+            "one was not stored",
+            stored=kept,
+        )
+    raise SubmissionConflict(f"the {what} was given already; it is kept", stored=kept)
 
 
 def _ranking_fields(trial: int, row: Row) -> dict[str, Any]:
@@ -290,21 +297,15 @@ def submit_answer(
     step = runtime.steps[step_index]
     stored = crud.get_answer(session, participant_id=participant.id, step_index=step_index)
     if stored is not None:
-        kept = _answer_fields(stored)
         try:
-            if stored.value == normalise_answer(runtime.definition, step, value):
-                return Stored(kept, created=False)  # a retry, or the same answer sent again
+            same_body = stored.value == normalise_answer(runtime.definition, step, value)
         except InvalidAnswer:
-            pass
-        if idempotency_key is not None and stored.idempotency_key == idempotency_key:
-            raise SubmissionConflict(
-                f"this idempotency key already stored another answer to step {step_index} "
-                f"({describe(step)}); that one is kept and this one was not stored",
-                stored=kept,
-            )
-        raise SubmissionConflict(
-            f"step {step_index} ({describe(step)}) was already answered; that answer is kept",
-            stored=kept,
+            same_body = False
+        return _already_stored(
+            _answer_fields(stored),
+            same_body=same_body,
+            same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
+            what=f"answer to step {step_index} ({describe(step)})",
         )
     check_active(runtime, participant)
     if step_index != participant.step_index:

@@ -179,7 +179,7 @@ def test_a_retried_answer_is_stored_once(client: TestClient) -> None:
     changed = client.post(
         f"/api/participants/{token}/answers", json={"step": 0, "value": {"agree": False}}
     )
-    assert changed.status_code == 409 and "already answered" in changed.json()["detail"]
+    assert changed.status_code == 409 and "was given already" in changed.json()["detail"]
     assert changed.json()["stored"] == first.json()  # what is kept, for the page to show
     assert _state(client, token)["step"]["kind"] == "check"
 

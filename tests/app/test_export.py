@@ -25,7 +25,7 @@ from app.experimenter.export import FILES, ExportRefused, write_export
 from app.experimenter.scores import score_ranking
 from app.simulate.bot import walk
 from app.study.runtime import StudyRuntime
-from tests.app.admin_session import sign_in
+from tests.app.admin_session import sign_in, signed_link
 from tests.conftest import SMALL_STUDY
 
 INJECTION = '=HYPERLINK("http://example.invalid","x")'
@@ -54,7 +54,7 @@ def _set_open_answer(db: Database, text: str) -> None:
 def test_every_file_with_its_columns_and_rows(client: TestClient, tmp_path: Path) -> None:
     completer = walk(client, url_params={"PROLIFIC_PID": "pp-123"})
     walk(client, decline=True)
-    walk(client, url_params={"pilot": "1"})
+    walk(client, url_params=signed_link(client, "pilot"))
     db, runtime = _db_and_runtime(client)
     _set_open_answer(db, INJECTION)
     report = write_export(db, runtime, tmp_path / "out")

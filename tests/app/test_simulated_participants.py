@@ -1,4 +1,5 @@
-"""Simulated participants: enrolled from simulated=1 links, deleted all at once (dashboard, API)."""
+"""Simulated participants: enrolled from the study's signed simulated link, deleted all at
+once (dashboard, API)."""
 
 from __future__ import annotations
 
