@@ -91,23 +91,27 @@ def serve(args: argparse.Namespace) -> int:
         f"  API docs:          {base}/docs\n",
         flush=True,
     )
+    uvicorn.run(app, **uvicorn_options(settings))
+    return 0
+
+
+def uvicorn_options(settings: Settings) -> dict[str, Any]:
+    """How `serve` runs uvicorn for these settings."""
     from app.core.logs import log_config
 
-    uvicorn.run(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level="info",
-        log_config=log_config(),  # no participant token, no client address in any line
-        access_log=settings.access_log,  # off by default
+    return {
+        "host": settings.host,
+        "port": settings.port,
+        "log_level": "info",
+        "log_config": log_config(),  # no participant token, no client address in any line
+        "access_log": settings.access_log,  # off by default
         # Forwarded headers only from the proxies named in STUDY_TRUSTED_PROXIES (default none).
-        proxy_headers=bool(settings.proxies),
-        forwarded_allow_ips=settings.proxies or None,
+        "proxy_headers": bool(settings.proxies),
+        "forwarded_allow_ips": settings.proxies or None,
         # The only websockets are the viewers', whose frames viser already compresses (zstd):
         # deflating them again took a third of the CPU of sending the arm's poses.
-        ws_per_message_deflate=False,
-    )
-    return 0
+        "ws_per_message_deflate": False,
+    }
 
 
 def simulate(args: argparse.Namespace) -> int:
