@@ -112,6 +112,23 @@ LOCK_CAMERA_PATCH = """<script>(() => {
 })();</script>"""
 
 
+def camera_query(position: tuple[float, float, float], look_at: tuple[float, float, float]) -> str:
+    """The viewer page's query that opens viser's client at this camera (world frame).
+
+    viser's client moves its camera to its initial pose once, when its controls are ready;
+    that can come after the server has set the view's camera, which it then undoes. Naming the
+    pose in the page's URL makes the initial pose the one wanted (URL parameters win).
+    """
+    numbers = [*position, *look_at]
+    if len(numbers) != 6 or not all(isinstance(v, int | float) for v in numbers):
+        raise ValueError("a camera is a position and a look-at point, 3 numbers each")
+    as_text = [",".join(f"{v:.4f}" for v in vector) for vector in (position, look_at)]
+    return (
+        f"?initialCameraPosition={as_text[0]}&initialCameraLookAt={as_text[1]}"
+        "&initialCameraUp=0,0,1"
+    )
+
+
 def viewer_html(
     lock_camera: bool = False, preload: str | None = None, antialias: str = DEFAULT_ANTIALIAS
 ) -> bytes:

@@ -282,8 +282,8 @@ class ViewerServer:
                 stream=stream,
             )
         view_state, pose = snapshot
-        if view_state.camera is not None and not preview:  # the block's camera from the start
-            view.set_camera(*view_state.camera)
+        if view_state.camera is not None:  # the block's (a replay's: the participant's) camera
+            view.set_camera(*view_state.camera)  # from the start, before the scene is laid out
         view.build(view_state.layout, pose)
         throttle = CameraThrottle(
             _ignore_camera if preview else self._camera_reporter(token, client.client_id)

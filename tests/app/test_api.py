@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import html
 import time
 
 from fastapi.testclient import TestClient
 
+from app.viewer.relay import camera_query
 from tests.conftest import ADMIN_PASSWORD
 
 ADMIN = ("admin", ADMIN_PASSWORD)
@@ -73,7 +75,10 @@ def test_start_creates_a_participant_with_their_whole_schedule(client: TestClien
     token = location.rsplit("/", 1)[1]
     assert location == f"/study/{token}" and len(token) >= 32
     page = client.get(location)
-    assert page.status_code == 200 and f'src="/viewer/{token}"' in page.text
+    # The 3D view opens at the camera of the first table (the practice's block).
+    camera = camera_query(*client.app.state.runtime.definition.camera_of("uncluttered"))  # type: ignore[attr-defined]
+    assert page.status_code == 200
+    assert f'src="/viewer/{token}{html.escape(camera)}"' in page.text
     (participant,) = _admin_record(client)["participants"]
     assert participant["url_params"] == {"PROLIFIC_PID": "p1", "SESSION_ID": "x"}
     trials = participant["trials"]

@@ -28,7 +28,7 @@ from app.experimenter.preview import (
 )
 from app.viewer.hub import is_preview_token
 from app.viewer.previews import PreviewRegistry
-from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
+from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, camera_query, relay, viewer_html
 
 router = APIRouter(prefix="/admin", include_in_schema=False)
 viewer_router = APIRouter(prefix="/viewer/admin", include_in_schema=False)
@@ -81,6 +81,7 @@ def preview_page(
         preview=preview,
         preview_id=entry.preview_id if entry else None,
         viewer_on=_viewer_on(request),
+        camera_query=camera_query(*preview.camera) if preview else "",
         labels_of=labels_of,
         xi_words=XI_VARIANT_WORDS,
         problem=problem,
@@ -119,6 +120,7 @@ def replay_page(
         preview=replay.preview,
         preview_id=entry.preview_id,
         viewer_on=_viewer_on(request),
+        camera_query=camera_query(*initial.camera) if initial.camera else "",
         labels_of=labels_of,
     )
 

@@ -24,6 +24,8 @@ from app.models import utcnow
 from app.schemas import check_url_params
 from app.study import enrolment
 from app.study.errors import AlreadyStarted, EnrolmentRefused, NotEnrolling, ResumeLinkInvalid
+from app.study.steps import current_step
+from app.viewer.relay import camera_query
 from app.vocabulary import ParticipantKind
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
@@ -215,13 +217,24 @@ def _invalid_resume_link() -> HTMLResponse:
 
 
 @router.get("/study/{token}", response_class=HTMLResponse)
-async def study_page(token: str, db: DatabaseDep) -> HTMLResponse:
-    """The participant's own page; reloading it resumes at the same step."""
+async def study_page(token: str, db: DatabaseDep, runtime: RuntimeDep) -> HTMLResponse:
+    """The participant's own page; reloading it resumes at the same step. Its 3D view opens
+    at the camera of the table it shows now (the trial's block, else the first trial's)."""
 
-    def known() -> bool:
+    def block_now() -> str | None:
         with db.read() as session:
-            return crud.get_participant_row(session, token=token) is not None
+            participant = crud.get_participant_row(session, token=token)
+            if participant is None:
+                return None
+            step = current_step(runtime, participant.step_index)
+            trial = crud.get_trial(session, participant_id=participant.id, position=step.trial or 0)
+            return str(trial.block) if trial is not None else ""
 
-    if not await db.run(known):
+    block = await db.run(block_now)
+    if block is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
-    return HTMLResponse(_page("study.html", TOKEN=token), headers=NO_INDEX)
+    camera = runtime.definition.camera_of(block) if block else None
+    return HTMLResponse(
+        _page("study.html", TOKEN=token, CAMERA=camera_query(*camera) if camera else ""),
+        headers=NO_INDEX,
+    )
