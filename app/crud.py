@@ -183,7 +183,7 @@ def create_participant(
             "kind": kind,
             "external_id": external_id,
             "block_order": block_order,
-            "status": ParticipantStatus.ACTIVE,
+            "status": ParticipantStatus.IN_PROGRESS,
             "resume_hash": resume_hash,
         },
     )
@@ -298,7 +298,7 @@ def active_block_orders(
     return _block_order_counts(
         session,
         Participant.kind == kind,
-        Participant.status == ParticipantStatus.ACTIVE,
+        Participant.status == ParticipantStatus.IN_PROGRESS,
         Participant.excluded_at.is_(None),
         func.coalesce(Participant.last_seen_at, Participant.step_started_at) >= seen_after,
     )
@@ -307,7 +307,7 @@ def active_block_orders(
 def count_toward_quota(session: Session, *, kind: str, seen_after: datetime) -> int:
     """Participants of this kind (not excluded) who completed or are in progress (seen since)."""
     completed = Participant.status == ParticipantStatus.COMPLETED
-    running = (Participant.status == ParticipantStatus.ACTIVE) & (
+    running = (Participant.status == ParticipantStatus.IN_PROGRESS) & (
         func.coalesce(Participant.last_seen_at, Participant.step_started_at) >= seen_after
     )
     return int(

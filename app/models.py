@@ -68,7 +68,7 @@ class Participant(Base):
     # PROLIFIC_PID or participant_label: one enrolment per external id (a second visit resumes).
     external_id: Mapped[str | None] = mapped_column(String(128), unique=True, default=None)
     block_order: Mapped[list[str]] = mapped_column(JSON, default=list)
-    status: Mapped[str] = mapped_column(String(16), default=ParticipantStatus.ACTIVE)
+    status: Mapped[str] = mapped_column(String(16), default=ParticipantStatus.IN_PROGRESS)
     step_started_at: Mapped[datetime] = mapped_column(default=utcnow)
     # The participant page's polls, persisted at most every HEARTBEAT_PERSIST_S.
     last_seen_at: Mapped[datetime | None] = mapped_column(default=utcnow, index=True)

@@ -232,7 +232,7 @@ class ProgressOut(BaseModel):
 class ParticipantState(BaseModel):
     token: str
     title: str = Field(description="The study's title, shown on every page")
-    status: str = Field(description="active, declined or completed")
+    status: str = Field(description="in_progress, declined or completed")
     step: StepOut
     progress: ProgressOut
     n_trials: int
@@ -286,7 +286,7 @@ class AdminTrialOut(BaseModel):
 class AdminParticipantOut(BaseModel):
     token: str
     kind: str = Field(description="live, pilot or simulated")
-    status: str = Field(description="active, declined or completed")
+    status: str = Field(description="in_progress, declined or completed")
     external_id: str | None = Field(description='"PARAMETER:value", e.g. "PROLIFIC_PID:..."')
     block_order: list[str]
     seed: int

@@ -7,11 +7,23 @@ from enum import StrEnum
 
 
 class ParticipantStatus(StrEnum):
-    """Taking part, declined consent, or through to the completion code."""
+    """Taking part ("in progress"), declined consent, or through to the completion code."""
 
-    ACTIVE = "active"
+    IN_PROGRESS = "in_progress"
     DECLINED = "declined"
     COMPLETED = "completed"
+
+
+# Older words for a status, still understood where a researcher filters by status.
+STATUS_ALIASES = {
+    "active": ParticipantStatus.IN_PROGRESS,
+    "in progress": ParticipantStatus.IN_PROGRESS,
+}
+
+
+def status_words(status: str) -> str:
+    """A status as the pages write it ("in progress")."""
+    return str(status).replace("_", " ")
 
 
 class ParticipantKind(StrEnum):

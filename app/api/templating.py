@@ -13,6 +13,7 @@ from fastapi.templating import Jinja2Templates
 
 from app.core.auth import CSRF_FIELD, AdminSession
 from app.experimenter.numbers import FILTERS as ANALYSIS_FILTERS
+from app.vocabulary import status_words
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 NO_STORE = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
@@ -49,6 +50,7 @@ def _combine_query(base: dict[str, Any], **changes: Any) -> str:
 templates.env.filters["utc"] = _utc
 templates.env.filters["combine_query"] = _combine_query
 templates.env.filters["duration"] = _duration
+templates.env.filters["status_words"] = status_words
 templates.env.globals["csrf_field"] = CSRF_FIELD
 templates.env.filters.update(ANALYSIS_FILTERS)  # num, pvalue: the analysis tables
 

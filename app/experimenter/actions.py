@@ -99,7 +99,7 @@ def make_resume_link(session: Session, *, token: str, at: datetime | None = None
     events; only its hash is stored."""
     participant = _participant(session, token)
     at = at or utcnow()
-    if participant.status != ParticipantStatus.ACTIVE:
+    if participant.status != ParticipantStatus.IN_PROGRESS:
         raise ActionRefused(f"this participant has {participant.status}: nothing to continue")
     code = secrets.token_urlsafe(RESUME_CODE_BYTES)
     expires = at + timedelta(hours=enrolment.RESUME_LINK_HOURS)

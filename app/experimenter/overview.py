@@ -197,7 +197,7 @@ def dropouts(
 ) -> tuple[DropOut, ...]:
     """Per stage, the live participants (not excluded) who stalled there or declined there."""
     last = func.coalesce(Participant.last_seen_at, Participant.step_started_at)
-    stalled = (Participant.status == ParticipantStatus.ACTIVE) & (
+    stalled = (Participant.status == ParticipantStatus.IN_PROGRESS) & (
         last < now - timedelta(seconds=stalled_s)
     )
     declined = Participant.status == ParticipantStatus.DECLINED

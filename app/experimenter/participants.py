@@ -14,7 +14,7 @@ from app.experimenter.overview import activity_bucket
 from app.experimenter.progress import progress_words
 from app.models import Participant
 from app.study.flow import Step
-from app.vocabulary import ParticipantKind, ParticipantStatus
+from app.vocabulary import STATUS_ALIASES, ParticipantKind, ParticipantStatus
 
 PER_PAGE_DEFAULT = 50
 PER_PAGE_MAX = 500
@@ -30,7 +30,7 @@ class ParticipantQuery:
     status: str | None = None
     kind: str | None = None
     excluded: bool | None = None
-    activity: str | None = None  # one of ACTIVITIES (active participants only)
+    activity: str | None = None  # one of ACTIVITIES (participants in progress only)
     search: str | None = None  # part of the external id or the start of the token
     started_from: datetime | None = None
     started_to: datetime | None = None
@@ -40,6 +40,8 @@ class ParticipantQuery:
     per_page: int = PER_PAGE_DEFAULT
 
     def __post_init__(self) -> None:
+        if self.status is not None:  # the older words too ("active")
+            object.__setattr__(self, "status", STATUS_ALIASES.get(self.status, self.status))
         if self.status is not None and self.status not in tuple(ParticipantStatus):
             raise ValueError(f"status must be one of {', '.join(ParticipantStatus)}")
         if self.kind is not None and self.kind not in tuple(ParticipantKind):
@@ -115,7 +117,7 @@ def _conditions(
     conditions: list[ColumnElement[bool]] = []
     if query.activity is not None:
         bucket = activity_bucket(now, online_s=online_s, stalled_s=stalled_s)
-        conditions.append(Participant.status == ParticipantStatus.ACTIVE)
+        conditions.append(Participant.status == ParticipantStatus.IN_PROGRESS)
         conditions.append(bucket == query.activity)
     if query.status is not None:
         conditions.append(Participant.status == query.status)
@@ -219,7 +221,7 @@ def _row(
     stalled_before: datetime,
 ) -> ParticipantRow:
     last_seen = _aware(row.last_seen)
-    active = row.status == ParticipantStatus.ACTIVE
+    active = row.status == ParticipantStatus.IN_PROGRESS
     return ParticipantRow(
         id=row.id,
         token=row.token,

@@ -109,7 +109,7 @@ def _person(
             "status": {
                 "completed": ParticipantStatus.COMPLETED,
                 "declined": ParticipantStatus.DECLINED,
-            }.get(state, ParticipantStatus.ACTIVE),
+            }.get(state, ParticipantStatus.IN_PROGRESS),
             "step_started_at": seen,
             "last_seen_at": seen,
         },

@@ -48,7 +48,7 @@ def _people_frames() -> tuple[pd.DataFrame, pd.DataFrame]:
         participant_row("pilot", kind="pilot"),
         participant_row("sim", kind="simulated"),
         participant_row("excl", excluded=True),
-        participant_row("active", status="active"),
+        participant_row("active", status="in_progress"),
         participant_row("declined", status="declined"),
     ]
     rows = [ranking_row(p["participant_id"], kind=p["kind"]) for p in people]

@@ -46,7 +46,7 @@ def _add(
     db: Database,
     *,
     kind: str = "live",
-    status: str = "active",
+    status: str = "in_progress",
     step: int = 0,
     seen_ago_s: float = 10.0,
     started_ago_s: float = 3600.0,
@@ -362,7 +362,7 @@ def test_completers_are_listed_without_the_parameter_name(client: TestClient) ->
     db = _db(client)
     _add(db, status="completed", duration_s=10, external_id="PROLIFIC_PID:aaa")
     _add(db, status="completed", duration_s=20, external_id="PROLIFIC_PID:bbb", excluded=True)
-    _add(db, status="active", external_id="PROLIFIC_PID:ccc")
+    _add(db, status="in_progress", external_id="PROLIFIC_PID:ccc")
     _add(db, kind="pilot", status="completed", duration_s=5, external_id="PROLIFIC_PID:ddd")
     assert client.get("/api/admin/completers", auth=ADMIN).json() == {"external_ids": ["aaa"]}
     sign_in(client)
@@ -440,7 +440,7 @@ def test_steps_read_in_words_and_a_trials_steps_are_one_stage() -> None:
     assert stage_words(Step("check"), **words) == "browser check"
     steps = (Step("consent"), Step("done"))
     assert progress_words(steps, 0, "declined", **words) == "declined consent"
-    assert progress_words(steps, 99, "active", **words) == "completion page"
+    assert progress_words(steps, 99, "in_progress", **words) == "completion page"
 
 
 def test_api_actions_say_unknown_participant_or_conflict(client: TestClient) -> None:
@@ -452,3 +452,17 @@ def test_api_actions_say_unknown_participant_or_conflict(client: TestClient) -> 
     assert client.post(path, json=body, auth=ADMIN).status_code == 204
     again = client.post(path, json=body, auth=ADMIN)
     assert again.status_code == 409 and "already excluded" in again.json()["detail"]
+
+
+def test_one_status_word_and_the_older_one_as_a_filter(client: TestClient) -> None:
+    db = _db(client)
+    _add(db, step=3)
+    _add(db, status="completed")
+    sign_in(client)
+    for word in ("in_progress", "active", "in progress"):
+        page = client.get("/admin/participants", params={"status": word})
+        assert page.status_code == 200, word
+        assert page.text.count("<td>in progress</td>") == 1, word
+    assert "completed</td>" not in client.get("/admin/participants?status=active").text
+    refused = client.get("/admin/participants", params={"status": "running"})
+    assert refused.status_code == 422 and "in_progress, declined, completed" in refused.text

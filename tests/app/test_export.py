@@ -77,7 +77,7 @@ def test_every_file_with_its_columns_and_rows(client: TestClient, tmp_path: Path
     assert all(r["submitted_at"].endswith("Z") and "T" in r["submitted_at"] for r in responses)
     people = _read_csv(tmp_path / "out" / "participants.csv")
     assert len(people) == report.participants == 6  # 3 walks, each with a spare enrolment
-    assert {p["status"] for p in people} == {"completed", "declined", "active"}
+    assert {p["status"] for p in people} == {"completed", "declined", "in_progress"}
     assert all(p["participant_id"].startswith("P") for p in people)
     tokens = {completer.token}
     text = "".join(
@@ -209,7 +209,7 @@ def test_the_frames_for_the_analysis(client: TestClient) -> None:
     db, runtime = _db_and_runtime(client)
     with db.read() as session:
         responses, participants = load_frames(session, runtime)
-    assert len(participants) == 2 and set(participants["status"]) == {"completed", "active"}
+    assert len(participants) == 2 and set(participants["status"]) == {"completed", "in_progress"}
     ranked = len(runtime.definition.rank_after_sections)
     assert len(responses) == runtime.definition.n_trials * ranked
     assert responses["rank_distance_score"].notna().all()

@@ -30,3 +30,26 @@ def test_migrations_build_exactly_the_models(tmp_path) -> None:  # type: ignore[
     }
     engine.dispose()
     upgrade_to_head(url)  # running again is a no-op
+
+
+def test_a_participant_in_progress_keeps_their_status_through_the_rename(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from alembic import command
+    from sqlalchemy import text
+
+    from app.core.migrate import alembic_config
+
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    command.upgrade(alembic_config(url), "0009")
+    engine = make_engine(url)
+    with engine.begin() as connection:
+        connection.execute(
+            text(
+                "INSERT INTO participants (token, seed, study_hash, url_params, step_index, "
+                "created_at, kind, block_order, status, step_started_at) VALUES ('t', 1, 'h', "
+                "'{}', 3, '2026-12-01 10:00:00', 'live', '[]', 'active', '2026-12-01 10:00:00')"
+            )
+        )
+    upgrade_to_head(url)
+    with engine.connect() as connection:
+        assert connection.execute(text("SELECT status FROM participants")).scalar() == "in_progress"
+    engine.dispose()
