@@ -110,7 +110,7 @@ def main() -> int:
                     "/admin",
                     "/admin/participants",
                     "/admin/participants?sort=duration&order=desc",
-                    "/admin/participants?status=active&per_page=500",
+                    "/admin/participants?status=in_progress&per_page=500",
                     "/admin/participants?search=sim0042",
                     f"/admin/participants/{first.group(1)}",
                     "/admin/study",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
@@ -16,8 +16,9 @@ from app.models import Participant
 from app.study.flow import Step
 from app.vocabulary import STATUS_ALIASES, ParticipantKind, ParticipantStatus
 
+PER_PAGE_CHOICES = (25, 50, 100, 250, 500)  # the page sizes the list offers
 PER_PAGE_DEFAULT = 50
-PER_PAGE_MAX = 500
+PER_PAGE_MAX = max(PER_PAGE_CHOICES)
 MAX_SEARCH_LENGTH = 128
 SORT_KEYS = ("started", "last_seen", "status", "kind", "step", "duration", "external_id")
 ACTIVITIES = ("online", "idle", "stalled")  # of participants in progress, by their last poll
@@ -52,8 +53,8 @@ class ParticipantQuery:
             raise ValueError(f"sort must be one of {', '.join(SORT_KEYS)}")
         if self.page < 1:
             raise ValueError(f"page must be at least 1, got {self.page}")
-        if not 1 <= self.per_page <= PER_PAGE_MAX:
-            raise ValueError(f"per_page must be between 1 and {PER_PAGE_MAX}, got {self.per_page}")
+        if self.per_page not in PER_PAGE_CHOICES:
+            raise ValueError(f"per_page must be one of {', '.join(map(str, PER_PAGE_CHOICES))}")
         if self.search is not None and len(self.search) > MAX_SEARCH_LENGTH:
             raise ValueError(f"search must be at most {MAX_SEARCH_LENGTH} characters")
         if self.started_from and self.started_to and self.started_from > self.started_to:
@@ -153,9 +154,13 @@ def participants_page(
     online_s: float,
     stalled_s: float,
 ) -> ParticipantPage:
-    """One page of participants matching the query, and how many match in all."""
+    """One page of participants matching the query, and how many match in all. A page past
+    the last one is the last one (a link kept from before an erasure, say)."""
     conditions = _conditions(query, now=now, online_s=online_s, stalled_s=stalled_s)
     total = session.scalar(select(func.count()).select_from(Participant).where(*conditions)) or 0
+    last_page = max(1, -(-int(total) // query.per_page))
+    if query.page > last_page:
+        query = replace(query, page=last_page)
     last_seen = func.coalesce(Participant.last_seen_at, Participant.step_started_at)
     end = func.coalesce(Participant.completed_at, last_seen)
     duration = _duration_seconds(session, end, Participant.created_at)

@@ -186,7 +186,10 @@ def test_participants_are_paged_sorted_and_filtered(client: TestClient) -> None:
     assert len(last.rows) == 21
     seen = {r.token for p in (1, 2, 3) for r in _page(db, runtime, per_page=50, page=p).rows}
     assert len(seen) == 121  # pages neither overlap nor skip
-    oldest = _page(db, runtime, sort="started", descending=False, per_page=1).rows[0]
+    past = _page(db, runtime, per_page=50, page=99)  # past the last page: the last page
+    assert past.query.page == 3 and {r.token for r in past.rows} == {r.token for r in last.rows}
+    assert _page(db, runtime, status="declined", page=5).query.page == 1  # none match
+    oldest = _page(db, runtime, sort="started", descending=False, per_page=25).rows[0]
     assert oldest.external_id == "PROLIFIC_PID:p000"
     pilots = _page(db, runtime, kind="pilot")
     assert pilots.total == 1 and pilots.rows[0].flags == ("pilot",)
@@ -198,7 +201,7 @@ def test_participants_are_paged_sorted_and_filtered(client: TestClient) -> None:
     assert _page(db, runtime, activity="stalled").total == 1
     assert _page(db, runtime, activity="idle").total == 1
     assert _page(db, runtime, activity="online").total == 120  # completed people are not
-    by_duration = _page(db, runtime, sort="duration", descending=False, per_page=1).rows[0]
+    by_duration = _page(db, runtime, sort="duration", descending=False, per_page=25).rows[0]
     assert by_duration.duration_s == pytest.approx(50)
 
 
@@ -210,7 +213,8 @@ def test_participants_are_paged_sorted_and_filtered(client: TestClient) -> None:
         ({"sort": "token"}, "sort must be one of"),
         ({"activity": "asleep"}, "activity must be one of"),
         ({"page": 0}, "page must be at least 1"),
-        ({"per_page": 501}, "per_page must be between"),
+        ({"per_page": 501}, "per_page must be one of 25, 50, 100, 250, 500"),
+        ({"per_page": 7}, "per_page must be one of"),
         ({"search": "x" * 200}, "search must be at most"),
         ({"started_from": NOW, "started_to": NOW - timedelta(days=1)}, "must not be after"),
     ],

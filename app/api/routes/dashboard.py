@@ -190,6 +190,7 @@ async def participants_list(
         kinds=list(ParticipantKind),
         sort_keys=participants.SORT_KEYS,
         activities=participants.ACTIVITIES,
+        per_page_choices=participants.PER_PAGE_CHOICES,
         flash=flash_text(request),
         **_common(runtime),
     )
