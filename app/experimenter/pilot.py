@@ -75,7 +75,7 @@ def load_power(session: Session, *, run_id: int) -> PowerResult | None:
 def power_figure(result: PowerResult) -> Figure:
     """Power against n: a panel per hypothesis (H1, H2; normality left out), a line per test."""
     panels = [h for h in ("H1", "H2") if any(t.hypothesis == h for t in result.tests)]
-    fig = Figure(figsize=(7.6 * max(1, len(panels)), 4.2), layout="constrained")
+    fig = Figure(figsize=(7.6 * max(1, len(panels)), 5.4), layout="constrained")
     if not panels:
         ax = fig.add_subplot()
         ax.text(0.5, 0.5, "No H1 or H2 test ran", ha="center", va="center")
@@ -86,11 +86,10 @@ def power_figure(result: PowerResult) -> Figure:
         for i, test in enumerate(result.tests):
             if test.hypothesis != hypothesis:
                 continue
-            what = "top-1" if "top-1" in test.test else "score"
-            label = f"{test.block if hypothesis == 'H2' else test.planner}, s{test.section}"
-            if hypothesis == "H2":
-                label += f" ({what})"
-            style = "--" if what == "top-1" else "-"
+            what = "top-1 accuracy" if "top-1" in test.test else "score"
+            where = test.block if hypothesis == "H2" else test.planner
+            label = f"{where}, section {test.section}: {what}"
+            style = "--" if "top-1" in what else "-"  # the legend says which is which
             ax.plot(result.ns, result.power[i], style, marker="o", label=label)
         ax.axhline(TARGET_POWER, color="grey", linestyle=":", linewidth=1)
         ax.set_ylim(-0.02, 1.02)
@@ -101,7 +100,8 @@ def power_figure(result: PowerResult) -> Figure:
         ax.set_ylabel(f"power (share of runs with p < {ALPHA})")
         title = "H1: clutter effect" if hypothesis == "H1" else "H2: planner effect"
         ax.set_title(title)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        # Under its own panel: inside it would hide the lines; beside it, the next panel.
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.suptitle(f"{result.runs} simulated studies per n · observer {result.observer}", size=9)
     return fig
 

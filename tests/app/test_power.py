@@ -286,9 +286,18 @@ def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, c
         running = client.get("/admin/pilot")
         assert 'data-refresh-s="2"' in running.text or "Simulation 1" in running.text
         assert client.app.state.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
-        page = client.get("/admin/pilot")
+        page = client.get(started.headers["location"])  # the address the form went back to
         assert "Simulation 1: 5 studies per sample size" in page.text
         assert "n = 4" in page.text and "n = 8" in page.text and "data-refresh-s" not in page.text
+        assert "Power simulation started" not in page.text  # done: the message has gone
+        # The form keeps what was just run, and so does the command it offers.
+        assert 'name="sizes" value="4 8"' in page.text and 'name="seed" value="1"' in page.text
+        assert '<option value="goal_inference" selected>' in page.text
+        assert "--n 4 8 --runs 5 --seed 1 --observer goal_inference" in page.text
+        # Shapiro-Wilk is a normality check, listed apart, not a test with a power.
+        power_table = page.text.split("<h3>Normality checks</h3>")[0]
+        assert "Shapiro" not in power_table.split('<table class="analysis">')[-1]
+        assert "Normality checks" in page.text
         figure = client.get("/admin/pilot/power/1.png")
         assert figure.status_code == 200 and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
         assert client.get("/admin/pilot?run=99").status_code == 404

@@ -79,21 +79,30 @@ async def pilot_page(
     if run is not None and result is None:
         raise HTTPException(404, f"there is no power simulation {run}")
     chosen_id = run if run is not None else (stored[0].id if stored else None)
+    job = _jobs(request).status()
+    flash = flash_text(request)
+    if flash is not None and not job.running:  # "started": not once it has finished
+        flash = None
+    # The form keeps the values of the simulation shown (the one just run), else the defaults.
+    form = {
+        "sizes": " ".join(str(n) for n in (result.ns if result else DEFAULT_NS)),
+        "runs": result.runs if result else DEFAULT_RUNS,
+        "seed": result.seed if result else 0,
+        "observer": result.observer if result else DEFAULT_OBSERVER,
+    }
     return render(
         request,
         "pilot.html",
         session=session,
         nav="pilot",
-        flash=flash_text(request),
+        flash=flash,
         stored=stored,
         result=result,
         chosen_id=chosen_id,
-        job=_jobs(request).status(),
+        job=job,
         simulated=simulated,
         observers=list(OBSERVERS),
-        default_observer=DEFAULT_OBSERVER,
-        default_sizes=" ".join(str(n) for n in DEFAULT_NS),
-        default_runs=DEFAULT_RUNS,
+        form=form,
         max_runs=MAX_RUNS,
         study_hash=study_hash,
         study_title=runtime.definition.title,
