@@ -115,7 +115,14 @@ def create_app(
         if interrupted:
             log.warning("%d section(s) were cut off by a restart and can be replayed", interrupted)
         picks = PickBoard()
-        viewer_log = ViewerEventLog(db=db, picks=picks)
+        hub: PlaybackHub | None = None
+
+        def label_of(token: str, object_id: int) -> str | None:
+            snapshot = hub.snapshot(token) if hub is not None else None
+            objects = snapshot[0].layout.objects if snapshot is not None else ()
+            return next((o.label for o in objects if o.id == object_id), None)
+
+        viewer_log = ViewerEventLog(db=db, picks=picks, label_of=label_of)
         hub = PlaybackHub(
             rate_hz=settings.playback_hz,
             speed=settings.playback_speed,
@@ -155,6 +162,7 @@ def create_app(
         app.state.hub = hub
         app.state.viewer = viewer_server
         app.state.picks = picks
+        app.state.viewer_log = viewer_log
         app.state.previews = PreviewRegistry(hub)
         app.state.enrol_limiter = (
             RateLimiter(settings.enrol_rate_per_minute) if settings.enrol_rate_per_minute else None

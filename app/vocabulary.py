@@ -48,3 +48,12 @@ class StudyState(StrEnum):
     OPEN = "open"
     PAUSED = "paused"
     CLOSED = "closed"
+
+
+def ordinal(rank: int) -> str:
+    """A rank as people write it, "1st", "2nd", "3rd", "4th", ... "11th", "21st": never a bare
+    number, which reads like an object's label."""
+    if rank < 1:
+        raise ValueError(f"a rank is at least 1, got {rank}")
+    suffix = "th" if 10 <= rank % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(rank % 10, "th")
+    return f"{rank}{suffix}"

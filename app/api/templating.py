@@ -63,7 +63,11 @@ def render(
     status_code: int = 200,
     **context: Any,
 ) -> HTMLResponse:
-    """A template as an uncacheable page; `session` gives forms their CSRF token."""
+    """A template as an uncacheable page; `session` gives forms their CSRF token. Every page
+    carries the study's title (the top bar and the window's title)."""
+    runtime = getattr(request.app.state, "runtime", None)
+    if runtime is not None:
+        context.setdefault("study_title", runtime.definition.title)
     return templates.TemplateResponse(
         request,
         name,

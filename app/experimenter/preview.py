@@ -21,6 +21,7 @@ from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
 from app.viewer.hub import ViewState
 from app.viewer.previews import PreviewSection
+from app.vocabulary import ordinal
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     CLUTTER_VARIANTS,
@@ -283,7 +284,9 @@ class ReplaySection:
     def ranking_words(self) -> str:
         if self.ranking is None:
             return "no ranking"
-        return ", ".join(f"#{rank} {label}" for rank, label in enumerate(self.ranking_labels, 1))
+        return ", ".join(
+            f"{ordinal(rank)} {label}" for rank, label in enumerate(self.ranking_labels, 1)
+        )
 
 
 @dataclass(frozen=True)

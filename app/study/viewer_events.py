@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +24,8 @@ class ViewerEventLog:
 
     db: Database
     picks: PickBoard
+    # The label of an object of the table the participant sees now (for the log's readers).
+    label_of: Callable[[str, int], str | None] = lambda _token, _object_id: None
 
     def _log(self, token: str, kind: str, detail: dict[str, Any]) -> None:
         if is_preview_token(token):
@@ -45,7 +48,11 @@ class ViewerEventLog:
         if is_preview_token(token):
             return
         seq = self.picks.add(token, object_id)
-        self._log(token, "object_clicked", {"object": object_id, "seq": seq})
+        detail: dict[str, Any] = {"object": object_id, "seq": seq}
+        label = self.label_of(token, object_id)
+        if label is not None:
+            detail["label"] = label
+        self._log(token, "object_clicked", detail)
 
     def camera(self, token: str, client_id: int, position: Vec3, look_at: Vec3) -> None:
         """The camera moved (throttled by the viewer server)."""

@@ -75,3 +75,14 @@ def test_other_sections_questions_and_no_demographics() -> None:
 def test_step_kind_is_checked() -> None:
     with pytest.raises(ValueError, match="unknown step kind 'pause'"):
         Step("pause")  # type: ignore[arg-type]
+
+
+def test_ranks_are_written_as_ordinals() -> None:
+    from app.vocabulary import ordinal
+
+    assert [ordinal(r) for r in (1, 2, 3, 4, 10, 11, 12, 13, 21, 22, 101, 111)] == [
+        "1st", "2nd", "3rd", "4th", "10th", "11th", "12th", "13th", "21st", "22nd", "101st",
+        "111th",
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match="at least 1"):
+        ordinal(0)

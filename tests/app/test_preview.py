@@ -156,7 +156,7 @@ def test_rankings_become_labels_section_by_section() -> None:
     by_label = {obj.id: obj.label for obj in layout.objects}
     assert sections[0].ranking == (3, 1, 2)
     assert sections[0].ranking_labels == (by_label[3], by_label[1], by_label[2])
-    assert sections[0].ranking_words == f"#1 {by_label[3]}, #2 {by_label[1]}, #3 {by_label[2]}"
+    assert sections[0].ranking_words == f"1st {by_label[3]}, 2nd {by_label[1]}, 3rd {by_label[2]}"
     assert sections[2].ranking is None and sections[2].ranking_words == "no ranking"
     assert sections[2].play is None and sections[2].camera is FALLBACK
     assert labels_of(layout, [42]) == ("?42",)
@@ -330,7 +330,7 @@ def test_a_replay_shows_the_participants_sections_and_rankings(client: TestClien
     page = client.get(f"/admin/participants/{token}/replay/{position}")
     assert page.status_code == 200, page.text
     labels = labels_of(replay.preview.layout, [2, 1, 3])
-    assert f"#1 {labels[0]}, #2 {labels[1]}, #3 {labels[2]}" in page.text
+    assert f"1st {labels[0]}, 2nd {labels[1]}, 3rd {labels[2]}" in page.text
     assert "no ranking" in page.text and "not played" in page.text
     assert 'name="csrf_token" value=""' not in page.text
     preview_id = preview_id_of(page.text)

@@ -38,10 +38,6 @@ router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
 MAX_FORM_TEXT = 500
 
 
-def _common(runtime: StudyRuntime) -> dict[str, Any]:
-    return {"study_title": runtime.definition.title}
-
-
 @router.get("", response_class=HTMLResponse)
 async def overview_page(
     request: Request,
@@ -76,7 +72,6 @@ async def overview_page(
         control=control,
         settings=settings,
         flash=flash_text(request),
-        **_common(runtime),
     )
 
 
@@ -192,7 +187,6 @@ async def participants_list(
         activities=participants.ACTIVITIES,
         per_page_choices=participants.PER_PAGE_CHOICES,
         flash=flash_text(request),
-        **_common(runtime),
     )
 
 
@@ -230,7 +224,6 @@ async def participant_page(
         p=detail,
         show_camera=camera,
         flash=flash_text(request),
-        **_common(runtime),
     )
 
 
@@ -280,7 +273,6 @@ async def resume_link(
         token=token,
         link=f"{settings.base_url}/resume/{code}",
         hours=enrolment.RESUME_LINK_HOURS,
-        **_common(runtime),
     )
 
 
@@ -368,7 +360,6 @@ async def study_page(
         states=list(StudyState),
         info=study_info.describe(runtime),
         flash=flash_text(request),
-        **_common(runtime),
     )
 
 

@@ -104,7 +104,6 @@ async def analysis_page(
         query=_query(selection),
         figure_names=figures.FIGURES,
         figure_titles=figures.TITLES,
-        study_title=runtime.definition.title,
     )
 
 

@@ -30,7 +30,6 @@ def downloads_page(request: Request, session: AdminPageDep, runtime: RuntimeDep)
         files=FILES,
         response_columns=columns.response_columns(size),
         participant_columns=columns.PARTICIPANT_COLUMNS,
-        study_title=runtime.definition.title,
     )
 
 

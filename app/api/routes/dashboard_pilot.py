@@ -105,7 +105,6 @@ async def pilot_page(
         form=form,
         max_runs=MAX_RUNS,
         study_hash=study_hash,
-        study_title=runtime.definition.title,
     )
 
 
