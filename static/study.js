@@ -7,6 +7,7 @@
 const token = document.body.dataset.token;
 const api = `/api/participants/${encodeURIComponent(token)}`;
 const POLL_MS = 400;
+const CLICK_RECHECK_MS = 250; // a click not back with the first read is looked for again
 const REQUEST_TIMEOUT_MS = 15000;
 const RETRY_FIRST_MS = 500;
 const RETRY_MAX_MS = 8000;
@@ -19,6 +20,8 @@ let shownAt = performance.now();
 let pollTimer = null;
 let renderedKey = null;
 let appliedPick = 0; // highest 3D click sequence number already applied
+let viewerDrawn = false; // the 3D view drew its scene (it says so: app/viewer/relay.py)
+let clickedAt = 0; // when the participant last clicked in the 3D view (ms), 0: answered
 
 function newKey() {
   const bytes = new Uint8Array(12);
@@ -327,18 +330,46 @@ function sendDraft() {
 function applyPick(objectId) {
   const selects = [...document.querySelectorAll("#ranking select")];
   const ranked = selects.find((sel) => Number(sel.value) === objectId);
+  const obj = state && state.trial ? state.trial.objects.find((o) => o.id === objectId) : null;
+  const name = obj ? objectName(obj) : `Object ${objectId}`;
+  clickedAt = 0;
   if (ranked) {
     ranked.value = "";
+    setPickFeedback(`${name}: taken off the ranking.`);
   } else {
     const empty = selects.find((sel) => !sel.value);
     if (!empty) {
+      setPickFeedback("");
       return setError("All ranks are filled; click a ranked object to remove it first.", $("submit-ranking"));
     }
     empty.value = String(objectId);
+    setPickFeedback(`${name}: ranked ${ORDINALS[selects.indexOf(empty)] || selects.indexOf(empty) + 1}.`);
   }
   setError("");
   sendDraft();
 }
+
+// What a click in the 3D view did, said at once beside the ranking (it waits for the server).
+function setPickFeedback(text) {
+  const line = $("pick-feedback");
+  if (line) line.textContent = text;
+}
+
+// The 3D view (same origin) tells the page when its scene is drawn and when it is clicked.
+window.addEventListener("message", (event) => {
+  const frame = $("viewer");
+  if (event.origin !== location.origin || !frame || event.source !== frame.contentWindow) return;
+  const what = event.data && event.data.studyViewer;
+  if (what === "drawn") {
+    viewerDrawn = true;
+    if (state) update(state);
+  } else if (what === "click" && state && state.step.kind === "rank") {
+    clickedAt = performance.now();
+    setPickFeedback("Finding the object you clicked…");
+    refresh(); // at once, not at the next poll
+    setTimeout(() => { if (clickedAt) refresh(); }, CLICK_RECHECK_MS);
+  }
+});
 
 function renderRank(s) {
   const form = el("form", { id: "ranking" });
@@ -365,7 +396,9 @@ function renderRank(s) {
     legend.append(el("span", {}, swatch(obj.color), document.createTextNode(objectName(obj))));
   }
   const submit = el("button", { id: "submit-ranking", type: "submit", textContent: "Submit ranking" });
-  form.append(submit, legend);
+  const feedback = el("p", { id: "pick-feedback", className: "pick-feedback" });
+  feedback.setAttribute("aria-live", "polite");
+  form.append(feedback, submit, legend);
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     const ranking = currentRanking();
@@ -520,8 +553,9 @@ function update(s) {
   }
   const play = $("play");
   if (s.step.kind === "play") {
+    const connecting = !viewerDrawn || s.viewers === 0 || s.playback === "waiting_for_viewer";
     if (s.playback === "playing") setStatus("The robot is moving…");
-    else if (s.playback === "waiting_for_viewer" || s.viewers === 0) setStatus("Connecting the 3D view…");
+    else if (connecting) setStatus("Connecting the 3D view…");
     else setStatus("");
     if (play) play.disabled = s.viewers === 0 || s.playback !== "idle";
   } else {

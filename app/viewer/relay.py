@@ -112,6 +112,56 @@ LOCK_CAMERA_PATCH = """<script>(() => {
 })();</script>"""
 
 
+# Tells the page that holds the view (the participant's page) what it cannot see from outside
+# the frame: "drawn" once an animation frame drew the scene (at least SCENE_TRIANGLES
+# triangles: the table and its objects, not only the floor grid), and "click" when the
+# participant clicks in the view (not a drag), so the page can answer at once. Messages go to
+# this origin only. It also gives viser's root element the main landmark (accessibility).
+SCENE_TRIANGLES = 200
+SIGNALS_PATCH = """<script>(() => {
+  const tell = (what) => {
+    if (window.parent === window) return;
+    try { window.parent.postMessage({studyViewer: what}, location.origin); } catch (e) {}
+  };
+  let drawn = false, triangles = 0, counting = false;
+  const frameDone = () => {
+    counting = false;
+    if (!drawn && triangles >= __TRIANGLES__) { drawn = true; tell("drawn"); }
+    triangles = 0;
+  };
+  const count = (n) => {
+    if (drawn) return;
+    triangles += n;
+    if (!counting) { counting = true; requestAnimationFrame(frameDone); }
+  };
+  for (const proto of [window.WebGL2RenderingContext, window.WebGLRenderingContext]) {
+    if (!proto) continue;
+    for (const [name, at] of [["drawElements", 1], ["drawArrays", 2],
+                              ["drawElementsInstanced", 1], ["drawArraysInstanced", 2]]) {
+      const original = proto.prototype[name];
+      if (!original) continue;
+      proto.prototype[name] = function (mode, ...rest) {
+        if (mode === 4) count(Math.floor(rest[at - 1] / 3));  // TRIANGLES
+        return original.call(this, mode, ...rest);
+      };
+    }
+  }
+  const SLOP_PX = 6;
+  let down = null;
+  window.addEventListener("pointerdown", (e) => { down = {x: e.clientX, y: e.clientY}; },
+    {capture: true, passive: true});
+  window.addEventListener("pointerup", (e) => {
+    if (down && Math.abs(e.clientX - down.x) <= SLOP_PX && Math.abs(e.clientY - down.y) <= SLOP_PX)
+      tell("click");
+    down = null;
+  }, {capture: true, passive: true});
+  document.addEventListener("DOMContentLoaded", () => {
+    const root = document.getElementById("root");
+    if (root) { root.setAttribute("role", "main"); root.setAttribute("aria-label", "3D view"); }
+  });
+})();</script>""".replace("__TRIANGLES__", str(SCENE_TRIANGLES))
+
+
 def camera_query(position: tuple[float, float, float], look_at: tuple[float, float, float]) -> str:
     """The viewer page's query that opens viser's client at this camera (world frame).
 
@@ -151,7 +201,7 @@ def viewer_html(
 
 @lru_cache(maxsize=16)
 def _patched_client(lock_camera: bool, preload: str | None, antialias: str) -> bytes:
-    patch = HEAD_PATCH + (LOCK_CAMERA_PATCH if lock_camera else "")
+    patch = HEAD_PATCH + SIGNALS_PATCH + (LOCK_CAMERA_PATCH if lock_camera else "")
     if antialias != "always":
         patch += ANTIALIAS_PATCH.replace("__MODE__", antialias)
     if preload is not None:

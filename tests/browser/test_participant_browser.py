@@ -16,6 +16,7 @@ import pytest
 
 from app.core.config import Settings
 from app.simulate.chromium import CHROMIUM
+from app.vocabulary import ordinal
 from planners import BASE_HEIGHT_IN_WORLD, load_layout
 from tests.browser.pages import (
     ARTIFACTS,
@@ -26,6 +27,7 @@ from tests.browser.pages import (
     red_pixels,
     screenshot_when,
     shot,
+    until,
     wait_step,
 )
 from tests.conftest import ADMIN_PASSWORD
@@ -98,6 +100,9 @@ def test_a_participant_takes_the_study_in_chromium(
     at_rest = screenshot_when(
         frame, page, lambda png: red_pixels(png) > 2000, "the 3D canvas does not show the robot"
     )
+    # The view is drawn and attached: "Connecting the 3D view…" has gone, Play is offered.
+    until(page, lambda: page.inner_text("#status") == "", "'Connecting the 3D view' stays")
+    assert page.is_enabled("#play")
     # Headless Chromium draws WebGL in software (SwiftShader): viser's canvas without
     # multisampling (the default study's viewer.antialias = "auto").
     drawn = (
@@ -126,7 +131,7 @@ def test_a_participant_takes_the_study_in_chromium(
     box = frame.bounding_box()
     assert box is not None
     order = [3, 1, 5, 2, 4]
-    for object_id in order:
+    for rank, object_id in enumerate(order, start=1):
         p_world = layout.by_id(object_id).position + np.array([0, 0, BASE_HEIGHT_IN_WORLD])
         x, y = screen_point(
             p_world, camera.camera_position, camera.camera_look_at, box["width"], box["height"]
@@ -137,6 +142,10 @@ def test_a_participant_takes_the_study_in_chromium(
             arg=str(object_id),
             timeout=10_000,
         )
+        # The page says what the click did, beside the lists.
+        said = page.inner_text("#pick-feedback")
+        label = layout.by_id(object_id).label
+        assert label in said and f"ranked {ordinal(rank)}" in said, said
     chosen = [int(page.input_value(f"#rank-{i}")) for i in range(1, 6)]
     assert chosen == order
     shot(page, "05-ranked-by-3d-clicks")
