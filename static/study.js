@@ -444,7 +444,19 @@ function questionInput(q) {
     const select = el("select", { id, name: q.id });
     select.append(new Option("Choose…", ""));
     for (const option of q.options) select.append(new Option(option, option));
-    return select;
+    if (!q.other_option) return select;
+    // The "other" option opens a text field for the participant's own words.
+    const wrap = el("span", { className: "other-answer" });
+    const text = el("input", { id: `${id}-text`, name: q.text_id, type: "text", maxLength: 200 });
+    const label = el("label", { htmlFor: text.id, textContent: `${q.other_option}: in your words (optional)` });
+    const other = el("span", { className: "other-text" }, label, text);
+    other.hidden = true;
+    select.addEventListener("change", () => {
+      other.hidden = select.value !== q.other_option;
+      if (!other.hidden) text.focus();
+    });
+    wrap.append(select, other);
+    return wrap;
   }
   if (q.kind === "number") {
     const wrap = el("span", { className: "number-answer" });
@@ -483,7 +495,12 @@ function renderQuestions(s) {
     event.preventDefault();
     submit.disabled = true;
     try {
-      await answer(Object.fromEntries(s.page.questions.map((q) => [q.id, readAnswer(q)])));
+      const value = Object.fromEntries(s.page.questions.map((q) => [q.id, readAnswer(q)]));
+      for (const q of s.page.questions) {
+        const text = q.text_id && $(`answer-${q.id}-text`);
+        if (text && value[q.id] === q.other_option && text.value.trim()) value[q.text_id] = text.value;
+      }
+      await answer(value);
     } catch (err) {
       // The server names the question: "<prompt>: <problem>".
       const q = s.page.questions.find((item) => err.message.startsWith(`${item.prompt}: `));

@@ -98,13 +98,16 @@ class StudyFacts:
 
     @cached_property
     def answer_columns(self) -> dict[str, str]:
-        """Question and demographics id -> its participants.csv column (the id itself, or
-        answer_<id> when the id is also the name of a fixed column)."""
+        """Question and demographics id (and an other option's text, <id>_text) -> its
+        participants.csv column (the id itself, or answer_<id> when the id is also the name of
+        a fixed column)."""
         fixed = {c.name for c in PARTICIPANT_COLUMNS}
-        return {
-            q.id: (f"answer_{q.id}" if q.id in fixed else q.id)
-            for q in self.definition.questions + self.definition.demographics
-        }
+        stored = []
+        for q in self.definition.questions + self.definition.demographics:
+            stored.append(q.id)
+            if q.text_id is not None:
+                stored.append(q.text_id)
+        return {item: (f"answer_{item}" if item in fixed else item) for item in stored}
 
 
 @dataclass

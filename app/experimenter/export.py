@@ -93,16 +93,28 @@ def export_key(session: Session) -> bytes:
 
 def participant_columns(facts: StudyFacts, url_names: Iterable[str]) -> tuple[Column, ...]:
     """participants.csv's columns: the fixed ones, one per question, one per link parameter."""
-    questions = {q.id: q for q in facts.definition.questions + facts.definition.demographics}
-    answer_columns = tuple(
-        Column(
+    every = facts.definition.questions + facts.definition.demographics
+    questions = {q.id: q for q in every}
+    texts = {q.text_id: q for q in every if q.text_id}
+
+    def answer_column(item: str, name: str) -> Column:
+        if item in texts:
+            question = texts[item]
+            return Column(
+                name,
+                "string",
+                f"The words given with {question.other_option!r} of {question.id!r} (empty "
+                "when another option was chosen or nothing was written)",
+            )
+        question = questions[item]
+        return Column(
             name,
-            "number" if questions[item].kind == "number" else "string",
-            f"Answer to {item!r}: {questions[item].prompt}",
-            allowed="|".join(questions[item].options),
+            "number" if question.kind == "number" else "string",
+            f"Answer to {item!r}: {question.prompt}",
+            allowed="|".join(question.options),
         )
-        for item, name in facts.answer_columns.items()
-    )
+
+    answer_columns = tuple(answer_column(item, name) for item, name in facts.answer_columns.items())
     hashed = " (keyed hash unless exported with external ids)"
     url_columns = tuple(
         Column(

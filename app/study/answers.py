@@ -9,7 +9,13 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from app.study.definition import PREFER_NOT_TO_SAY, QUESTION_KINDS, QuestionDef, StudyDefinition
+from app.study.definition import (
+    OTHER_TEXT_MAX_LENGTH,
+    PREFER_NOT_TO_SAY,
+    QUESTION_KINDS,
+    QuestionDef,
+    StudyDefinition,
+)
 from app.study.errors import InvalidAnswer
 from app.study.flow import Step
 from app.study.page import questions_of
@@ -132,7 +138,8 @@ def normalise_answer(
         return {}
     answers: dict[str, Any] = {}
     questions = questions_of(definition, step)
-    unknown = sorted(set(value) - {q.id for q in questions})
+    known = {q.id for q in questions} | {q.text_id for q in questions if q.text_id}
+    unknown = sorted(set(value) - known)
     if unknown:
         raise InvalidAnswer(f"unknown question ids {unknown}")
     for question in questions:
@@ -142,6 +149,26 @@ def normalise_answer(
                 value.get(question.id),
                 allow_prefer_not_to_say=step.kind == "demographics",
             )
+            if question.text_id is not None:
+                answers[question.text_id] = other_text(
+                    question, answers[question.id], value.get(question.text_id)
+                )
         except ValueError as exc:
             raise InvalidAnswer(f"{question.prompt}: {exc}") from exc
     return answers
+
+
+def other_text(question: QuestionDef, chosen: Any, text: Any) -> str | None:
+    """The text given with a choice's other option (stripped; None when none was given)."""
+    if text is None or (isinstance(text, str) and not text.strip()):
+        return None
+    if not isinstance(text, str):
+        raise ValueError("please describe it in words")
+    if chosen != question.other_option:
+        raise ValueError(f"the text is for the option {question.other_option!r} only")
+    text = text.strip()
+    if len(text) > OTHER_TEXT_MAX_LENGTH:
+        raise ValueError(
+            f"please shorten your description to at most {OTHER_TEXT_MAX_LENGTH} characters"
+        )
+    return text

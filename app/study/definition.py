@@ -21,6 +21,8 @@ DEFAULT_DEFINITION_PATH = Path(__file__).resolve().parent / "default.toml"
 PREFER_NOT_TO_SAY = "Prefer not to say"
 QUESTION_KINDS: tuple[str, ...] = ("text", "number", "choice")
 DEFAULT_MAX_LENGTH = 2000
+OTHER_TEXT_SUFFIX = "_text"  # a choice's other-option text is stored as <id>_text
+OTHER_TEXT_MAX_LENGTH = 200
 MIN_SECTIONS = 2  # a ranking needs a section after it that completes the reach
 MIN_RANKING_SIZE = 2
 MIN_CHOICE_OPTIONS = 2
@@ -95,7 +97,11 @@ class ViewerDef:
 
 @dataclass(frozen=True)
 class QuestionDef:
-    """One question; ``options`` for "choice", ``min``/``max`` for "number", ``max_length`` text."""
+    """One question; ``options`` for "choice", ``min``/``max`` for "number", ``max_length`` text.
+
+    A choice with ``other_text`` opens a text field when its last option (e.g. "Self-described")
+    is chosen; that text is stored and exported under ``text_id``.
+    """
 
     id: str
     kind: str
@@ -105,6 +111,17 @@ class QuestionDef:
     min: float | None = None
     max: float | None = None
     max_length: int = DEFAULT_MAX_LENGTH
+    other_text: bool = False
+
+    @property
+    def other_option(self) -> str | None:
+        """The option that opens the text field (the last one), or None."""
+        return self.options[-1] if self.other_text and self.options else None
+
+    @property
+    def text_id(self) -> str | None:
+        """Where the other option's text is stored, or None."""
+        return f"{self.id}{OTHER_TEXT_SUFFIX}" if self.other_text else None
 
 
 @dataclass(frozen=True)

@@ -103,7 +103,7 @@ _QUESTION_BASE_KEYS = frozenset({"id", "kind", "prompt"})
 _QUESTION_KEYS = {  # per kind: (required, optional), on top of the base keys
     "text": (frozenset(), frozenset({"required", "max_length"})),
     "number": (frozenset(), frozenset({"required", "min", "max"})),
-    "choice": (frozenset({"options"}), frozenset({"required"})),
+    "choice": (frozenset({"options"}), frozenset({"required", "other_text"})),
 }
 _COMPLETION_KEYS = (
     frozenset({"code", "decline_code"}),
@@ -191,11 +191,18 @@ class _Loader:
             "demographics", raw.get("demographics", []), demographics=True
         )
         ids = [q.id for q in questions + demographics]
-        for index, item in enumerate(ids):
-            if item in ids[:index]:
+        text_ids = {q.text_id for q in questions + demographics if q.text_id}
+        for check in ("repeated", "text"):
+            for index, item in enumerate(ids):
                 field = "questions" if index < len(questions) else "demographics"
                 offset = index if index < len(questions) else index - len(questions)
-                raise self.fail(f"{field}[{offset}].id", f"{item!r} is used by another item")
+                if check == "repeated" and item in ids[:index]:
+                    raise self.fail(f"{field}[{offset}].id", f"{item!r} is used by another item")
+                if check == "text" and item in text_ids:  # another choice's other-option text
+                    raise self.fail(
+                        f"{field}[{offset}].id",
+                        f"{item!r} is where another item's other_text answer is stored",
+                    )
         return StudyDefinition(
             name=name,
             title=title,
@@ -417,7 +424,8 @@ class _Loader:
                     f"{where}.options",
                     f"{PREFER_NOT_TO_SAY!r} is offered on every demographics item already",
                 )
-        return replace(question, options=tuple(options))
+        other_text = self.boolean(f"{where}.other_text", item.get("other_text", False))
+        return replace(question, options=tuple(options), other_text=other_text)
 
     def completion(self, raw: Any) -> CompletionDef:
         item = self.table("completion", raw, _COMPLETION_KEYS)

@@ -36,6 +36,9 @@ def _question_out(question: QuestionDef, *, prefer_not_to_say: bool) -> dict[str
         "max": question.max,
         "max_length": question.max_length,
         "prefer_not_to_say": prefer_not_to_say,
+        # A choice whose last option opens a text field, sent as `text_id`.
+        "other_option": question.other_option,
+        "text_id": question.text_id,
     }
 
 

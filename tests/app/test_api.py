@@ -346,7 +346,27 @@ def test_questions_are_validated(client: TestClient) -> None:
         url, json={"step": demo["step"]["index"], "value": {"age": 7, "handedness": "Left"}}
     )
     assert bad_age.status_code == 422
-    _answer(client, token, {"age": "Prefer not to say", "handedness": "Left"})
+    step = demo["step"]["index"]
+    page = {q["id"]: q for q in demo["page"]["questions"]}
+    assert page["gender"]["other_option"] == "Self-described"
+    assert page["gender"]["text_id"] == "gender_text"
+    for value, message in (
+        ({"gender": "Woman", "gender_text": "agender"}, "for the option 'Self-described' only"),
+        ({"gender": "Self-described", "gender_text": "x" * 201}, "at most 200 characters"),
+        ({"gender": "Self-described", "gender_text": 5}, "in words"),
+    ):
+        refused = client.post(url, json={"step": step, "value": {**value, "age": 30}})
+        assert refused.status_code == 422 and message in refused.text, value
+    _answer(
+        client,
+        token,
+        {"age": "Prefer not to say", "handedness": "Left", "gender": "Self-described",
+         "gender_text": "  agender "},
+    )  # fmt: skip
+    stored = client.get("/api/admin/participants", auth=ADMIN).json()["participants"][0]
+    (demographics,) = [a for a in stored["answers"] if a["kind"] == "demographics"]
+    assert demographics["value"]["gender"] == "Self-described"
+    assert demographics["value"]["gender_text"] == "agender"
     done = _state(client, token)
     assert done["step"]["kind"] == "done" and done["completed"]
     assert done["page"] == {"code": "TEST-CODE", "redirect_url": None}

@@ -608,6 +608,12 @@ ERRORS: list[tuple[list[tuple[str, Any]], str]] = [
     ([("questions[2].options", "a, b")], "questions[2].options: must be a list of strings"),
     ([("questions[2].options", ["a", " "])], "questions[2].options: an option is empty"),
     ([("questions[2].options", ["a", "a"])], "questions[2].options: 'a' is repeated"),
+    ([("questions[2].other_text", "yes")], "questions[2].other_text: must be true or false"),
+    ([("questions[0].other_text", True)], "questions[0]: unknown keys ['other_text'] (allowed:"),
+    (
+        [("questions[2].other_text", True), ("questions[0].id", "pick_text")],
+        "questions[0].id: 'pick_text' is where another item's other_text answer is stored",
+    ),
     (
         [
             (

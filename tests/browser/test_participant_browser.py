@@ -185,6 +185,9 @@ def test_a_participant_takes_the_study_in_chromium(
     page.click("#submit-answer")
     wait_step(page, "demographics")
     page.fill("#answer-age", "34")
+    assert page.is_hidden("#answer-gender-text")  # opened by "Self-described" only
+    page.select_option("#answer-gender", "Self-described")
+    page.fill("#answer-gender-text", "agender")
     page.select_option("#answer-handedness", "Prefer not to say")
     shot(page, "08-demographics")
     page.click("#submit-answer")
