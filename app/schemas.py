@@ -389,6 +389,19 @@ class CompletersOut(BaseModel):
     )
 
 
+class PlaybackOut(BaseModel):
+    """How fast this server plays sections, and how much motion a participant watches."""
+
+    playback_speed: float = Field(description="STUDY_PLAYBACK_SPEED: 1 is real time.")
+    motion_seconds: float = Field(
+        description="Seconds of motion one participant watches at real time (every section "
+        "of every trial once, practice included)."
+    )
+    seconds_per_participant: float = Field(
+        description="motion_seconds at this server's speed: the least a participant takes."
+    )
+
+
 class SignedLinksOut(BaseModel):
     """Signed links for pilots and simulated participants, and their link parameters."""
 

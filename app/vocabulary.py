@@ -50,6 +50,20 @@ class StudyState(StrEnum):
     CLOSED = "closed"
 
 
+def duration_words(seconds: float | None) -> str:
+    """Seconds as "1 h 04 min", "12 min 05 s" or "42 s" ("–" for none)."""
+    if seconds is None:
+        return "–"
+    total = int(round(seconds))
+    hours, rest = divmod(total, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours} h {minutes:02d} min"
+    if minutes:
+        return f"{minutes} min {secs:02d} s"
+    return f"{secs} s"
+
+
 def ordinal(rank: int) -> str:
     """A rank as people write it, "1st", "2nd", "3rd", "4th", ... "11th", "21st": never a bare
     number, which reads like an object's label."""

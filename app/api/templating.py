@@ -13,7 +13,7 @@ from fastapi.templating import Jinja2Templates
 
 from app.core.auth import CSRF_FIELD, AdminSession
 from app.experimenter.numbers import FILTERS as ANALYSIS_FILTERS
-from app.vocabulary import status_words
+from app.vocabulary import duration_words, status_words
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 NO_STORE = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
@@ -28,20 +28,6 @@ def _utc(value: datetime | None, seconds: bool = False) -> str:
     return value.strftime("%Y-%m-%d %H:%M:%S UTC" if seconds else "%Y-%m-%d %H:%M UTC")
 
 
-def _duration(seconds: float | None) -> str:
-    """Seconds as "1 h 04 min", "12 min 05 s" or "42 s" ("–" for none)."""
-    if seconds is None:
-        return "–"
-    total = int(round(seconds))
-    hours, rest = divmod(total, 3600)
-    minutes, secs = divmod(rest, 60)
-    if hours:
-        return f"{hours} h {minutes:02d} min"
-    if minutes:
-        return f"{minutes} min {secs:02d} s"
-    return f"{secs} s"
-
-
 def _combine_query(base: dict[str, Any], **changes: Any) -> str:
     """The page's query string with some parameters changed (for sort and page links)."""
     return urlencode({**base, **changes})
@@ -49,7 +35,7 @@ def _combine_query(base: dict[str, Any], **changes: Any) -> str:
 
 templates.env.filters["utc"] = _utc
 templates.env.filters["combine_query"] = _combine_query
-templates.env.filters["duration"] = _duration
+templates.env.filters["duration"] = duration_words
 templates.env.filters["status_words"] = status_words
 templates.env.globals["csrf_field"] = CSRF_FIELD
 templates.env.filters.update(ANALYSIS_FILTERS)  # num, pvalue: the analysis tables

@@ -25,7 +25,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +40,7 @@ from app.simulate.observers import Observer, Seen, observer_named, shown_motion
 from app.simulate.server import ServerProcess
 from app.simulate.summary import accuracy_rows, accuracy_table
 from app.simulate.walker import PAGE_POLL_S, GaveUp, ParticipantRun, Walker, expect_status
+from app.vocabulary import duration_words
 
 if TYPE_CHECKING:
     from app.study.runtime import StudyRuntime
@@ -55,7 +56,8 @@ PREFLIGHT_TIMEOUT_S = 10.0
 SERVER_LOG_LINES = 15  # of a server that did not start, shown with the error
 ERRORS_SHOWN = 5
 PROGRESS_WIDTH = 30
-PROGRESS_EVERY_S = 0.1
+PROGRESS_EVERY_S = 0.1  # the bar on a terminal
+PLAIN_PROGRESS_EVERY_S = 5.0  # a line on a log or pipe (a participant's polls are the ticks)
 
 
 class Refused(Exception):
@@ -147,19 +149,23 @@ def basic_auth(user: str, password: str) -> dict[str, str]:
 
 
 class Tally:
-    """The crowd's progress, drawn on a stream (a bar on a terminal, a line per participant
+    """The crowd's progress, drawn on a stream (a bar on a terminal, a line every few seconds
     elsewhere), and the stored records of the participants who finished."""
 
-    def __init__(self, n: int, stream: TextIO) -> None:
+    def __init__(
+        self, n: int, stream: TextIO, *, clock: Callable[[], float] = time.perf_counter
+    ) -> None:
         self.n = n
         self.stream = stream
+        self.clock = clock
         self.live = stream.isatty()
+        self.every_s = PROGRESS_EVERY_S if self.live else PLAIN_PROGRESS_EVERY_S
         self.steps: dict[int, tuple[int, int]] = {}  # walker -> (steps done, steps in all)
         self.done = 0
         self.failed = 0
         self.records: list[dict[str, Any]] = []
-        self.started = time.perf_counter()
-        self._drawn = 0.0
+        self.started = clock()
+        self._drawn = self.started
 
     def step(self, walker: Walker, progress: dict[str, int]) -> None:
         self.steps[id(walker)] = (int(progress["done"]), int(progress["total"]))
@@ -170,7 +176,7 @@ class Tally:
             self.done += 1
         else:
             self.failed += 1
-        self._draw(line=True)
+        self._draw(line=self.live)
 
     def line(self) -> str:
         total = max((t for _, t in self.steps.values()), default=0) * self.n
@@ -179,22 +185,22 @@ class Tally:
         return (
             f"simulating [{'#' * filled}{'-' * (PROGRESS_WIDTH - filled)}] {fraction:4.0%}  "
             f"{self.done}/{self.n} done, {self.failed} failed  "
-            f"{time.perf_counter() - self.started:6.1f} s"
+            f"{self.clock() - self.started:6.1f} s"
         )
 
     def _draw(self, *, line: bool = False) -> None:
-        now = time.perf_counter()
-        if self.live and (line or now - self._drawn >= PROGRESS_EVERY_S):
-            self.stream.write("\r" + self.line())
-            self._drawn = now
-        elif not self.live and line:
-            self.stream.write(self.line() + "\n")
+        """The bar redrawn in place on a terminal; elsewhere a new line (no carriage returns
+        in a log) at most every PLAIN_PROGRESS_EVERY_S."""
+        now = self.clock()
+        if not (line or now - self._drawn >= self.every_s):
+            return
+        self.stream.write("\r" + self.line() if self.live else self.line() + "\n")
         self.stream.flush()
+        self._drawn = now
 
     def close(self) -> None:
-        if self.live:
-            self.stream.write("\r" + self.line() + "\n")
-            self.stream.flush()
+        self.stream.write("\r" + self.line() + "\n" if self.live else self.line() + "\n")
+        self.stream.flush()
 
 
 class SimulatedParticipant(Walker):
@@ -273,10 +279,10 @@ class Outcome:
 
 async def _preflight(
     base_url: str, *, admin: Mapping[str, str], study_hash: str | None
-) -> dict[str, str]:
+) -> Preflight:
     """Refused unless a study server answers at base_url, takes the admin password and (when
     `study_hash` is given) serves that study; the signed link parameter of simulated
-    participants. Reads only: nobody is enrolled."""
+    participants and the server's playback. Reads only: nobody is enrolled."""
     timeout = aiohttp.ClientTimeout(total=PREFLIGHT_TIMEOUT_S)
     async with aiohttp.ClientSession(base_url, timeout=timeout) as http:
         try:
@@ -286,6 +292,11 @@ async def _preflight(
             async with http.get("/api/admin/study/signed-links", headers=admin) as response:
                 admin_status = response.status
                 links = await response.json(content_type=None) if admin_status == 200 else {}
+            playback: dict[str, Any] = {}
+            if admin_status == 200:
+                async with http.get("/api/admin/study/playback", headers=admin) as response:
+                    if response.status == 200:  # an older server has no such call
+                        playback = await response.json(content_type=None)
         except (TimeoutError, aiohttp.ClientError, ValueError) as exc:
             reason = str(exc) or type(exc).__name__
             raise Refused(f"no study server answers at {base_url} ({reason})") from None
@@ -309,7 +320,32 @@ async def _preflight(
                 "motions it watches from the local definition: point STUDY_DEFINITION at the "
                 "server's definition file"
             )
-    return dict(links["simulated"])
+    return Preflight(simulated_link=dict(links["simulated"]), playback=playback)
+
+
+@dataclass(frozen=True)
+class Preflight:
+    """What the server said before anyone enrolled."""
+
+    simulated_link: dict[str, str]
+    playback: Mapping[str, Any]  # /api/admin/study/playback; empty from an older server
+
+
+def timing_note(the_plan: Plan, playback: Mapping[str, Any]) -> str:
+    """How fast the server plays and how long the crowd will take at least: participants go
+    in waves of --concurrency, each wave as long as one participant's motion at that speed."""
+    if not playback:
+        return "The server does not say its playback speed (an older version).\n"
+    speed = float(playback["playback_speed"])
+    each = float(playback["seconds_per_participant"])
+    waves = -(-the_plan.participants // the_plan.concurrency)
+    where = "STUDY_PLAYBACK_SPEED" if the_plan.base_url else "--playback-speed"
+    return (
+        f"The server plays sections at {speed:g} x real time ({where}): each participant "
+        f"watches {duration_words(each)} of motion ({duration_words(playback['motion_seconds'])}"
+        f" at real time); {the_plan.participants} participants, {the_plan.concurrency} at a "
+        f"time: at least {duration_words(waves * each)} (the motion alone; requests add to it).\n"
+    )
 
 
 async def simulate(
@@ -323,7 +359,9 @@ async def simulate(
     """Check the server (Refused), then walk the plan's participants through it."""
     admin = basic_auth("admin", admin_password)
     study_hash = runtime.definition.hash if runtime is not None else None
-    simulated_link = await _preflight(base_url, admin=admin, study_hash=study_hash)
+    checked = await _preflight(base_url, admin=admin, study_hash=study_hash)
+    progress.write(timing_note(the_plan, checked.playback))
+    progress.flush()
     tally = Tally(the_plan.participants, progress)
 
     def participant(http: aiohttp.ClientSession, **options: Any) -> Walker:
@@ -335,7 +373,7 @@ async def simulate(
         runs, report = await run_crowd(
             base_url,
             the_plan.participants,
-            url_params=lambda _index: dict(simulated_link),
+            url_params=lambda _index: dict(checked.simulated_link),
             seed=the_plan.seed,
             poll_s=PAGE_POLL_S if the_plan.base_url else OWN_POLL_S,
             concurrency=the_plan.concurrency,

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.study.assignment import assign_schedule
 from app.study.definition import StudyDefinition
 from app.study.flow import Step, build_steps
 from app.study.page import StepPages, build_step_pages
@@ -80,6 +81,21 @@ class StudyRuntime:
     def motion(self, block: str, target_id: int, planner: str) -> PlayableMotion:
         """The precomputed motion of one trial."""
         return self.motions[(block, target_id, planner)]
+
+    def watch_seconds(self) -> float:
+        """Seconds of motion one participant watches at real-time speed: every play step once
+        (practice included, repeats not). Every schedule holds the same motions, so any does."""
+        trials = assign_schedule(self.definition, 0).trials
+        total = 0.0
+        for step in self.steps:
+            if step.kind != "play":
+                continue
+            assert step.trial is not None and step.section is not None
+            trial = trials[step.trial]
+            motion = self.motion(trial.block, trial.target_id, trial.planner)
+            start, stop = motion.play_slice(step.section)
+            total += float(motion.trajectory.t[stop] - motion.trajectory.t[start])
+        return total
 
 
 def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 from fastapi.testclient import TestClient
 
+from app.study.assignment import assign_schedule
 from app.study.enrolment import kind_of, link_signature, new_link_key, signed_link_params
 from app.vocabulary import ParticipantKind
 from tests.app.admin_session import sign_in, signed_link
@@ -50,3 +52,27 @@ def test_the_key_survives_a_restart_and_the_dashboard_shows_the_pilot_link(
     assert links["pilot_url"] in client.get("/admin/study").text
     with TestClient(create_app(settings)) as again:  # same database: the same key
         assert again.get("/api/admin/study/signed-links", auth=ADMIN).json() == links
+
+
+def test_the_playback_call_gives_the_speed_and_the_motion_a_participant_watches(
+    client: TestClient,
+) -> None:
+    assert client.get("/api/admin/study/playback").status_code == 401
+    playback = client.get("/api/admin/study/playback", auth=ADMIN).json()
+    runtime = client.app.state.runtime  # type: ignore[attr-defined]
+    # The same seconds another way: each play step's share of its motion's duration
+    trials = assign_schedule(runtime.definition, 12345).trials
+    expected = 0.0
+    for step in runtime.steps:
+        if step.kind == "play":
+            trial = trials[step.trial]
+            motion = runtime.motion(trial.block, trial.target_id, trial.planner)
+            start, end, _, _ = motion.play_fractions(step.section)
+            expected += (end - start) * float(motion.trajectory.t[-1])
+    speed = client.app.state.settings.playback_speed  # type: ignore[attr-defined]
+    assert expected > 0
+    assert playback == {
+        "playback_speed": speed,
+        "motion_seconds": pytest.approx(expected, abs=0.01),
+        "seconds_per_participant": pytest.approx(expected / speed, abs=0.01),
+    }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import http.server
+import io
 import os
 import random
 import re
@@ -27,12 +28,20 @@ from app.__main__ import main
 from app.core.config import Settings
 from app.models import Event, Participant, Ranking, Trial
 from app.simulate import observers
+from app.simulate.command import (
+    PLAIN_PROGRESS_EVERY_S,
+    Tally,
+    basic_auth,
+    plan,
+    timing_note,
+)
 from app.simulate.crowd import run_crowd
 from app.simulate.observers import ModelParticipant, Observer, Seen, shown_motion
 from app.simulate.server import REPO_ROOT, free_port
 from app.simulate.walker import ParticipantRun, Walker
 from app.study.definition_loader import load_definition
 from app.study.runtime import build_runtime
+from app.vocabulary import duration_words
 from planners import ObserverParams, observer_evidence, point_position_ranking
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY, serve_in_thread, with_viewer
 
@@ -139,9 +148,98 @@ def test_against_a_running_server_with_its_admin_password(
     captured = capsys.readouterr()
     assert f"Simulated 3 participants at {served} " in captured.out
     assert "Delete simulated removes them all" in captured.out
+    # Before anyone starts: the server's speed and what the crowd will take at least
+    playback = _playback(served)
+    assert playback["playback_speed"] == settings.playback_speed
+    each = duration_words(playback["seconds_per_participant"])
+    assert (
+        f"The server plays sections at {settings.playback_speed:g} x real time "
+        f"(STUDY_PLAYBACK_SPEED): each participant watches {each} of motion"
+    ) in captured.err
+    assert (
+        f"3 participants, 3 at a time: at least {each} (the motion alone; requests add to it)."
+        in captured.err
+    )
     people, rankings, correct = _stored(settings.database_url)
     assert [p.kind for p in people] == ["simulated"] * 3
     _agrees(captured.out, rankings, correct)
+
+
+def _playback(served: str) -> dict[str, float]:
+    async def read() -> dict[str, float]:
+        async with aiohttp.ClientSession(served) as http:
+            auth = basic_auth("admin", ADMIN_PASSWORD)
+            async with http.get("/api/admin/study/playback", headers=auth) as response:
+                assert response.status == 200
+                return dict(await response.json())
+
+    return asyncio.run(read())
+
+
+class _Log(io.StringIO):
+    """A stream that is not a terminal (a log file, a pipe)."""
+
+    def isatty(self) -> bool:
+        return False
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def _walker_progress(tally: Tally, walker: object, done: int) -> None:
+    tally.step(walker, {"done": done, "total": 10})  # type: ignore[arg-type]
+
+
+def test_progress_on_a_log_is_a_line_every_few_seconds_not_one_per_poll() -> None:
+    now = [100.0]
+    log = _Log()
+    tally = Tally(2, log, clock=lambda: now[0])
+    walkers = (object(), object())
+    for tick in range(1, 25):  # a poll every 0.5 s for 12 s
+        now[0] = 100.0 + 0.5 * tick
+        _walker_progress(tally, walkers[tick % 2], tick // 2)
+    lines = log.getvalue().splitlines()
+    every = PLAIN_PROGRESS_EVERY_S
+    assert len(lines) == int(12 / every)  # at 5 s and 10 s
+    assert "\r" not in log.getvalue()  # lines, no bar redrawn in place
+    assert lines[0].endswith(f"{every:6.1f} s") and lines[1].endswith(f"{2 * every:6.1f} s")
+    assert "0/2 done, 0 failed" in lines[-1]
+    tally.finished(ParticipantRun(finished="done"))
+    assert len(log.getvalue().splitlines()) == len(lines)  # no line per participant either
+    tally.close()
+    assert log.getvalue().splitlines()[-1].startswith("simulating [")
+    assert "1/2 done, 0 failed" in log.getvalue().splitlines()[-1]
+
+
+def test_progress_on_a_terminal_is_a_bar_redrawn_in_place() -> None:
+    now = [0.0]
+    terminal = _Terminal()
+    tally = Tally(1, terminal, clock=lambda: now[0])
+    walker = object()
+    _walker_progress(tally, walker, 1)  # too soon after the start: not drawn
+    assert terminal.getvalue() == ""
+    now[0] = 1.0
+    _walker_progress(tally, walker, 5)
+    assert terminal.getvalue().startswith("\rsimulating [") and " 50%" in terminal.getvalue()
+    tally.finished(ParticipantRun(finished="done"))  # a finish is drawn at once
+    assert terminal.getvalue().count("\r") == 2 and "\n" not in terminal.getvalue()
+    tally.close()
+    assert terminal.getvalue().endswith("1/1 done, 0 failed     1.0 s\n")
+
+
+def test_the_timing_note_counts_waves_of_concurrency() -> None:
+    playback = {"playback_speed": 2.0, "motion_seconds": 200.0, "seconds_per_participant": 100.0}
+    note = timing_note(plan(participants=30, concurrency=20, base_url="http://h"), playback)
+    assert note == (
+        "The server plays sections at 2 x real time (STUDY_PLAYBACK_SPEED): each participant "
+        "watches 1 min 40 s of motion (3 min 20 s at real time); 30 participants, 20 at a "
+        "time: at least 3 min 20 s (the motion alone; requests add to it).\n"
+    )
+    own = timing_note(plan(participants=4, concurrency=2), playback)
+    assert "(--playback-speed)" in own and "at least 3 min 20 s (the motion alone" in own
+    assert timing_note(plan(participants=1), {}).startswith("The server does not say")
 
 
 def test_a_wrong_admin_password_enrols_nobody(

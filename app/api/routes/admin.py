@@ -36,6 +36,7 @@ from app.schemas import (
     ErasureOut,
     KindErasureOut,
     OverviewOut,
+    PlaybackOut,
     ReasonRequest,
     SignedLinksOut,
     error_responses,
@@ -271,6 +272,18 @@ async def put_control(body: ControlRequest, db: DatabaseDep) -> Any:
     """Open, pause or close the study and set (or clear, with null) the live quota."""
     control = await _act(db, lambda s: actions.set_control(s, state=body.state, quota=body.quota))
     return asdict(control)
+
+
+@router.get("/study/playback", response_model=PlaybackOut)
+async def playback(runtime: RuntimeDep, settings: SettingsDep) -> PlaybackOut:
+    """The server's playback speed and the motion one participant watches (e.g. to tell how
+    long simulated participants will take)."""
+    motion = runtime.watch_seconds()
+    return PlaybackOut(
+        playback_speed=settings.playback_speed,
+        motion_seconds=round(motion, 2),
+        seconds_per_participant=round(motion / settings.playback_speed, 2),
+    )
 
 
 @router.get("/study/signed-links", response_model=SignedLinksOut)
