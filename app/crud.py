@@ -304,6 +304,26 @@ def active_block_orders(
     )
 
 
+def taken_block_orders(
+    session: Session, *, kind: str, seen_after: datetime
+) -> dict[tuple[str, ...], int]:
+    """Participants of this kind who hold a block order's slot, per order: completed, or in
+    progress and seen since then (not excluded; a participant who stalls frees their slot)."""
+    taken = completed_block_orders(session, kind=kind)
+    for order, n in active_block_orders(session, kind=kind, seen_after=seen_after).items():
+        taken[order] = taken.get(order, 0) + n
+    return taken
+
+
+def lock_enrolment(session: Session) -> None:
+    """Enrolments one at a time until this transaction ends, so that two at once cannot both
+    take the same block order's slot: PostgreSQL locks the control row (FOR UPDATE); SQLite's
+    write transactions are one at a time already (and it renders no FOR UPDATE)."""
+    session.execute(
+        select(StudyControl.id).where(StudyControl.id == STUDY_CONTROL_ID).with_for_update()
+    )
+
+
 def count_toward_quota(session: Session, *, kind: str, seen_after: datetime) -> int:
     """Participants of this kind (not excluded) who completed or are in progress (seen since)."""
     completed = Participant.status == ParticipantStatus.COMPLETED

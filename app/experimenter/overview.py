@@ -150,9 +150,10 @@ def balance(
     )
     orders = block_orders(definition)
     known = list(orders) + sorted((set(completed) | set(running)) - set(orders))
-    if definition.block_order == BlockOrderPolicy.COUNTERBALANCED:
-        least = min(completed.get(order, 0) for order in orders)
-        candidates = {order for order in orders if completed.get(order, 0) == least}
+    if definition.block_order == BlockOrderPolicy.COUNTERBALANCED:  # as enrolment counts
+        taken = {order: completed.get(order, 0) + running.get(order, 0) for order in orders}
+        least = min(taken.values())
+        candidates = {order for order in orders if taken[order] == least}
     elif definition.block_order == BlockOrderPolicy.FIXED:
         candidates = {tuple(block.name for block in definition.blocks)}
     else:

@@ -17,7 +17,7 @@ import numpy as np
 from app.study.definition import StudyDefinition
 from app.vocabulary import BlockOrderPolicy
 
-NO_COMPLETIONS: Mapping[tuple[str, ...], int] = MappingProxyType({})
+NOBODY: Mapping[tuple[str, ...], int] = MappingProxyType({})
 
 
 @dataclass(frozen=True)
@@ -52,26 +52,28 @@ def block_orders(definition: StudyDefinition) -> tuple[tuple[str, ...], ...]:
 def assign_schedule(
     definition: StudyDefinition,
     seed: int,
-    completed: Mapping[tuple[str, ...], int] = NO_COMPLETIONS,
+    taken: Mapping[tuple[str, ...], int] = NOBODY,
 ) -> Schedule:
-    """The participant's schedule from their seed and the completions per block order so far.
+    """The participant's schedule from their seed and the slots taken per block order so far.
 
-    ``completed`` counts participants (of the same kind) who completed the study, per block
-    order; orders it does not name count 0 and orders not in ``block_orders`` are ignored. With
-    "counterbalanced" the least-completed order wins, ties broken by the seed.
+    ``taken`` counts participants (of the same kind) holding each block order: those who
+    completed and those in progress (not stalled; `crud.taken_block_orders`), as psiTurk counts,
+    so a launch where many enrol before anyone completes stays balanced. Orders it does not
+    name count 0 and orders not in ``block_orders`` are ignored. With "counterbalanced" the
+    least-taken order wins, ties broken by the seed.
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    bad = {order: n for order, n in completed.items() if not isinstance(n, int) or n < 0}
+    bad = {order: n for order, n in taken.items() if not isinstance(n, int) or n < 0}
     if bad:
-        raise ValueError(f"completed counts must be non-negative integers, got {bad}")
+        raise ValueError(f"taken counts must be non-negative integers, got {bad}")
     if definition.block_order not in tuple(BlockOrderPolicy):
         raise ValueError(f"unknown block_order {definition.block_order!r}")
 
     # Independent streams: the order draw and each block's shuffle (by definition index) do not
     # disturb one another, so e.g. a block's trial order does not depend on the completions.
     order_stream, *block_streams = np.random.SeedSequence(seed).spawn(1 + len(definition.blocks))
-    order = _block_order(definition, np.random.default_rng(order_stream), completed)
+    order = _block_order(definition, np.random.default_rng(order_stream), taken)
 
     trials: list[TrialSpec] = []
     if definition.practice is not None:
@@ -90,7 +92,7 @@ def assign_schedule(
 def _block_order(
     definition: StudyDefinition,
     rng: np.random.Generator,
-    completed: Mapping[tuple[str, ...], int],
+    taken: Mapping[tuple[str, ...], int],
 ) -> tuple[str, ...]:
     names = tuple(block.name for block in definition.blocks)
     if definition.block_order == BlockOrderPolicy.FIXED:
@@ -98,6 +100,6 @@ def _block_order(
     if definition.block_order == BlockOrderPolicy.RANDOM:
         return tuple(names[i] for i in rng.permutation(len(names)))
     orders = block_orders(definition)
-    counts = [completed.get(order, 0) for order in orders]
+    counts = [taken.get(order, 0) for order in orders]
     tied = [order for order, n in zip(orders, counts, strict=True) if n == min(counts)]
     return tied[int(rng.integers(len(tied)))]

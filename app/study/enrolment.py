@@ -105,7 +105,7 @@ def kind_of(url_params: Mapping[str, str], link_key: str | None) -> ParticipantK
     return ParticipantKind.LIVE
 
 
-def check_enrolling(session: Session, *, quota_seen_after: datetime | None) -> None:
+def check_enrolling(session: Session, *, seen_after: datetime | None) -> None:
     """NotEnrolling unless the study is open and below its live quota."""
     control = crud.get_study_control(session)
     if control is None:
@@ -122,7 +122,7 @@ def check_enrolling(session: Session, *, quota_seen_after: datetime | None) -> N
             title="The study has closed",
         )
     if control.quota is not None:
-        seen_after = quota_seen_after or datetime.min.replace(tzinfo=UTC)
+        seen_after = seen_after or datetime.min.replace(tzinfo=UTC)
         taken = crud.count_toward_quota(session, kind=ParticipantKind.LIVE, seen_after=seen_after)
         if taken >= control.quota:
             raise NotEnrolling(
@@ -142,7 +142,7 @@ def enrol(
     link_key: str | None,
     kind: str | None = None,
     require_param: str | None = None,
-    quota_seen_after: datetime | None = None,
+    seen_after: datetime | None = None,
 ) -> tuple[str, bool]:
     """Create a participant with a fresh seed and their complete schedule; (token, created).
 
@@ -150,9 +150,10 @@ def enrol(
     participant instead, but only for the browser that enrolled them (the same
     `resume_secret`); anyone else with the id is refused (AlreadyStarted) and learns nothing of
     them. With `require_param`, a link without that parameter is refused. New live participants
-    are refused while the study is paused or closed or its quota is reached (participants in
-    progress count when seen after `quota_seen_after`); pilots and simulated participants are
-    not, so a study can be piloted before it opens.
+    are refused while the study is paused or closed or its quota is reached; pilots and
+    simulated participants are not, so a study can be piloted before it opens. Participants in
+    progress count (for the quota and for the block order's balance) when seen after
+    `seen_after`.
     """
     external_id = external_id_of(url_params, require_param)
     if require_param and external_id is None:
@@ -165,11 +166,13 @@ def enrol(
         if existing is not None:
             return _resume(session, existing, resume_secret)
     kind = kind or kind_of(url_params, link_key)
+    crud.lock_enrolment(session)  # the quota and the slots below are read and taken at once
     if kind == ParticipantKind.LIVE:
-        check_enrolling(session, quota_seen_after=quota_seen_after)
+        check_enrolling(session, seen_after=seen_after)
     seed = secrets.randbelow(SEED_MAX)
-    completed = crud.completed_block_orders(session, kind=kind)
-    schedule = assign_schedule(runtime.definition, seed, completed)
+    since = seen_after or datetime.min.replace(tzinfo=UTC)
+    taken = crud.taken_block_orders(session, kind=kind, seen_after=since)
+    schedule = assign_schedule(runtime.definition, seed, taken)
     token = new_token()
     try:
         with session.begin_nested():  # a concurrent enrolment of the same id wins the race

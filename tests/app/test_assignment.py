@@ -154,7 +154,7 @@ def test_seed_must_be_a_non_negative_integer(seed: object) -> None:
 
 
 def test_completed_counts_must_be_non_negative() -> None:
-    with pytest.raises(ValueError, match="completed counts must be non-negative integers"):
+    with pytest.raises(ValueError, match="taken counts must be non-negative integers"):
         assign_schedule(DEFAULT, 1, {UC: -1})
 
 

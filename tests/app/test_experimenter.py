@@ -24,6 +24,8 @@ from app.models import (
     utcnow,
 )
 from app.simulate.bot import advance_to_first_play
+from app.study.assignment import block_orders
+from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime
 from tests.app.admin_session import csrf_token, sign_in, signed_link
 from tests.conftest import ADMIN_PASSWORD
@@ -164,6 +166,27 @@ def test_balance_counts_completed_live_participants_and_names_the_next_order(
             session, definition=runtime.definition, now=NOW, stalled_s=STALLED_S
         )
     assert (row.order, row.completed, row.in_progress) == (orders[0], 1, 1)
+
+
+def test_the_next_order_counts_those_in_progress_and_a_stall_frees_a_place(
+    client: TestClient,
+) -> None:
+    db, paper = _db(client), load_definition(None)  # two blocks, counterbalanced
+    first, second = block_orders(paper)
+
+    def marked() -> set[tuple[str, ...]]:
+        with db.read() as session:
+            rows = overview.balance(session, definition=paper, now=NOW, stalled_s=STALLED_S)
+        return {row.order for row in rows if row.next_candidate}
+
+    _add(db, step=3, block_order=first)  # in progress, nobody completed yet: a launch
+    assert marked() == {second}
+    _add(db, status="completed", block_order=second)
+    assert marked() == {first, second}  # one each
+    _add(db, step=4, block_order=second, seen_ago_s=2 * STALLED_S, started_ago_s=3 * STALLED_S)
+    assert marked() == {first, second}  # the stalled one holds no place
+    _add(db, step=2, block_order=second)
+    assert marked() == {first}
 
 
 def _page(db: Database, runtime: StudyRuntime, **query: Any) -> participants.ParticipantPage:

@@ -93,7 +93,7 @@ async def welcome(
                 return  # a returning participant resumes whatever the study's state
             if enrolment.kind_of(params, link_key) == ParticipantKind.LIVE:
                 enrolment.check_enrolling(
-                    session, quota_seen_after=settings.stalled_before(utcnow())
+                    session, seen_after=settings.stalled_before(utcnow())
                 )
 
     try:
@@ -152,7 +152,7 @@ async def start(
                 resume_secret=secret,
                 link_key=link_key,
                 require_param=settings.require_external_id,
-                quota_seen_after=settings.stalled_before(utcnow()),
+                seen_after=settings.stalled_before(utcnow()),
             )
 
     try:

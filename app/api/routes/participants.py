@@ -109,7 +109,7 @@ async def enrol(
                 resume_secret=secret,
                 link_key=link_key,
                 require_param=settings.require_external_id,
-                quota_seen_after=settings.stalled_before(utcnow()),
+                seen_after=settings.stalled_before(utcnow()),
             )
 
     token, created = await db.run(write)
