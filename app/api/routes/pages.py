@@ -92,9 +92,7 @@ async def welcome(
                     raise AlreadyStarted(enrolment.ALREADY_STARTED)
                 return  # a returning participant resumes whatever the study's state
             if enrolment.kind_of(params, link_key) == ParticipantKind.LIVE:
-                enrolment.check_enrolling(
-                    session, seen_after=settings.stalled_before(utcnow())
-                )
+                enrolment.check_enrolling(session, seen_after=settings.stalled_before(utcnow()))
 
     try:
         await db.run(check)
