@@ -108,7 +108,8 @@ def test_too_many_link_parameters_are_refused(client: TestClient) -> None:
 
 
 def test_unknown_tokens_are_404(client: TestClient) -> None:
-    assert client.get("/study/nope").status_code == 404
+    page = client.get("/study/nope")  # a page for the person who followed the link
+    assert page.status_code == 404 and "This study link is not known" in page.text
     assert client.get("/api/participants/nope").status_code == 404
     response = client.post("/api/participants/nope/play", json={"trial": 0, "section": 1})
     assert response.status_code == 404

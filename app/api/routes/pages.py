@@ -60,6 +60,7 @@ def _url_params(request: Request) -> dict[str, str]:
 
 
 INCOMPLETE_LINK = "This study link is incomplete"
+UNKNOWN_LINK = "This study link is not known"
 
 
 def _sentence(exc: Exception) -> str:
@@ -231,8 +232,13 @@ async def study_page(token: str, db: DatabaseDep, runtime: RuntimeDep) -> HTMLRe
             return str(trial.block) if trial is not None else ""
 
     block = await db.run(block_now)
-    if block is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant link")
+    if block is None:  # a page, not the API's JSON: a person followed this link
+        return _notice(
+            UNKNOWN_LINK,
+            "This link does not lead to a study in progress: it may be mistyped or cut short. "
+            "Please open the study again from the recruitment platform's page.",
+            status.HTTP_404_NOT_FOUND,
+        )
     camera = runtime.definition.camera_of(block) if block else None
     return HTMLResponse(
         _page("study.html", TOKEN=token, CAMERA=camera_query(*camera) if camera else ""),
