@@ -37,8 +37,7 @@ def database_url(tmp_path: Path, migrated_template: Path) -> str:
     return f"sqlite:///{path}"
 
 
-@pytest.fixture
-def settings(database_url: str, tmp_path: Path) -> Settings:
+def small_study_settings(database_url: str, cache_dir: Path) -> Settings:
     """Fast settings without the 3D server: a small study, sections 50x faster, no viewer."""
     return Settings(
         definition=SMALL_STUDY,
@@ -47,8 +46,14 @@ def settings(database_url: str, tmp_path: Path) -> Settings:
         viewer_enabled=False,
         require_viewer=False,
         playback_speed=50.0,
-        cache_dir=tmp_path / "cache",
+        cache_dir=cache_dir,
     )
+
+
+@pytest.fixture
+def settings(database_url: str, tmp_path: Path) -> Settings:
+    """Fast settings without the 3D server: a small study, sections 50x faster, no viewer."""
+    return small_study_settings(database_url, tmp_path / "cache")
 
 
 @pytest.fixture

@@ -59,10 +59,10 @@ def until(page: Any, condition: Callable[[], bool], what: str) -> None:
         page.wait_for_timeout(POLL_MS)
 
 
-def shot(page: Any, name: str) -> Path:
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    path = ARTIFACTS / f"{name}.png"
-    page.screenshot(path=str(path))
+def shot(page: Any, name: str, *, folder: Path = ARTIFACTS, full_page: bool = False) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.png"
+    page.screenshot(path=str(path), full_page=full_page)
     return path
 
 
