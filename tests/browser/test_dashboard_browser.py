@@ -16,13 +16,14 @@ import pytest
 from app.core.config import Settings
 from app.simulate.bot import walk
 from app.simulate.chromium import CHROMIUM
-from tests.browser.pages import red_pixels
+from tests.browser.pages import changed_pixels, red_pixels, screenshot_when, until
 from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "dashboard"
 VIEWPORT = {"width": 1400, "height": 900}
 TIMEOUT_MS = 60_000
 ROBOT_RED_PIXELS = 500  # Baxter's red shell, in a 1400 x 900 view of the robot
+MOVED_PIXELS = 1000  # the arm has moved on screen
 
 pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
@@ -47,13 +48,26 @@ def frame_shows_the_robot(page) -> int:  # type: ignore[no-untyped-def]
     """Red pixels of the 3D frame once the robot is in it (waits for them)."""
     frame = page.locator("iframe.viewer-frame")
     frame.wait_for(timeout=TIMEOUT_MS)
-    red = 0
-    for _ in range(120):
-        red = red_pixels(frame.screenshot())
-        if red > ROBOT_RED_PIXELS:
-            break
-        page.wait_for_timeout(500)
-    return red
+    shown = screenshot_when(
+        frame, page, lambda png: red_pixels(png) > ROBOT_RED_PIXELS, "the robot in the 3D view"
+    )
+    return red_pixels(shown)
+
+
+def play_and_see_the_arm_move(page) -> None:  # type: ignore[no-untyped-def]
+    """Play section 1 and wait until the 3D frame differs from its still picture."""
+    frame = page.locator("iframe.viewer-frame")
+    still = frame.screenshot()
+    page.click("button:has-text('Play section 1')")
+    page.wait_for_selector(".play-status:has-text('Playing section 1')", timeout=TIMEOUT_MS)
+    screenshot_when(
+        frame, page, lambda png: changed_pixels(still, png) > MOVED_PIXELS, "the arm moving"
+    )
+
+
+def _loaded(image) -> bool:  # type: ignore[no-untyped-def]
+    box = image.bounding_box()
+    return box is not None and box["height"] > 150
 
 
 def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, browser) -> None:  # type: ignore[no-untyped-def]
@@ -86,11 +100,7 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         enrolled = page.locator("table.funnel tr.total td.num").first
         before = int(enrolled.inner_text())
         httpx.post(f"{dashboard_server}/api/participants", json={}).raise_for_status()
-        for _ in range(30):  # polled from here: the page's CSP refuses evaluated scripts
-            if int(enrolled.inner_text()) == before + 1:
-                break
-            page.wait_for_timeout(500)
-        assert int(enrolled.inner_text()) == before + 1
+        until(page, lambda: int(enrolled.inner_text()) == before + 1, "the Overview refreshed")
 
         # A participant's page: their rankings by label, their answers; then exclude them.
         page.goto(f"{dashboard_server}/admin/participants?search=5f1a2b3c")
@@ -130,13 +140,9 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         assert page.locator("input[name=excluded]:checked").count() == 1
         images = page.locator("figure img")
         assert images.count() >= 3
-        for i in range(images.count()):
-            for _ in range(60):  # each figure is drawn by its own request
-                box = images.nth(i).bounding_box()
-                if box is not None and box["height"] > 150:
-                    break
-                page.wait_for_timeout(500)
-            assert box is not None and box["height"] > 150, "a figure did not load"
+        for i in range(images.count()):  # each figure is drawn by its own request
+            image = images.nth(i)
+            until(page, lambda image=image: _loaded(image), f"figure {i + 1} loaded")
         shot(page, "analysis")
 
         page.click("nav >> text=Study")
@@ -148,9 +154,7 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         page.click("nav >> text=Preview")
         page.click("form.filters button[type=submit]")
         assert frame_shows_the_robot(page) > ROBOT_RED_PIXELS
-        page.click("button:has-text('Play section 1')")
-        page.wait_for_selector(".play-status:has-text('Playing section 1')", timeout=TIMEOUT_MS)
-        page.wait_for_timeout(800)
+        play_and_see_the_arm_move(page)
         shot(page, "preview")
 
         # A replay of what the completer saw on their first trial.
@@ -158,9 +162,7 @@ def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, 
         page.click("a:has-text('replay') >> nth=0")
         page.wait_for_selector("button:has-text('Play section 1')")
         assert frame_shows_the_robot(page) > ROBOT_RED_PIXELS
-        page.click("button:has-text('Play section 1')")
-        page.wait_for_selector(".play-status:has-text('Playing section 1')", timeout=TIMEOUT_MS)
-        page.wait_for_timeout(800)
+        play_and_see_the_arm_move(page)
         shot(page, "replay")
 
         page.click("button:has-text('Sign out')")
