@@ -2,7 +2,8 @@
 
 Public API:
 
-- ``clutteredness(xy, *, variant="paper")``: xi of a layout ("paper", "textbook", "spread").
+- ``clutteredness(xy, *, variant="paper", unit="m")``: xi of a layout ("paper", "textbook",
+  "spread", "scale_free"; ``CLUTTER_UNITS`` names each value's unit: the paper's is m²).
 - ``plan_potential_field(start, target, obstacles, *, xi, **params)``: entropy-scaled potential
   field with the height-only-decreases smoother. Shape: -> (T, 3).
 - ``plan_bodden(start, target, objects, *, heuristic="point_position", **params)``: the legible
@@ -42,7 +43,7 @@ from planners.baxter import (
     load_baxter,
 )
 from planners.bodden import HEURISTICS, BoddenParams, bodden_objective, plan_bodden
-from planners.clutter import CLUTTER_VARIANTS, clutteredness
+from planners.clutter import CLUTTER_UNITS, CLUTTER_VARIANTS, LENGTH_UNITS, clutteredness
 from planners.layouts import Layout, SceneObject, available_layouts, load_layout
 from planners.legibility import (
     goal_probabilities,
@@ -92,6 +93,7 @@ from planners.validity import (
 
 __all__ = [
     "BASE_HEIGHT_IN_WORLD",
+    "CLUTTER_UNITS",
     "CLUTTER_VARIANTS",
     "GRIPPER_CLEARANCE_RADIUS",
     "GRIPPER_FRAME",
@@ -105,6 +107,7 @@ __all__ = [
     "Baxter",
     "BoddenParams",
     "IKError",
+    "LENGTH_UNITS",
     "Layout",
     "Motion",
     "MotionRequest",

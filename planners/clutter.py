@@ -1,7 +1,7 @@
 """Clutteredness xi of a table layout (paper Eq. 1-4 and the authors' published code).
 
 The paper fits a Gaussian p to the objects' x-y positions, compares it with a uniform q over their
-x-y bounding box and maps the divergence D to xi = exp(-D).  Three variants (``CLUTTER_VARIANTS``):
+x-y bounding box and maps the divergence D to xi = exp(-D).  Four variants (``CLUTTER_VARIANTS``):
 
 ``"paper"`` (default)
     Exactly the published formula: D = -1 - ln(2 pi) - ln det(Sigma) - ln q, and D := 0 when
@@ -19,6 +19,20 @@ x-y bounding box and maps the divergence D to xi = exp(-D).  Three variants (``C
     Our well-posed variant: the mean squared pairwise distance of the objects over the largest
     squared pairwise distance (the squared diameter), which equals 2 tr(Sigma) / diameter^2.
     See ``_spread`` for why it is well posed.
+``"scale_free"``
+    The published formula on the positions divided by their RMS spread (the root mean squared
+    x-y distance of the objects from their centroid): xi = 2 pi e det(Sigma) / (area r^2).  The
+    same as ``"paper"`` in every other respect (the row's 1.0, the jump off the line, the
+    axis-aligned box), but free of the unit and of the table's size: scaling or translating a
+    layout keeps it.  Not bounded by 1 (a uniform 4 x 5 grid gives about 1.04).
+
+Units.  ``"paper"`` is in square metres: det(Sigma) is a length^4 and the box's area a length^2,
+so its xi has the unit of an area and grows with the square of the table's size.  The layout
+``unit`` (``LENGTH_UNITS``; metres by default, as every layout file and the paper) says what
+the coordinates are in; they are converted to metres first, so ``clutteredness(xy_cm,
+unit="cm")`` is the paper's value of the same table and ``clutteredness(xy_cm)`` 10^4 times it.
+``CLUTTER_UNITS`` names the unit of each variant's value; the other three are pure numbers
+and ignore ``unit``.
 
 Degenerate layouts.  "Collinear" means det(Sigma) <= COLLINEAR_RTOL * tr(Sigma)^2 (det and tr^2
 both scale as length^4, so the test does not depend on the unit; float round-off of a rotated
@@ -34,6 +48,8 @@ points agree to COINCIDENT_RTOL of their largest coordinate.
   to a point keeps that layout's value, and the limit depends on the shape it came from.
 - ``"spread"``: collinear layouts need no special case; coincident points raise ValueError for the
   same reason as "textbook" (0 / 0, no scale to compare with).
+- ``"scale_free"``: as ``"paper"`` for collinear layouts (1.0); coincident points raise ValueError
+  (there is no spread to divide by).
 """
 
 from __future__ import annotations
@@ -44,8 +60,13 @@ from typing import Any
 import numpy as np
 from scipy.spatial.distance import pdist
 
-CLUTTER_VARIANTS: tuple[str, ...] = ("paper", "textbook", "spread")
+CLUTTER_VARIANTS: tuple[str, ...] = ("paper", "textbook", "spread", "scale_free")
 DEFAULT_CLUTTER_VARIANT = "paper"
+# The unit of each variant's value: the published formula's xi is an area (positions in metres).
+CLUTTER_UNITS: dict[str, str] = {"paper": "m²", "textbook": "1", "spread": "1", "scale_free": "1"}
+# Units a layout's coordinates may be given in, as metres per unit.
+LENGTH_UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+DEFAULT_LENGTH_UNIT = "m"  # every layout file, the paper and the planners
 # Collinear when det(Sigma) <= COLLINEAR_RTOL * tr(Sigma)^2, i.e. the minor axis's variance is
 # below about 1e-12 of the major one's (sub-micron jitter on a metre-long row).
 COLLINEAR_RTOL = 1e-12
@@ -55,12 +76,16 @@ COINCIDENT_RTOL = 1e-12
 TWO_PI_E = 2.0 * math.pi * math.e  # exp(1 + ln(2 pi)): the Gaussian entropy constant in 2-D
 
 
-def clutteredness(xy: Any, *, variant: str = DEFAULT_CLUTTER_VARIANT) -> float:
+def clutteredness(
+    xy: Any, *, variant: str = DEFAULT_CLUTTER_VARIANT, unit: str = DEFAULT_LENGTH_UNIT
+) -> float:
     """Clutteredness xi of the objects at ``xy`` (only the x and y columns are used).
 
-    Shape: xy (N, 2) or (N, 3), N >= 2 -> float.  See the module docstring for the variants and
-    their degenerate cases.  Raises ValueError on bad input, and for coincident objects under
-    "textbook" and "spread".
+    Shape: xy (N, 2) or (N, 3), N >= 2 -> float.  ``unit``: what the coordinates are in (one of
+    ``LENGTH_UNITS``, metres by default); only "paper" depends on it (its value is in m², see
+    ``CLUTTER_UNITS``).  See the module docstring for the variants and their degenerate cases.
+    Raises ValueError on bad input, and for coincident objects under "textbook", "spread" and
+    "scale_free".
     """
     try:
         arr = np.asarray(xy, dtype=float)
@@ -76,6 +101,8 @@ def clutteredness(xy: Any, *, variant: str = DEFAULT_CLUTTER_VARIANT) -> float:
         raise ValueError("xy must be finite (no NaN or inf)")
     if not isinstance(variant, str) or variant not in CLUTTER_VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; valid: {', '.join(CLUTTER_VARIANTS)}")
+    if not isinstance(unit, str) or unit not in LENGTH_UNITS:
+        raise ValueError(f"unknown unit {unit!r}; valid: {', '.join(LENGTH_UNITS)}")
 
     points = arr[:, :2]
     centred = points - points.mean(axis=0)
@@ -89,10 +116,14 @@ def clutteredness(xy: Any, *, variant: str = DEFAULT_CLUTTER_VARIANT) -> float:
             "value for a single point"
         )
     # Work in units of the spread, free of under- or overflow for tiny or huge coordinates.
-    unit = centred / scale
+    unit_points = centred / scale
     if variant == "paper":
-        return _paper(unit, scale)
-    return _textbook(unit) if variant == "textbook" else _spread(unit)
+        return _paper(unit_points, scale * LENGTH_UNITS[unit])
+    if variant == "scale_free":
+        # Positions over their RMS spread r: (centred / r) = unit_points / (r / scale).
+        rms = math.sqrt(float(np.mean(np.sum(unit_points**2, axis=1))))
+        return _paper(unit_points, 1.0 / rms)
+    return _textbook(unit_points) if variant == "textbook" else _spread(unit_points)
 
 
 def _covariance(centred: np.ndarray) -> np.ndarray:
@@ -164,9 +195,12 @@ def _spread(unit: np.ndarray) -> float:
 
 
 __all__ = [
+    "CLUTTER_UNITS",
     "CLUTTER_VARIANTS",
     "COINCIDENT_RTOL",
     "COLLINEAR_RTOL",
     "DEFAULT_CLUTTER_VARIANT",
+    "DEFAULT_LENGTH_UNIT",
+    "LENGTH_UNITS",
     "clutteredness",
 ]

@@ -11,8 +11,9 @@ stay as they are) such that
   (x-y distance) of the right shoulder's vertical axis: outside the zone where
   ``planners.motions.WORKSPACE_MIN_RADIUS`` would move waypoints, inside the arm's reach with
   the fixed downward gripper;
-* the clutteredness (paper formula) is ``XI_TARGET``: a candidate is scaled about its centroid
-  to hit it (xi grows with the square of the scale), rounded to the millimetre, re-checked;
+* the clutteredness (paper formula, on positions in metres: ``LAYOUT_UNIT``; its value is in m²)
+  is ``XI_TARGET``: a candidate is scaled about its centroid to hit it (xi grows with the square
+  of the scale), rounded to the millimetre, re-checked;
 * every object is reachable: the straight-line motion from the home configuration to it
   plays (``planners.motions.compute_motion``: IK with the fixed downward gripper, no joint
   jump) without any waypoint moved by the workspace check;
@@ -41,7 +42,7 @@ import numpy as np
 
 from planners.baxter import OBJECT_SIZE, Q_HOME_RIGHT, TABLE, Baxter, load_baxter
 from planners.clutter import clutteredness
-from planners.layouts import Layout, SceneObject
+from planners.layouts import LAYOUT_UNIT, Layout, SceneObject
 from planners.motions import MotionRequest, Timing, compute_motion
 from planners.potential_field import plan_potential_field_result
 from planners.validity import GRIPPER_CLEARANCE_RADIUS
@@ -49,7 +50,7 @@ from planners.validity import GRIPPER_CLEARANCE_RADIUS
 N_OBJECTS = 20
 N_TARGETS = 10
 OBJECT_Z = -0.15
-XI_TARGET = 0.060
+XI_TARGET = 0.060  # m²: the paper's xi of its table, positions in metres (LAYOUT_UNIT)
 MIN_SPACING = 0.09  # m, centre to centre: 4 cm between 5 cm objects
 TABLE_MARGIN = 0.03  # m from the table edge to an object's centre
 # Right shoulder's vertical axis in the base frame (Baxter.p_base_shoulder, x-y).
@@ -207,18 +208,18 @@ def _positions(xy: np.ndarray) -> np.ndarray:
 
 def _n_passing(xy: np.ndarray) -> int:
     positions = _positions(xy)
-    xi = clutteredness(positions, variant="paper")
+    xi = clutteredness(positions, variant="paper", unit=LAYOUT_UNIT)
     return sum(passes(positions, i, xi) for i in range(len(positions)))
 
 
 def _xi_ok(xy: np.ndarray) -> bool:
-    return abs(clutteredness(xy, variant="paper") - XI_TARGET) <= XI_TOL
+    return abs(clutteredness(xy, variant="paper", unit=LAYOUT_UNIT) - XI_TARGET) <= XI_TOL
 
 
 def fit_xi(xy: np.ndarray, rng: np.random.Generator, steps: int = XI_FIT_STEPS) -> np.ndarray:
     """Move single objects (feasibly) until xi is within XI_FIT_TOL of XI_TARGET."""
     xy = xy.copy()
-    error = abs(clutteredness(xy, variant="paper") - XI_TARGET)
+    error = abs(clutteredness(xy, variant="paper", unit=LAYOUT_UNIT) - XI_TARGET)
     for _ in range(steps):
         if error <= XI_FIT_TOL:
             break
@@ -227,7 +228,7 @@ def fit_xi(xy: np.ndarray, rng: np.random.Generator, steps: int = XI_FIT_STEPS) 
         trial[i] += rng.normal(0.0, XI_FIT_STEP, 2)
         if not _feasible(trial):
             continue
-        trial_error = abs(clutteredness(trial, variant="paper") - XI_TARGET)
+        trial_error = abs(clutteredness(trial, variant="paper", unit=LAYOUT_UNIT) - XI_TARGET)
         if trial_error < error:
             xy, error = trial, trial_error
     return xy
@@ -263,7 +264,7 @@ def evaluate(  # type: ignore[no-untyped-def]
     if not all(reachable(p, baxter) for p in xy):
         return None
     positions = _positions(xy)
-    xi = clutteredness(positions, variant="paper")
+    xi = clutteredness(positions, variant="paper", unit=LAYOUT_UNIT)
     passing = [i for i in range(len(positions)) if passes(positions, i, xi)]
     layout = _layout(positions)
     passing = [i for i in passing if _plays(layout, i, "potential_field", baxter, True)]

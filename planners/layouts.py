@@ -26,6 +26,9 @@ import numpy as np
 
 LAYOUT_DIR = Path(__file__).resolve().parent / "layouts"
 LAYOUT_FRAME = "base"
+# The unit of every position in a layout file and of Layout.positions (planners.clutter's
+# LENGTH_UNITS name it; the published clutteredness depends on it).
+LAYOUT_UNIT = "m"
 SHAPES: tuple[str, ...] = ("cube", "cylinder")
 _HEX_COLOR = re.compile(r"#[0-9A-Fa-f]{6}")
 _LAYOUT_KEYS = frozenset({"name", "description", "frame", "objects"})

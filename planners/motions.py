@@ -26,7 +26,7 @@ import numpy as np
 from planners.baxter import Q_HOME_RIGHT, Baxter, load_baxter
 from planners.bodden import plan_bodden
 from planners.clutter import clutteredness
-from planners.layouts import Layout
+from planners.layouts import LAYOUT_UNIT, Layout
 from planners.potential_field import plan_potential_field_result
 from planners.straight import plan_straight_line
 from planners.trajectory import (
@@ -52,7 +52,8 @@ STRAIGHT_LINE_WAYPOINTS = 60
 # Peak gripper speed of a study reach (m/s): even the shortest reach (0.37 m) gives sections of
 # over a second to watch, and the arm's joints stay well inside their speed limits.
 STUDY_PEAK_SPEED = 0.15
-# The clutteredness that scales the potential field: the published formula.
+# The clutteredness that scales the potential field: the published formula (on positions in
+# metres, LAYOUT_UNIT, as the paper's: its value depends on the unit).
 PF_XI_VARIANT = "paper"
 PROGRESS_WIDTH = 30
 # The planners move a point, not an arm. With the gripper held pointing down, Baxter cannot bring
@@ -80,7 +81,7 @@ def _potential_field(
     start: np.ndarray, layout: Layout, target_id: int, params: Mapping
 ) -> tuple[np.ndarray, bool | None]:
     others = np.array([o.position for o in layout.objects if o.id != target_id]).reshape(-1, 3)
-    xi = clutteredness(layout.positions, variant=PF_XI_VARIANT)
+    xi = clutteredness(layout.positions, variant=PF_XI_VARIANT, unit=LAYOUT_UNIT)
     params = {"on_unconverged": PF_ON_UNCONVERGED, **params}
     result = plan_potential_field_result(
         start, layout.by_id(target_id).position, others, xi=xi, **params

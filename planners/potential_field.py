@@ -211,7 +211,10 @@ def _xi(xi: Any) -> float:
     if not math.isfinite(xi):
         raise ValueError(f"xi must be finite, got {xi!r}")
     if not 0.0 < xi <= 1.0:
-        raise ValueError(f"xi must lie in (0, 1], got {xi!r}")
+        raise ValueError(
+            f"xi must lie in (0, 1], got {xi!r} (the published clutteredness is in m²: compute "
+            'it on positions in metres, clutteredness(xy, variant="paper", unit="m"))'
+        )
     return float(xi)
 
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.clutter import CLUTTER_VARIANTS, clutteredness
-from planners.layouts import Layout
+from planners.clutter import CLUTTER_UNITS, CLUTTER_VARIANTS, clutteredness
+from planners.layouts import LAYOUT_UNIT, Layout
 from planners.legibility import legibility, point_position_ranking
 from planners.motions import PLANNERS, Motion, MotionRequest, Timing, study_motions
 
@@ -96,12 +96,14 @@ def study_report(
 def format_report(layouts: Sequence[Layout], scores: Sequence[MotionScore]) -> str:
     """Plain-text tables: xi per variant, then mean scores per layout and planner."""
     lines = [
-        "clutteredness xi",
-        f"  {'layout':<18}" + "".join(f"{v:>10}" for v in CLUTTER_VARIANTS),
+        "clutteredness xi (positions in metres; unit of each value in brackets)",
+        f"  {'layout':<18}"
+        + "".join(f"{f'{v} ({CLUTTER_UNITS[v]})':>16}" for v in CLUTTER_VARIANTS),
     ]
     for layout in layouts:
         values = "".join(
-            f"{clutteredness(layout.positions, variant=v):>10.4f}" for v in CLUTTER_VARIANTS
+            f"{clutteredness(layout.positions, variant=v, unit=LAYOUT_UNIT):>16.4f}"
+            for v in CLUTTER_VARIANTS
         )
         lines.append(f"  {layout.name:<18}{values}")
     lines += [

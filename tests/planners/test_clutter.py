@@ -9,7 +9,13 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from planners.clutter import CLUTTER_VARIANTS, COLLINEAR_RTOL, clutteredness
+from planners.clutter import (
+    CLUTTER_UNITS,
+    CLUTTER_VARIANTS,
+    COLLINEAR_RTOL,
+    LENGTH_UNITS,
+    clutteredness,
+)
 from planners.layouts import load_layout
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -55,8 +61,10 @@ def published_formula(xy: np.ndarray) -> float:
 
 
 def test_variant_names() -> None:
-    assert CLUTTER_VARIANTS == ("paper", "textbook", "spread")
+    assert CLUTTER_VARIANTS == ("paper", "textbook", "spread", "scale_free")
     assert isinstance(CLUTTER_VARIANTS, tuple)
+    # The published formula's value is an area (positions in metres); the others are numbers.
+    assert CLUTTER_UNITS == {"paper": "m²", "textbook": "1", "spread": "1", "scale_free": "1"}
 
 
 # --- published and hand-computed values ---------------------------------------------------
@@ -154,7 +162,7 @@ def test_coincident_objects() -> None:
     xy = np.full((4, 3), [0.1, 0.2, -0.15])  # 0.1 * 4 / 4 is not exactly 0.1: round-off
     assert clutteredness(xy) == 1.0  # published: det(Sigma) = 0 -> KL = 0
     assert clutteredness(np.zeros((3, 2))) == 1.0
-    for variant in ("textbook", "spread"):
+    for variant in ("textbook", "spread", "scale_free"):
         with pytest.raises(ValueError, match="coincide"):
             clutteredness(xy, variant=variant)
 
@@ -214,7 +222,7 @@ def test_paper_and_textbook_depend_on_the_box_orientation() -> None:
 def test_scale(xy: np.ndarray, s: float) -> None:
     assume(well_conditioned(xy))
     scaled = s * xy
-    for variant in ("textbook", "spread"):
+    for variant in ("textbook", "spread", "scale_free"):
         assert clutteredness(scaled, variant=variant) == pytest.approx(
             clutteredness(xy, variant=variant), rel=1e-9
         )
@@ -228,6 +236,9 @@ def test_extreme_scales_neither_underflow_nor_overflow(s: float) -> None:
     assert clutteredness(s * square) == pytest.approx(s**2 * TWO_PI_E / 9, rel=1e-9)
     assert clutteredness(s * square, variant="textbook") == pytest.approx(TWO_PI_E / 3)
     assert clutteredness(s * square, variant="spread") == pytest.approx(2 / 3)
+    assert clutteredness(s * square, variant="scale_free") == pytest.approx(
+        clutteredness(square, variant="scale_free"), rel=1e-9
+    )
     assert clutteredness(s * PUBLISHED_ROW) == 1.0
 
 
@@ -237,6 +248,72 @@ def test_spread_is_bounded(xy: np.ndarray) -> None:
     assume(np.ptp(xy, axis=0).max() > 0)  # not all coincident
     xi = clutteredness(xy, variant="spread")
     assert 0 < xi <= 1
+
+
+# --- units and the scale-free variant (README "Scientific choices") ----------------------
+
+
+CLUTTERED = load_layout("cluttered-tools").positions
+
+
+def test_the_published_formula_depends_on_the_unit_and_the_tables_size() -> None:
+    """The figures the README quotes, recomputed."""
+    assert clutteredness(CLUTTERED) == pytest.approx(0.0581, abs=5e-5)  # metres
+    assert clutteredness(100 * CLUTTERED) == pytest.approx(580.7, abs=0.05)  # centimetres
+    assert clutteredness(100 * CLUTTERED, unit="cm") == pytest.approx(clutteredness(CLUTTERED))
+    assert clutteredness(1000 * CLUTTERED, unit="mm") == pytest.approx(clutteredness(CLUTTERED))
+    centre = CLUTTERED.mean(axis=0)
+    for s, expected in ((0.5, 0.0145), (1.5, 0.1307), (2.0, 0.2323)):
+        resized = centre + s * (CLUTTERED - centre)
+        assert clutteredness(resized) == pytest.approx(expected, abs=5e-5), s
+    # A uniform 4 x 5 grid over the same bounding box: less cluttered, by a little.
+    low, high = CLUTTERED[:, :2].min(axis=0), CLUTTERED[:, :2].max(axis=0)
+    grid = np.array(
+        [(x, y) for x in np.linspace(low[0], high[0], 4) for y in np.linspace(low[1], high[1], 5)]
+    )
+    assert clutteredness(grid) == pytest.approx(0.0953, abs=5e-5)
+    # The row's 1.0 holds only while it is exactly straight: its middle object 1 mm off: 0.0004.
+    bent = PUBLISHED_ROW.copy()
+    bent[2, 0] += 0.001
+    assert clutteredness(bent) == pytest.approx(0.00043, abs=5e-6)
+    # The paper's Eq. 1-4 as printed (-1/2 ln det Sigma: the "textbook" variant).
+    assert clutteredness(CLUTTERED, variant="textbook") == pytest.approx(1.850, abs=5e-4)
+    # The scale-free variant of the same tables.
+    assert clutteredness(CLUTTERED, variant="scale_free") == pytest.approx(0.777, abs=5e-4)
+    assert clutteredness(grid, variant="scale_free") == pytest.approx(1.038, abs=5e-4)
+    assert clutteredness(PUBLISHED_ROW, variant="scale_free") == 1.0
+
+
+def test_the_scale_free_variant_is_the_paper_formula_on_positions_over_their_rms_spread() -> None:
+    for xy in (CLUTTERED, AUTHORS_CLUSTER):
+        centred = xy[:, :2] - xy[:, :2].mean(axis=0)
+        rms = math.sqrt(np.mean(np.sum(centred**2, axis=1)))
+        expected = published_formula(centred / rms)
+        assert clutteredness(xy, variant="scale_free") == pytest.approx(expected, rel=1e-12)
+
+
+@FAST
+@given(
+    layouts,
+    st.floats(1e-3, 1e3),
+    st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)),
+    st.sampled_from(sorted(LENGTH_UNITS)),
+)
+def test_scale_free_xi_keeps_its_value_when_a_layout_is_scaled_and_moved(
+    xy: np.ndarray, s: float, shift: tuple[float, float], unit: str
+) -> None:
+    assume(well_conditioned(xy))
+    moved = s * xy + np.array(shift)
+    xi = clutteredness(xy, variant="scale_free")
+    assert clutteredness(moved, variant="scale_free") == pytest.approx(xi, rel=1e-6)
+    assert clutteredness(moved, variant="scale_free", unit=unit) == pytest.approx(xi, rel=1e-6)
+    # The paper's does not: it grows with the square of the scale (and of the unit).
+    paper = clutteredness(xy)
+    assert clutteredness(moved) == pytest.approx(s**2 * paper, rel=1e-6)
+    metres = LENGTH_UNITS[unit]
+    assert clutteredness(moved, unit=unit) == pytest.approx((s * metres) ** 2 * paper, rel=1e-6)
+    if not 0.999 < s < 1.001:
+        assert clutteredness(moved) != pytest.approx(paper, rel=1e-3)
 
 
 # --- behaviour as objects cluster -------------------------------------------------------
@@ -301,5 +378,11 @@ def test_bad_positions(xy, message: str) -> None:
 
 @pytest.mark.parametrize("variant", ["Paper", "kl", "", None, 1])
 def test_unknown_variant_lists_the_valid_ones(variant) -> None:
-    with pytest.raises(ValueError, match="unknown variant.*paper, textbook, spread"):
+    with pytest.raises(ValueError, match="unknown variant.*paper, textbook, spread, scale_free"):
         clutteredness(PUBLISHED_ROW, variant=variant)
+
+
+@pytest.mark.parametrize("unit", ["metre", "M", "", None, 100])
+def test_unknown_unit_lists_the_valid_ones(unit) -> None:
+    with pytest.raises(ValueError, match="unknown unit.*m, cm, mm"):
+        clutteredness(PUBLISHED_ROW, unit=unit)
