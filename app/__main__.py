@@ -249,6 +249,7 @@ def report(args: argparse.Namespace) -> int:
     from app.core.db import Database
     from app.experimenter.analysis import Selection
     from app.experimenter.dataset import load_frames
+    from app.experimenter.exposure import study_exposure
     from app.experimenter.report import write_report
     from app.study.definition_loader import load_definition
     from app.study.runtime import build_runtime
@@ -268,7 +269,9 @@ def report(args: argparse.Namespace) -> int:
         include_excluded=args.include_excluded,
         include_incomplete=args.include_incomplete,
     )
-    page = write_report(args.out, responses, participants, definition, selection)
+    page = write_report(
+        args.out, responses, participants, definition, selection, exposure=study_exposure(runtime)
+    )
     print(f"Report written: {page} ({selection.words})")
     return 0
 

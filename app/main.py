@@ -48,6 +48,7 @@ from app.core.db import Database, DatabaseBusy
 from app.core.ratelimit import RateLimiter
 from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
 from app.experimenter.analysis_cache import AnalysisCache
+from app.experimenter.exposure import exposure_warnings
 from app.experimenter.pilot import PowerJobs
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
@@ -111,6 +112,8 @@ def create_app(
         )
         with db.write() as session:  # made once, shared by every process through the database
             link_key = crud.ensure_link_key(session, new_key=new_link_key())
+        for gap in exposure_warnings(runtime):  # the Study page shows the same, with the table
+            log.warning("unequal exposure: %s", gap)
         interrupted = recover_interrupted_plays(db, process=settings.process)
         if interrupted:
             log.warning("%d section(s) were cut off by a restart and can be replayed", interrupted)

@@ -14,7 +14,8 @@ web framework; every statistic is the scipy/statsmodels function called on the s
   rank" version) on participant top-1 accuracy. Holm's correction runs over each family (all H1
   tests; all H2 tests).
 - Added, not in the paper: a linear mixed model of the score and a logistic mixed model of top-1
-  correctness (variational Bayes), participant and target as crossed random intercepts.
+  correctness (variational Bayes), participant and target as crossed random intercepts, the cut
+  fraction (how much of the motion was seen) as a covariate where it varies.
 
 Effect sizes are rank-biserial correlations, oriented so that a positive value means the *first*
 named condition (``a`` in "a vs b") has the higher, i.e. worse, scores:
@@ -522,15 +523,41 @@ def _in_order(present: Iterable[str], first: Sequence[str]) -> list[str]:
 # --- models (added, not in the paper) ------------------------------------------------------
 
 
+# A covariate of both models: where the section before the ranking ended, as a share of the
+# motion's duration (responses.csv section_end_time_fraction): how much of the motion was seen.
+CUT_COVARIATE = "cut_fraction"
+CUT_COLUMN = "section_end_time_fraction"
+
+
+def _cut_covariate(rows: pd.DataFrame) -> tuple[str, str]:
+    """(" + cut_fraction" or "", a note): the covariate when it varies within some planner x
+    block x section cell (else it adds nothing to the cells' own means, and the fit is singular)."""
+    if CUT_COLUMN not in rows:
+        return "", f"{CUT_COVARIATE} left out: the rows have no {CUT_COLUMN}"
+    cut = pd.to_numeric(rows[CUT_COLUMN], errors="coerce")
+    if cut.isna().any():
+        return "", f"{CUT_COVARIATE} left out: {int(cut.isna().sum())} ranking(s) without it"
+    spread = cut.groupby([rows["planner"], rows["block"], rows["section"]]).agg(np.ptp)
+    if spread.max() <= 1e-9:
+        return "", (f"{CUT_COVARIATE} left out: the same within every planner x block x section "
+                    "(equal exposure)")  # fmt: skip
+    return f" + {CUT_COVARIATE}", (
+        f"{CUT_COVARIATE}: covariate (exposure), where the section before the ranking ended as a "
+        "share of the motion's duration"
+    )
+
+
 def _fixed_part(rows: pd.DataFrame) -> tuple[str, list[str]]:
-    """planner x block x section over the factors with two or more levels; notes on the rest."""
+    """planner x block x section over the factors with two or more levels, plus the cut fraction
+    as a covariate (``_cut_covariate``); notes on what was left out."""
     factors, notes = [], []
     for column in ("planner", "block", "section"):
         if rows[column].nunique() >= 2:
             factors.append(f"C({column})")
         else:
             notes.append(f"{column} has one level, left out")
-    return (" * ".join(factors) or "1"), notes
+    covariate, note = _cut_covariate(rows)
+    return (" * ".join(factors) or "1") + covariate, [*notes, note]
 
 
 def _failed(kind: str, outcome: str, formula: str, method: str, rows: pd.DataFrame,
@@ -554,13 +581,16 @@ def _reference_levels(
     for column, first in (("block", blocks), ("planner", planners)):
         levels = _in_order(set(out[column]), first)
         out[column] = pd.Categorical(out[column], categories=levels)
+    if CUT_COLUMN in out:
+        out[CUT_COVARIATE] = pd.to_numeric(out[CUT_COLUMN], errors="coerce")
     return out
 
 
 def linear_model(
     rows: pd.DataFrame, *, blocks: Sequence[str] = (), planners: Sequence[str] = ()
 ) -> ModelFit:
-    """score ~ planner * block * section, random intercepts for participant and target.
+    """score ~ planner * block * section (+ cut_fraction), random intercepts for participant and
+    target.
 
     statsmodels MixedLM (REML) fits crossed random effects as variance components within one
     group spanning all rows.
@@ -622,7 +652,8 @@ def linear_model(
 def logistic_model(
     rows: pd.DataFrame, *, blocks: Sequence[str] = (), planners: Sequence[str] = ()
 ) -> ModelFit:
-    """correct ~ planner * block * section (logit), random intercepts for participant and target.
+    """correct ~ planner * block * section (+ cut_fraction; logit), random intercepts for
+    participant and target.
 
     statsmodels BinomialBayesMixedGLM fitted by variational Bayes (fit_vb): the estimates are
     posterior means, the intervals mean +- 1.96 posterior SD, there are no p-values.

@@ -17,6 +17,7 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.experimenter.exposure import MotionCut, motion_cuts
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
 from app.viewer.hub import ViewState
@@ -39,9 +40,10 @@ CAMERA_EVENT = "camera_changed"
 # The clutteredness the study's planners use (the potential field is scaled by it).
 STUDY_XI_VARIANT = PF_XI_VARIANT
 XI_VARIANT_WORDS = {
-    "paper": "the published formula (scales the potential field)",
-    "textbook": "the differential-entropy form",
-    "spread": "mean squared pairwise distance over the squared diameter",
+    "paper": "the published formula, in m² on positions in metres (scales the potential field)",
+    "textbook": "the differential-entropy form (the paper's Eq. 1-4 as printed), no unit",
+    "spread": "mean squared pairwise distance over the squared diameter, no unit",
+    "scale_free": "the published formula on positions over their RMS spread, no unit",
 }
 
 
@@ -114,6 +116,7 @@ class MotionPreview:
     goal_scores: tuple[GoalScore, ...]  # layout order
     beta: float
     camera: tuple[Vec3, Vec3]  # (position, look_at) of the block's camera, where the view opens
+    cuts: tuple[MotionCut, ...] = ()  # where it pauses (exposure), gripper to target there
 
     @property
     def target_label(self) -> str:
@@ -231,6 +234,11 @@ def build_preview(runtime: StudyRuntime, block: str, target_id: int, planner: st
         goal_scores=scores,
         beta=DEFAULT_BETA,
         camera=runtime.definition.camera_of(block),
+        cuts=motion_cuts(
+            motion.trajectory,
+            layout.by_id(target_id).position,
+            runtime.definition.rank_after_sections,
+        ),
     )
 
 

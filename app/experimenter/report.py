@@ -7,6 +7,7 @@ offline. Next to it: ``analysis.csv`` (the tests and model terms) and ``figures/
 from __future__ import annotations
 
 import base64
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from app.experimenter.analysis import (
     analysis_rows,
 )
 from app.experimenter.csvfile import write_csv
+from app.experimenter.exposure import EXPOSURE_TOLERANCE, PlannerExposure, exposure_gaps
 from app.experimenter.numbers import FILTERS
 from app.study.definition import StudyDefinition
 
@@ -70,8 +72,14 @@ def data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def render_report(result: AnalysisResult, *, title: str, at: datetime | None = None) -> str:
-    """The report page's HTML."""
+def render_report(
+    result: AnalysisResult,
+    *,
+    title: str,
+    at: datetime | None = None,
+    exposure: Sequence[PlannerExposure] = (),
+) -> str:
+    """The report page's HTML; ``exposure`` (the study's, ``study_exposure``) adds its table."""
     images = [
         {"name": name, "title": figures.TITLES[name],
          "src": data_uri(figures.figure_png(result, name))}
@@ -80,7 +88,15 @@ def render_report(result: AnalysisResult, *, title: str, at: datetime | None = N
     return (
         environment()
         .get_template(REPORT_TEMPLATE)
-        .render(result=result, title=title, images=images, at=(at or datetime.now(UTC)))
+        .render(
+            result=result,
+            title=title,
+            images=images,
+            at=(at or datetime.now(UTC)),
+            exposure=tuple(exposure),
+            exposure_gaps=exposure_gaps(exposure),
+            exposure_tolerance=EXPOSURE_TOLERANCE,
+        )
     )
 
 
@@ -90,13 +106,16 @@ def write_report(
     participants: pd.DataFrame,
     definition: StudyDefinition | None,
     selection: Selection | None = None,
+    *,
+    exposure: Sequence[PlannerExposure] = (),
 ) -> Path:
-    """Analyse and write the report page, analysis.csv and the figures into `out_dir`."""
+    """Analyse and write the report page, analysis.csv and the figures into `out_dir`
+    (``exposure``: the study's exposure table, shown in the page)."""
     result = analyse_study(responses, participants, definition, selection)
     out_dir.mkdir(parents=True, exist_ok=True)
     title = definition.title if definition is not None else "Legibility study"
     page = out_dir / REPORT_FILE
-    page.write_text(render_report(result, title=title), encoding="utf-8")
+    page.write_text(render_report(result, title=title, exposure=exposure), encoding="utf-8")
     write_csv(out_dir / "analysis.csv", CSV_COLUMNS, analysis_rows(result))
     figures.write_figures(result, out_dir / "figures")
     return page

@@ -5,8 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from app.experimenter.exposure import (
+    EXPOSURE_TOLERANCE,
+    ExposureGap,
+    PlannerExposure,
+    exposure_gaps,
+    study_exposure,
+)
 from app.study.runtime import StudyRuntime
-from planners import CLUTTER_VARIANTS, clutteredness
+from planners import CLUTTER_UNITS, CLUTTER_VARIANTS, clutteredness
+from planners.layouts import LAYOUT_UNIT
 
 MAX_SOURCE_CHARS = 50_000
 
@@ -18,7 +26,7 @@ class BlockInfo:
     description: str
     n_objects: int
     targets: tuple[str, ...]  # "label (name)"
-    xi: tuple[tuple[str, float], ...]  # (clutteredness variant, xi)
+    xi: tuple[tuple[str, float], ...]  # (clutteredness variant, xi), positions in metres
 
 
 @dataclass(frozen=True)
@@ -38,6 +46,14 @@ class StudyInfo:
     blocks: tuple[BlockInfo, ...]
     questions: tuple[str, ...]
     demographics: tuple[str, ...]
+    exposure: tuple[PlannerExposure, ...] = ()  # per block x planner, the block's targets
+    exposure_gaps: tuple[ExposureGap, ...] = ()  # where the planners' mean cut fractions differ
+    exposure_tolerance: float = EXPOSURE_TOLERANCE
+
+    @property
+    def xi_units(self) -> dict[str, str]:
+        """The unit of each variant's value (the published formula's: m², positions in m)."""
+        return dict(CLUTTER_UNITS)
 
 
 def _source_text(source: str) -> str | None:
@@ -63,10 +79,14 @@ def describe(runtime: StudyRuntime) -> StudyInfo:
                 description=layout.description,
                 n_objects=len(layout.objects),
                 targets=tuple(f"{by_id[t].label} ({by_id[t].name})" for t in block.targets),
-                xi=tuple((v, clutteredness(positions, variant=v)) for v in CLUTTER_VARIANTS),
+                xi=tuple(
+                    (v, clutteredness(positions, variant=v, unit=LAYOUT_UNIT))
+                    for v in CLUTTER_VARIANTS
+                ),
             )
         )
     practice = definition.practice
+    exposure = study_exposure(runtime)
     return StudyInfo(
         name=definition.name,
         title=definition.title,
@@ -87,4 +107,6 @@ def describe(runtime: StudyRuntime) -> StudyInfo:
         blocks=tuple(blocks),
         questions=tuple(f"{q.id}: {q.prompt}" for q in definition.questions),
         demographics=tuple(f"{q.id}: {q.prompt}" for q in definition.demographics),
+        exposure=exposure,
+        exposure_gaps=exposure_gaps(exposure),
     )

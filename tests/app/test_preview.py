@@ -87,7 +87,7 @@ def test_sections_scores_and_xi(runtime: StudyRuntime) -> None:
     assert preview.sections[-1].target_probability > preview.sections[0].target_probability
     assert preview.xi_variant == STUDY_XI_VARIANT == "paper"
     assert preview.xi == clutteredness(load_layout("uncluttered-row").positions, variant="paper")
-    assert dict(preview.xi_variants).keys() == {"paper", "textbook", "spread"}
+    assert dict(preview.xi_variants).keys() == {"paper", "textbook", "spread", "scale_free"}
     target_scores = [g for g in preview.goal_scores if g.is_target]
     assert [g.object_id for g in target_scores] == [2]
     assert preview.legibility == target_scores[0].legibility
