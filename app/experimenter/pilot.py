@@ -27,12 +27,37 @@ from matplotlib.figure import Figure  # noqa: E402
 from sqlalchemy.orm import Session  # noqa: E402
 
 from app import crud  # noqa: E402
-from app.simulate.power import ALPHA, PowerResult  # noqa: E402
+from app.simulate.power import ALPHA, PowerResult, TestKey  # noqa: E402
 
 DPI = 110
 TARGET_POWER = 0.8  # the dashed line of the figure: the usual planning goal
 REPO_ROOT = Path(__file__).resolve().parents[2]
+# The example studies a power simulation can run on besides the served one (its second file).
+STUDIES_DIR = REPO_ROOT / "studies"
+SERVED_STUDY = ""  # the form's name of the served study file
 NICENESS = 10  # the simulation's process yields the CPU to the server's
+
+
+def study_label(source: str | Path | None) -> str:
+    """A study file as the page names it: relative to the project when inside it."""
+    if not source:
+        return "(unknown study file)"
+    path = Path(source).resolve()
+    try:
+        return str(path.relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
+def study_files(served: str | Path) -> dict[str, Path]:
+    """The study files a power simulation can run on, by the name the form sends:
+    ``SERVED_STUDY`` for the served one, then every ``studies/*.toml`` (not the served one)."""
+    served_path = Path(served).resolve()
+    files = {SERVED_STUDY: served_path}
+    for path in sorted(STUDIES_DIR.glob("*.toml")):
+        if path.resolve() != served_path:
+            files[study_label(path)] = path.resolve()
+    return files
 
 
 @dataclass(frozen=True)
@@ -47,6 +72,7 @@ class StoredPower:
     seed: int
     seconds: float
     current_study: bool  # run on the study the server runs now
+    study: str = ""  # its study file (study_label), "" when the result does not say
 
 
 def stored_power(session: Session, *, study_hash: str, limit: int = 20) -> list[StoredPower]:
@@ -61,6 +87,7 @@ def stored_power(session: Session, *, study_hash: str, limit: int = 20) -> list[
             seed=row.seed,
             seconds=float(row.result.get("seconds", math.nan)),
             current_study=row.study_hash == study_hash,
+            study=study_label(row.result["study_file"]) if row.result.get("study_file") else "",
         )
         for row in crud.power_runs(session, limit=limit)
     ]
@@ -70,6 +97,55 @@ def load_power(session: Session, *, run_id: int) -> PowerResult | None:
     """One stored power simulation's result, or None if there is no such run."""
     row = crud.get_power_run(session, run_id=run_id)
     return None if row is None else PowerResult.from_dict(row.result)
+
+
+@dataclass(frozen=True)
+class ComparedTest:
+    """One test in two simulations: its power at each n of either (NaN: not run there)."""
+
+    test: TestKey
+    power: tuple[tuple[float, float], ...]  # per n of PowerComparison.ns: (first's, second's)
+    effect: tuple[float, float]  # mean effect at each simulation's largest n
+
+
+@dataclass(frozen=True)
+class PowerComparison:
+    """Two stored simulations side by side (e.g. the same study under two cut rules)."""
+
+    first: PowerResult
+    second: PowerResult
+    ns: tuple[int, ...]  # every n of either, ascending
+    tests: tuple[ComparedTest, ...]  # the first's tests in its order, then the second's others
+
+
+def compare_power(first: PowerResult, second: PowerResult) -> PowerComparison:
+    """Match the two simulations' tests by name and their powers by n (H1 and H2 only)."""
+    ns = tuple(sorted(set(first.ns) | set(second.ns)))
+
+    def table(result: PowerResult) -> dict[TestKey, tuple[dict[int, float], float]]:
+        return {
+            test: (
+                {n: float(result.power[i, j]) for j, n in enumerate(result.ns)},
+                float(result.effect[i, -1]),
+            )
+            for i, test in enumerate(result.tests)
+            if test.hypothesis != "normality"
+        }
+
+    a, b = table(first), table(second)
+    missing: tuple[dict[int, float], float] = ({}, math.nan)
+    tests = tuple(
+        ComparedTest(
+            test=test,
+            power=tuple(
+                (a.get(test, missing)[0].get(n, math.nan), b.get(test, missing)[0].get(n, math.nan))
+                for n in ns
+            ),
+            effect=(a.get(test, missing)[1], b.get(test, missing)[1]),
+        )
+        for test in dict.fromkeys([*a, *b])
+    )
+    return PowerComparison(first=first, second=second, ns=ns, tests=tests)
 
 
 def power_figure(result: PowerResult) -> Figure:
@@ -134,8 +210,17 @@ class PowerJobs:
         self._progress = work_dir / "power-progress.txt"
         self._errors = work_dir / "power-errors.txt"
 
-    def start(self, *, ns: Sequence[int], runs: int, seed: int, observer: str) -> bool:
-        """Start a simulation; False when one is running already."""
+    def start(
+        self,
+        *,
+        ns: Sequence[int],
+        runs: int,
+        seed: int,
+        observer: str,
+        definition: Path | None = None,
+    ) -> bool:
+        """Start a simulation (of the study file ``definition``, else the served one); False
+        when one is running already."""
         with self._lock:
             if self._process is not None and self._process.poll() is None:
                 return False
@@ -150,7 +235,11 @@ class PowerJobs:
                 self._process = subprocess.Popen(
                     command,
                     cwd=REPO_ROOT,
-                    env={**os.environ, **self._environment},
+                    env={
+                        **os.environ,
+                        **self._environment,
+                        **({"STUDY_DEFINITION": str(definition)} if definition else {}),
+                    },
                     stdout=subprocess.DEVNULL,
                     stderr=errors,
                     preexec_fn=lambda: os.nice(NICENESS),  # noqa: PLW1509 (no threads yet)

@@ -43,6 +43,8 @@ POWER_FORMAT = "power/1"
 # there), the same as `python -m app simulate`'s.
 OBSERVERS: dict[str, ObserverParams] = OBSERVER_PARAMS
 DEFAULT_OBSERVER = DEFAULT_MODEL_OBSERVER
+# What a stored result says of its study besides its hash (the Pilot page compares study files).
+STUDY_KEYS = ("study_name", "study_file")
 # scipy's wilcoxon (method "auto") tests up to this many pairs with ties or zeros exhaustively.
 PERMUTATION_MAX_PAIRS = 13
 
@@ -148,6 +150,7 @@ class PowerResult:
             effect=array(data["effect"]),
             seconds=float(data["seconds"]),
             simulated=int(data["simulated"]),
+            extra={key: str(data[key]) for key in STUDY_KEYS if data.get(key) is not None},
         )
 
 
@@ -516,6 +519,7 @@ def power_curves(
         effect=effect,
         seconds=time.perf_counter() - started,
         simulated=runs * sum(ns),
+        extra={"study_name": runtime.definition.name, "study_file": runtime.definition.source},
     )
 
 

@@ -264,3 +264,67 @@ def test_the_cut_fraction_is_a_covariate_of_the_mixed_models_where_it_varies() -
     equal = analysis.linear_model(analysis.select_rows(responses, people))
     assert "cut_fraction" not in equal.formula and "(equal exposure)" in equal.note
     assert len(equal.terms) == 8
+
+
+# -- the Pilot page: the power of two study files side by side --------------------------------
+
+
+def test_the_pilot_page_compares_two_study_files(
+    settings: Settings, cache: Path, default_runtime: StudyRuntime
+) -> None:
+    from app import crud
+    from app.core.db import Database
+    from app.simulate.power import power_curves
+    from tests.app.admin_session import csrf_token
+
+    served = power_curves(default_runtime, ns=(4, 8), runs=3, seed=2)
+    assert served.extra["study_file"] == str(DEFAULT_DEFINITION_PATH)
+    db = Database(settings.database_url)
+    try:
+        with db.write() as session:
+            served_id = crud.add_power_run(session, result=served.to_dict())
+    finally:
+        db.dispose()
+    with TestClient(create_app(_settings(settings, cache, DEFAULT_DEFINITION_PATH))) as client:
+        sign_in(client)
+        page = client.get("/admin/pilot").text
+        # The served study, then the project's example studies.
+        offered = re.findall(r'<option value="([^"]*)"[^>]*>([^<]*)</option>', page)
+        studies = [(value, label) for value, label in offered if "toml" in label]
+        assert studies[0] == ("", "app/study/default.toml (served)")
+        assert ("studies/equal-exposure.toml", "studies/equal-exposure.toml") in studies
+        form = {"csrf_token": csrf_token(client, "/admin/pilot"), "sizes": "4 8", "runs": "3",
+                "seed": "2", "observer": "goal_inference"}  # fmt: skip
+        for bad in ("studies/nothing.toml", "../app/study/default.toml", "/etc/passwd"):
+            refused = client.post("/admin/pilot/power", data={**form, "study": bad})
+            assert refused.status_code == 422 and "unknown study file" in refused.text, bad
+        started = client.post(
+            "/admin/pilot/power",
+            data={**form, "study": "studies/equal-exposure.toml"},
+            follow_redirects=False,
+        )
+        assert started.status_code == 303
+        assert client.app.state.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
+        shown = client.get("/admin/pilot").text  # the newest: the equal-exposure study's
+        assert "Study file: <code>studies/equal-exposure.toml</code>" in shown
+        assert "STUDY_DEFINITION=studies/equal-exposure.toml python -m app power" in shown
+        assert '<option value="studies/equal-exposure.toml" selected>' in shown
+        equal_id = served_id + 1
+        assert f"/admin/pilot?run={equal_id}&amp;compare={served_id}" in shown
+        side = client.get(f"/admin/pilot?run={equal_id}&compare={served_id}")
+        assert side.status_code == 200
+        assert f"Side by side: simulation {equal_id} and simulation {served_id}" in side.text
+        table = side.text.split('class="analysis power-comparison"', 1)[1].split("</table>")[0]
+        cells = re.findall(r"<td[^>]*>(.*?)</td>", table, re.DOTALL)
+        # The served study's cluttered section-1 score test, its power at n = 4 and 8.
+        i = next(
+            k for k, t in enumerate(served.tests)
+            if (t.hypothesis, t.block, t.section) == ("H2", "cluttered", "1") and "score" in t.test
+        )  # fmt: skip
+        rows = [cells[k : k + 8] for k in range(0, len(cells), 8)]
+        row = next(r for r in rows if r[:4] == ["H2", "cluttered", served.tests[i].planner, "1"]
+                   and r[4] == served.tests[i].test)  # fmt: skip
+        assert [c.split(" · ")[1] for c in row[5:7]] == [f"{v:.2f}" for v in served.power[i]]
+        assert client.get(f"/admin/pilot?run={equal_id}&compare=99").status_code == 404
+        same = client.get(f"/admin/pilot?run={equal_id}&compare={equal_id}")
+        assert same.status_code == 422 and "two different" in same.text

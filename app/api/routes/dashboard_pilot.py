@@ -7,6 +7,7 @@ page lists the stored ones and shows the chosen one as a table and a figure (a P
 from __future__ import annotations
 
 import asyncio
+from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, Form, HTTPException, Request, status
@@ -26,6 +27,7 @@ from app.simulate.power import (
     OBSERVERS,
     PowerResult,
 )
+from app.study.definition_loader import load_definition
 
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
 
@@ -64,21 +66,38 @@ async def pilot_page(
     db: DatabaseDep,
     runtime: RuntimeDep,
     run: int | None = None,
+    compare: int | None = None,
 ) -> HTMLResponse:
-    """Stored power simulations, the chosen (else the newest) one in full, and the form."""
+    """Stored power simulations, the chosen (else the newest) one in full, and the form;
+    ``compare``: another stored simulation beside the chosen one (e.g. another study file)."""
     study_hash = runtime.definition.hash
 
-    def read() -> tuple[list[pilot.StoredPower], PowerResult | None, int]:
+    def read() -> tuple[list[pilot.StoredPower], PowerResult | None, PowerResult | None, int]:
         with db.read() as s:
             stored = pilot.stored_power(s, study_hash=study_hash)
             chosen = run if run is not None else (stored[0].id if stored else None)
             result = pilot.load_power(s, run_id=chosen) if chosen is not None else None
-            return stored, result, actions.count_simulated(s)
+            other = pilot.load_power(s, run_id=compare) if compare is not None else None
+            return stored, result, other, actions.count_simulated(s)
 
-    stored, result, simulated = await db.run(read)
+    stored, result, other, simulated = await db.run(read)
     if run is not None and result is None:
         raise HTTPException(404, f"there is no power simulation {run}")
     chosen_id = run if run is not None else (stored[0].id if stored else None)
+    if compare is not None and other is None:
+        raise HTTPException(404, f"there is no power simulation {compare} to compare with")
+    if compare is not None and (result is None or compare == chosen_id):
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            "choose two different stored simulations to compare",
+        )
+    comparison = pilot.compare_power(result, other) if result and other else None
+    files = pilot.study_files(runtime.definition.source)
+    shown_file = result.extra.get("study_file") if result else None
+    shown = next(
+        (key for key, path in files.items() if shown_file and path == Path(shown_file).resolve()),
+        pilot.SERVED_STUDY,
+    )
     job = _jobs(request).status()
     flash = flash_text(request)
     if flash is not None and not job.running:  # "started": not once it has finished
@@ -89,6 +108,7 @@ async def pilot_page(
         "runs": result.runs if result else DEFAULT_RUNS,
         "seed": result.seed if result else 0,
         "observer": result.observer if result else DEFAULT_OBSERVER,
+        "study": shown,
     }
     return render(
         request,
@@ -105,6 +125,11 @@ async def pilot_page(
         form=form,
         max_runs=MAX_RUNS,
         study_hash=study_hash,
+        study_files=[(key, pilot.study_label(path)) for key, path in files.items()],
+        study_label=pilot.study_label,
+        served_study=pilot.SERVED_STUDY,
+        compare_id=compare,
+        comparison=comparison,
     )
 
 
@@ -112,12 +137,15 @@ async def pilot_page(
 async def start_power(
     request: Request,
     session: AdminPageDep,
+    runtime: RuntimeDep,
     sizes: Annotated[str, Form(max_length=200)] = "",
     runs: Annotated[int, Form(ge=1, le=MAX_RUNS)] = DEFAULT_RUNS,
     seed: Annotated[int, Form(ge=0, le=2**31 - 1)] = 0,
     observer: Annotated[str, Form(max_length=64)] = DEFAULT_OBSERVER,
+    study: Annotated[str, Form(max_length=200)] = pilot.SERVED_STUDY,
 ) -> RedirectResponse:
-    """Start a power simulation (one at a time); the page shows its progress, then its result."""
+    """Start a power simulation (one at a time) of the served study or of one of
+    ``studies/*.toml``; the page shows its progress, then its result."""
     try:
         ns = parse_sizes(sizes)
     except ValueError as exc:
@@ -127,8 +155,27 @@ async def start_power(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             f"unknown observer; the observers: {', '.join(OBSERVERS)}",
         )
+    files = pilot.study_files(runtime.definition.source)
+    if study not in files:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            "unknown study file; choose the served study or one of the project's studies/*.toml "
+            "from the list",
+        )
+    try:  # a file that does not load fails here, with its reason, not in the child process
+        await asyncio.to_thread(load_definition, files[study])
+    except ValueError as exc:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT, f"the study file does not load: {exc}"
+        ) from None
+    definition = None if study == pilot.SERVED_STUDY else files[study]
     started = await asyncio.to_thread(
-        _jobs(request).start, ns=ns, runs=runs, seed=seed, observer=observer
+        _jobs(request).start,
+        ns=ns,
+        runs=runs,
+        seed=seed,
+        observer=observer,
+        definition=definition,
     )
     if not started:
         raise HTTPException(status.HTTP_409_CONFLICT, "a power simulation is running already")
