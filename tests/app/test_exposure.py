@@ -328,3 +328,24 @@ def test_the_pilot_page_compares_two_study_files(
         assert client.get(f"/admin/pilot?run={equal_id}&compare=99").status_code == 404
         same = client.get(f"/admin/pilot?run={equal_id}&compare={equal_id}")
         assert same.status_code == 422 and "two different" in same.text
+
+
+def test_the_readme_quotes_the_exposure_of_both_study_files(
+    default_runtime: StudyRuntime, equal_runtime: StudyRuntime
+) -> None:
+    readme = (REPO / "README.md").read_text()
+    section = readme.split("### Before you run: exposure", 1)[1].split("\n## ", 1)[0]
+    words = {"potential_field": "potential field", "bodden": "Bodden"}
+
+    def share(spread) -> str:  # type: ignore[no-untyped-def]
+        if round(100 * spread.low) == round(100 * spread.high):
+            return f"{100 * spread.mean:.0f} %"
+        return f"{100 * spread.mean:.0f} % ({100 * spread.low:.0f}–{100 * spread.high:.0f})"
+
+    def cm(spread) -> str:  # type: ignore[no-untyped-def]
+        return f"{100 * spread.mean:.1f} cm ({100 * spread.low:.1f}–{100 * spread.high:.1f})"
+
+    for runtime in (default_runtime, equal_runtime):
+        for row in study_exposure(runtime):
+            cells = " | ".join(f"{share(c.time_fraction)} | {cm(c.distance_m)}" for c in row.cuts)
+            assert f"| {words[row.planner]} | {cells} |" in section, (row.block, row.planner)
