@@ -225,6 +225,7 @@ def export(args: argparse.Namespace) -> int:
     definition = load_definition(settings.definition)
     runtime = build_runtime(definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
     db = Database(settings.database_url, pool_size=2)
+    selection = _selection(args)
     try:
         report = write_export(
             db,
@@ -233,6 +234,7 @@ def export(args: argparse.Namespace) -> int:
             with_external_ids=args.with_external_ids,
             required_external_param=settings.require_external_id,
             progress=lambda n: print(f"  {n} participants", end="\r", file=sys.stderr),
+            selection=selection,
         )
     except ExportRefused as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -241,19 +243,52 @@ def export(args: argparse.Namespace) -> int:
         db.dispose()
     rows = ", ".join(f"{name} {n}" for name, n in report.rows.items())
     print(f"Exported {report.participants} participants to {report.folder} (rows: {rows})")
+    print(f"Analysed (analysis.csv, descriptives.csv, figures/): {selection.words}")
+    if report.analysis_note:
+        print(f"Note: {report.analysis_note}")
     return 0
+
+
+def _selection(args: argparse.Namespace) -> Any:
+    """The analysis' selection from report's and export's --include-... flags."""
+    from app.experimenter.selection import SWITCHES, selection_of
+
+    return selection_of(**{s.field: bool(getattr(args, s.field)) for s in SWITCHES})
+
+
+def _add_selection_flags(parser: argparse.ArgumentParser, *, what: str) -> None:
+    from app.experimenter.selection import SWITCHES
+
+    group = parser.add_argument_group(
+        "whose rankings are analysed",
+        f"{what} By default completed live participants who are not excluded (as the "
+        "dashboard's Analysis page); each flag adds people, as the page's switches do.",
+    )
+    for switch in SWITCHES:
+        group.add_argument(switch.flag, dest=switch.field, action="store_true",
+                           help=f"analyse {switch.words} too")  # fmt: skip
 
 
 def report(args: argparse.Namespace) -> int:
     """Analyse the study's database and write the report page (with analysis.csv, figures)."""
     from app.core.db import Database
-    from app.experimenter.analysis import Selection
+    from app.core.migrate import is_at_head
     from app.experimenter.dataset import load_frames
-    from app.experimenter.report import write_report
+    from app.experimenter.report import write_report_files
     from app.study.definition_loader import load_definition
     from app.study.runtime import build_runtime
 
     settings = Settings()
+    if args.out.exists() and not args.out.is_dir():
+        print(f"error: {args.out} is a file; give a folder to write into", file=sys.stderr)
+        return 2
+    if not is_at_head(settings.database_url):
+        print(
+            "error: the database is not migrated to this version; start the server once "
+            "(python -m app serve applies the migrations) or check STUDY_DATABASE_URL",
+            file=sys.stderr,
+        )
+        return 2
     definition = load_definition(settings.definition)
     runtime = build_runtime(definition, rate_hz=settings.playback_hz, cache_dir=settings.cache_dir)
     db = Database(settings.database_url, pool_size=2)
@@ -262,14 +297,11 @@ def report(args: argparse.Namespace) -> int:
             responses, participants = load_frames(session, runtime)
     finally:
         db.dispose()
-    selection = Selection(
-        include_pilots=args.include_pilots,
-        include_simulated=args.include_simulated,
-        include_excluded=args.include_excluded,
-        include_incomplete=args.include_incomplete,
-    )
-    page = write_report(args.out, responses, participants, definition, selection)
-    print(f"Report written: {page} ({selection.words})")
+    selection = _selection(args)
+    written = write_report_files(args.out, responses, participants, definition, selection)
+    print(f"Report written: {written.page} ({selection.words})")
+    if written.note:
+        print(f"Note: {written.note}")
     return 0
 
 
@@ -357,13 +389,7 @@ def _add_power(sub: Any) -> None:
 def _add_report(sub: Any) -> None:
     p_report = sub.add_parser("report", help="write the analysis as one self-contained HTML page")
     p_report.add_argument("--out", required=True, type=Path, help="the folder to write into")
-    for who, words in (
-        ("pilots", "pilot participants"),
-        ("simulated", "simulated participants"),
-        ("excluded", "excluded participants"),
-        ("incomplete", "participants who have not completed (active, declined)"),
-    ):
-        p_report.add_argument(f"--include-{who}", action="store_true", help=f"analyse {words} too")
+    _add_selection_flags(p_report, what="The report, analysis.csv, descriptives.csv, figures/.")
     p_report.set_defaults(func=report)
 
 
@@ -388,6 +414,11 @@ def main(argv: list[str] | None = None) -> int:
         "--with-external-ids",
         action="store_true",
         help="keep recruitment ids (PROLIFIC_PID ...) instead of their keyed hash",
+    )
+    _add_selection_flags(
+        p_export,
+        what="analysis.csv, descriptives.csv and figures/ only: the data files (responses.csv, "
+        "participants.csv, ...) always hold everybody, flagged.",
     )
     p_export.set_defaults(func=export)
     _add_report(sub)

@@ -147,6 +147,51 @@ ANALYSIS_COLUMNS: tuple[Column, ...] = (
     Column("note", "string", "Why a test was not run, or what a fit reported"),
 )  # fmt: skip
 
+SELECTION_COLUMNS: tuple[Column, ...] = (
+    Column("selection", "string", "Whose rankings were analysed, in words (the same on every "
+           "row of the file)"),
+    Column("include_pilots", "boolean", "Pilot participants were analysed too "
+           "(--include-pilots)", allowed="true|false"),
+    Column("include_simulated", "boolean", "Simulated participants were analysed too "
+           "(--include-simulated)", allowed="true|false"),
+    Column("include_excluded", "boolean", "Excluded participants were analysed too "
+           "(--include-excluded)", allowed="true|false"),
+    Column("include_incomplete", "boolean", "Participants who had not completed (in progress, "
+           "declined) were analysed too (--include-incomplete); otherwise completed ones only",
+           allowed="true|false"),
+    Column("selection_note", "string", "Empty when rankings matched the selection; otherwise "
+           "who exists and which switch includes them (then the file's only row, if it has no "
+           "other, holds nothing else)"),
+)  # fmt: skip
+
+
+def descriptive_columns(ranking_size: int) -> tuple[Column, ...]:
+    """descriptives.csv: the Analysis page's descriptives, one row per block x planner x
+    section of the analysed (selected, non-practice, scored) rankings."""
+    ranks = range(1, ranking_size + 1)
+    return (
+        Column("block", "string", "The block (table layout)"),
+        Column("planner", "string", "The planner of the motions"),
+        Column("section", "integer", "The section after which the rankings were made"),
+        Column("n", "integer", "Rankings in this cell"),
+        Column("n_participants", "integer", "Participants with rankings in this cell"),
+        Column("n_correct", "integer", "Rankings whose rank 1 is the target"),
+        Column("accuracy", "number", "Top-1 accuracy: n_correct / n", unit="1"),
+        Column("accuracy_low", "number", "Lower end of its 95 % Wilson interval", unit="1"),
+        Column("accuracy_high", "number", "Upper end of its 95 % Wilson interval", unit="1"),
+        Column("mean_score", "number", "Mean rank-distance score (lower is better)",
+               unit="1 (balanced distance)"),
+        Column("median_score", "number", "Median rank-distance score",
+               unit="1 (balanced distance)"),
+        Column("n_incomplete", "integer",
+               "Rankings without the target (their score sums every rank)"),
+        *(Column(f"mean_balanced_distance_{k}", "number",
+                 f"Mean balanced distance of the guess at rank {k} (the paper's Figs. 4-5)",
+                 unit="1") for k in ranks),
+        *SELECTION_COLUMNS,
+    )  # fmt: skip
+
+
 CODEBOOK_COLUMNS: tuple[Column, ...] = (
     Column("file", "string", "The export file"),
     Column("name", "string", "The column"),

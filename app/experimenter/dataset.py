@@ -20,8 +20,10 @@ from sqlalchemy.orm import Session
 
 from app.experimenter.columns import PARTICIPANT_COLUMNS, response_columns
 from app.experimenter.preview import STUDY_XI_VARIANT
+from app.experimenter.pseudonym import participant_id
 from app.experimenter.scores import balanced_distance_table, score_with_table
 from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial
+from app.study.definition import DECLINED_SUFFIX, PREFER_NOT_TO_SAY
 from app.study.enrolment import EXTERNAL_ID_PARAMS
 from app.study.runtime import StudyRuntime
 from app.vocabulary import ParticipantKind
@@ -29,11 +31,6 @@ from planners import clutteredness
 
 BATCH = 200  # participants read at a time
 EXTERNAL_ID_HASH_CHARS = 16
-
-
-def participant_id(number: int) -> str:
-    """The export's pseudonymous id of a participant (their row number), e.g. "P00017"."""
-    return f"P{number:05d}"
 
 
 def keyed_hash(key: bytes, value: str) -> str:
@@ -108,6 +105,41 @@ class StudyFacts:
             if q.text_id is not None:
                 stored.append(q.text_id)
         return {item: (f"answer_{item}" if item in fixed else item) for item in stored}
+
+    @cached_property
+    def declined_columns(self) -> dict[str, str]:
+        """Number demographics id -> the participants.csv column saying it was declined
+        ("Prefer not to say"): <column>_declined, so the number column holds numbers only."""
+        return {
+            q.id: f"{self.answer_columns[q.id]}{DECLINED_SUFFIX}"
+            for q in self.definition.demographics
+            if q.kind == "number"
+        }
+
+    @cached_property
+    def number_items(self) -> frozenset[str]:
+        return frozenset(
+            q.id for q in self.definition.questions + self.definition.demographics
+            if q.kind == "number"
+        )  # fmt: skip
+
+    @cached_property
+    def answer_header(self) -> tuple[str, ...]:
+        """participants.csv's answer columns in order, each <id>_declined after its number."""
+        names: list[str] = []
+        declined = {self.answer_columns[item]: name for item, name in self.declined_columns.items()}
+        for column in self.answer_columns.values():
+            names.append(column)
+            if column in declined:
+                names.append(declined[column])
+        return tuple(names)
+
+
+def whole_number(value: Any) -> Any:
+    """A stored number answer as exported: 18, not 18.0 (other values as they are)."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
 
 
 @dataclass
@@ -304,7 +336,7 @@ def participant_row(
         "check_software_gl": None,
         "user_agent": participant.user_agent,
     }
-    row.update(dict.fromkeys(facts.answer_columns.values()))
+    row.update(dict.fromkeys(facts.answer_header))
     for answer in answers:
         if answer.kind == "check":
             row["check_webgl"] = answer.value.get("webgl")
@@ -314,8 +346,14 @@ def participant_row(
         elif answer.kind in ("question", "demographics"):
             for item_id, value in answer.value.items():
                 column = facts.answer_columns.get(item_id)
-                if column is not None:
-                    row[column] = value
+                if column is None:
+                    continue
+                declined = facts.declined_columns.get(item_id)
+                if declined is not None:
+                    row[declined] = value == PREFER_NOT_TO_SAY
+                    if value == PREFER_NOT_TO_SAY:
+                        value = None
+                row[column] = whole_number(value) if item_id in facts.number_items else value
     for name, value in sorted((participant.url_params or {}).items()):
         row[f"url_{name}"] = external(str(value)) if name in facts.private_params else value
     return row

@@ -1,12 +1,14 @@
 """The analysis as one self-contained HTML file (``python -m app report --out DIR``).
 
 The page embeds its figures as PNG data: URIs and its styles in the page: it opens anywhere,
-offline. Next to it: ``analysis.csv`` (the tests and model terms) and ``figures/`` (PNG, SVG).
+offline. Next to it: ``analysis.csv`` (the tests and model terms), ``descriptives.csv`` (the
+descriptives), both with the selection in columns, and ``figures/`` (PNG, SVG).
 """
 
 from __future__ import annotations
 
 import base64
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -14,15 +16,10 @@ import jinja2
 import pandas as pd
 
 from app.experimenter import figures
-from app.experimenter.analysis import (
-    CSV_COLUMNS,
-    AnalysisResult,
-    Selection,
-    analyse,
-    analysis_rows,
-)
-from app.experimenter.csvfile import write_csv
+from app.experimenter.analysis import AnalysisResult, Selection, analyse
 from app.experimenter.numbers import FILTERS
+from app.experimenter.selection import command
+from app.experimenter.tables import write_tables
 from app.study.definition import StudyDefinition
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
@@ -70,8 +67,10 @@ def data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def render_report(result: AnalysisResult, *, title: str, at: datetime | None = None) -> str:
-    """The report page's HTML."""
+def render_report(
+    result: AnalysisResult, *, title: str, at: datetime | None = None, nobody: str = ""
+) -> str:
+    """The report page's HTML (`nobody`: who exists when the selection matched no rankings)."""
     images = [
         {"name": name, "title": figures.TITLES[name],
          "src": data_uri(figures.figure_png(result, name))}
@@ -80,8 +79,42 @@ def render_report(result: AnalysisResult, *, title: str, at: datetime | None = N
     return (
         environment()
         .get_template(REPORT_TEMPLATE)
-        .render(result=result, title=title, images=images, at=(at or datetime.now(UTC)))
+        .render(
+            result=result,
+            title=title,
+            images=images,
+            at=(at or datetime.now(UTC)),
+            nobody=nobody,
+            command=command("report", result.selection),
+        )  # fmt: skip
     )
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    page: Path
+    rows: dict[str, int]  # data rows of analysis.csv and descriptives.csv
+    note: str  # "" when rankings matched, else who exists and which switch includes them
+
+
+def write_report_files(
+    out_dir: Path,
+    responses: pd.DataFrame,
+    participants: pd.DataFrame,
+    definition: StudyDefinition | None,
+    selection: Selection | None = None,
+) -> ReportFiles:
+    """Analyse and write the report page, analysis.csv, descriptives.csv and the figures into
+    `out_dir`."""
+    result = analyse_study(responses, participants, definition, selection)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    title = definition.title if definition is not None else "Legibility study"
+    size = definition.ranking_size if definition is not None else None
+    tables = write_tables(out_dir, result, responses, participants, ranking_size=size)
+    page = out_dir / REPORT_FILE
+    page.write_text(render_report(result, title=title, nobody=tables.note), encoding="utf-8")
+    figures.write_figures(result, out_dir / "figures")
+    return ReportFiles(page=page, rows=tables.rows, note=tables.note)
 
 
 def write_report(
@@ -91,12 +124,5 @@ def write_report(
     definition: StudyDefinition | None,
     selection: Selection | None = None,
 ) -> Path:
-    """Analyse and write the report page, analysis.csv and the figures into `out_dir`."""
-    result = analyse_study(responses, participants, definition, selection)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    title = definition.title if definition is not None else "Legibility study"
-    page = out_dir / REPORT_FILE
-    page.write_text(render_report(result, title=title), encoding="utf-8")
-    write_csv(out_dir / "analysis.csv", CSV_COLUMNS, analysis_rows(result))
-    figures.write_figures(result, out_dir / "figures")
-    return page
+    """Analyse and write the report's files into `out_dir`; returns the page."""
+    return write_report_files(out_dir, responses, participants, definition, selection).page

@@ -22,6 +22,7 @@ PREFER_NOT_TO_SAY = "Prefer not to say"
 QUESTION_KINDS: tuple[str, ...] = ("text", "number", "choice")
 DEFAULT_MAX_LENGTH = 2000
 OTHER_TEXT_SUFFIX = "_text"  # a choice's other-option text is stored as <id>_text
+DECLINED_SUFFIX = "_declined"  # the export's column: a number of the demographics declined
 OTHER_TEXT_MAX_LENGTH = 200
 MIN_SECTIONS = 2  # a ranking needs a section after it that completes the reach
 MIN_RANKING_SIZE = 2

@@ -18,6 +18,7 @@ from typing import Any
 
 from app.study.definition import (
     ANTIALIAS_CHOICES,
+    DECLINED_SUFFIX,
     DEFAULT_ANTIALIAS,
     DEFAULT_DEFINITION_PATH,
     DEFAULT_MAX_LENGTH,
@@ -192,7 +193,9 @@ class _Loader:
         )
         ids = [q.id for q in questions + demographics]
         text_ids = {q.text_id for q in questions + demographics if q.text_id}
-        for check in ("repeated", "text"):
+        # The export's <id>_declined column of each number on the demographics page.
+        declined_ids = {f"{q.id}{DECLINED_SUFFIX}" for q in demographics if q.kind == "number"}
+        for check in ("repeated", "text", "declined"):
             for index, item in enumerate(ids):
                 field = "questions" if index < len(questions) else "demographics"
                 offset = index if index < len(questions) else index - len(questions)
@@ -202,6 +205,11 @@ class _Loader:
                     raise self.fail(
                         f"{field}[{offset}].id",
                         f"{item!r} is where another item's other_text answer is stored",
+                    )
+                if check == "declined" and item in declined_ids:
+                    raise self.fail(
+                        f"{field}[{offset}].id",
+                        f"{item!r} is the export's column saying a number was declined",
                     )
         return StudyDefinition(
             name=name,

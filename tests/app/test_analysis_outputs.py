@@ -15,6 +15,7 @@ from fastapi.testclient import TestClient
 from app.api.routes import dashboard_analysis
 from app.experimenter import figures
 from app.experimenter.analysis import CSV_COLUMNS, Selection, analyse
+from app.experimenter.columns import SELECTION_COLUMNS
 from app.experimenter.report import REPORT_FILE, write_report
 from app.simulate.bot import walk
 from tests.app.admin_session import sign_in
@@ -80,7 +81,10 @@ def test_the_report_is_self_contained(
         assert words in html
     with (tmp_path / "report" / "analysis.csv").open(encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == list(CSV_COLUMNS)
+    assert list(rows[0]) == [*CSV_COLUMNS, *(c.name for c in SELECTION_COLUMNS)]
+    assert {r["selection"] for r in rows} == {Selection().words}
+    described = pd.read_csv(tmp_path / "report" / "descriptives.csv")
+    assert len(described) == len(analyse(*study, models=False).descriptives)
     assert {r["test"] for r in rows} >= {"Mann-Whitney U", "mixed linear", "mixed logistic"}
     assert len(list((tmp_path / "report" / "figures").iterdir())) == 6
 

@@ -19,6 +19,7 @@ from fastapi.testclient import TestClient
 from app.core.config import Settings
 from app.core.db import Database
 from app.experimenter import columns
+from app.experimenter.analysis import Selection
 from app.experimenter.csvfile import cell
 from app.experimenter.dataset import load_frames
 from app.experimenter.export import FILES, ExportRefused, write_export
@@ -61,9 +62,19 @@ def test_every_file_with_its_columns_and_rows(client: TestClient, tmp_path: Path
     names = sorted(p.name + ("/" if p.is_dir() else "") for p in (tmp_path / "out").iterdir())
     assert names == sorted(FILES)
     analysis = _read_csv(tmp_path / "out" / "analysis.csv")
-    assert analysis and list(analysis[0]) == [c.name for c in columns.ANALYSIS_COLUMNS]
-    assert {f.suffix for f in (tmp_path / "out" / "figures").iterdir()} == {".png", ".svg"}
+    selection = [c.name for c in columns.SELECTION_COLUMNS]
+    assert analysis and list(analysis[0]) == [
+        *(c.name for c in columns.ANALYSIS_COLUMNS),
+        *selection,
+    ]
+    assert {r["selection"] for r in analysis} == {Selection().words}
+    assert {r["include_pilots"] for r in analysis} == {"false"}
+    described = _read_csv(tmp_path / "out" / "descriptives.csv")
     size = runtime.definition.ranking_size
+    assert list(described[0]) == [c.name for c in columns.descriptive_columns(size)]
+    assert len(described) == len(runtime.definition.rank_after_sections)  # 1 block, 1 planner
+    assert {r["n_participants"] for r in described} == {"1"}  # the completer, not the pilot
+    assert {f.suffix for f in (tmp_path / "out" / "figures").iterdir()} == {".png", ".svg"}
     responses = _read_csv(tmp_path / "out" / "responses.csv")
     assert list(responses[0]) == [c.name for c in columns.response_columns(size)]
     # Two walked to the end (completer, pilot), each ranking after every ranked section;
@@ -187,7 +198,13 @@ def test_the_codebook_describes_every_column_of_every_file(
     assert list(book[0]) == ["file", "name", "type", "unit", "allowed", "description"]
     described = {(r["file"], r["name"]) for r in book}
     assert all(r["description"] for r in book)
-    for name in ("responses.csv", "participants.csv", "events.csv", "analysis.csv"):
+    for name in (
+        "responses.csv",
+        "participants.csv",
+        "events.csv",
+        "analysis.csv",
+        "descriptives.csv",
+    ):
         with (tmp_path / "out" / name).open(encoding="utf-8", newline="") as f:
             header = next(csv.reader(f))
         assert {(name, column) for column in header} <= described, name

@@ -8,8 +8,8 @@ Reading is one short transaction; the statistics run on a worker thread.
 from __future__ import annotations
 
 import asyncio
+from dataclasses import dataclass
 from typing import Annotated, Any
-from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
@@ -21,6 +21,8 @@ from app.experimenter.analysis import AnalysisResult, Selection
 from app.experimenter.analysis_cache import AnalysisCache, data_version
 from app.experimenter.dataset import load_frames
 from app.experimenter.report import analyse_study
+from app.experimenter.selection import command, people_of, query
+from app.experimenter.tables import empty_note
 from app.study.runtime import StudyRuntime
 
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
@@ -46,22 +48,20 @@ def _selection(
 SelectionDep = Annotated[Selection, Depends(_selection)]
 
 
-def _query(selection: Selection) -> str:
-    switches = {
-        "pilots": selection.include_pilots,
-        "simulated": selection.include_simulated,
-        "excluded": selection.include_excluded,
-        "incomplete": selection.include_incomplete,
-    }
-    return urlencode({k: "1" for k, on in switches.items() if on})
+@dataclass(frozen=True)
+class Analysed:
+    result: AnalysisResult
+    n_people: int
+    nobody: str  # "" when rankings matched, else who exists and which box includes them
 
 
 async def _analysis(
     request: Request, db: Any, runtime: StudyRuntime, selection: Selection, *, models: bool
-) -> tuple[AnalysisResult, int]:
-    """The analysis (and the number of participants) for this state of the data, computed
-    on a worker thread the first time and kept: reading thousands of participants and fitting
-    models takes seconds, and must not hold up the participants' requests."""
+) -> Analysed:
+    """The analysis (with the number of participants, and who exists when nobody matched)
+    for this state of the data, computed on a worker thread the first time and kept: reading
+    thousands of participants and fitting models takes seconds, and must not hold up the
+    participants' requests."""
     cache: AnalysisCache = request.app.state.analysis_cache
 
     def version() -> tuple[Any, ...]:
@@ -70,13 +70,14 @@ async def _analysis(
 
     key = (await db.run(version), selection, models)
 
-    def compute() -> tuple[AnalysisResult, int]:
+    def compute() -> Analysed:
         with db.read() as s:
             responses, participants = load_frames(s, runtime)
         result = analyse_study(
             responses, participants, runtime.definition, selection, models=models
         )
-        return result, len(participants)
+        nobody = empty_note(result, people_of(responses, participants), page=True)
+        return Analysed(result, len(participants), nobody)
 
     return await asyncio.to_thread(cache.get, key, compute)  # type: ignore[no-any-return]
 
@@ -91,17 +92,19 @@ async def analysis_page(
     models: Switch = False,
 ) -> HTMLResponse:
     """The analysis of the chosen participants' rankings (the mixed models when asked)."""
-    result, n_people = await _analysis(request, db, runtime, selection, models=models)
+    analysed = await _analysis(request, db, runtime, selection, models=models)
     return render(
         request,
         "analysis.html",
         session=session,
         nav="analysis",
-        result=result,
+        result=analysed.result,
         selection=selection,
-        n_people=n_people,
+        n_people=analysed.n_people,
+        nobody=analysed.nobody,
         models=models,
-        query=_query(selection),
+        query=query(selection),
+        command=command("report", selection),
         figure_names=figures.FIGURES,
         figure_titles=figures.TITLES,
     )
@@ -121,6 +124,6 @@ async def analysis_figure(
         raise HTTPException(
             404, f"there is no such figure; the figures: {', '.join(figures.FIGURES)}"
         )
-    result, _n = await _analysis(request, db, runtime, selection, models=False)
-    png = await asyncio.to_thread(figures.figure_png, result, name)
+    analysed = await _analysis(request, db, runtime, selection, models=False)
+    png = await asyncio.to_thread(figures.figure_png, analysed.result, name)
     return Response(png, media_type="image/png", headers=NO_STORE)
