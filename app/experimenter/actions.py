@@ -18,6 +18,7 @@ from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
 from app import crud
+from app.experimenter.pseudonym import row_id
 from app.models import (
     Answer,
     AuditEntry,
@@ -131,27 +132,31 @@ def include(session: Session, *, token: str, reason: str, at: datetime | None = 
 
 
 def find_token(session: Session, *, token_or_external_id: str) -> str:
-    """The token of the participant with this token or external (recruitment) id."""
+    """The token of the participant with this token, participant id (the exports' P00021)
+    or external (recruitment) id."""
     key = token_or_external_id.strip()
     if not key:
-        raise ActionRefused("give the participant's token or external id")
+        raise ActionRefused("give the participant's token, participant id or external id")
     # External ids are stored as "PARAMETER:value" (e.g. "PROLIFIC_PID:5f3c..."); either works.
     escaped = key.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+    by_id = row_id(key)  # both an id and someone's external id: refused below, as ambiguous
     tokens = list(
         session.scalars(
             select(Participant.token).where(
                 (Participant.token == key)
                 | (Participant.external_id == key)
                 | Participant.external_id.like(f"%:{escaped}", escape="\\")
+                | (Participant.id == (by_id if by_id is not None else -1))
             )
         )
     )
     if not tokens:
-        raise ParticipantNotFound("no participant has this token or external id")
+        raise ParticipantNotFound("no participant has this token, participant id or external id")
     if len(tokens) > 1:
         raise ActionRefused(
-            "several participants have this id under different link parameters; "
-            "give it with its parameter name (e.g. PROLIFIC_PID:...) or the token"
+            "several participants have this id (under different link parameters, or as a "
+            "participant id and an external id); give it with its parameter name (e.g. "
+            "PROLIFIC_PID:...) or the token"
         )
     return str(tokens[0])
 

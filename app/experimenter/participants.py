@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from app.experimenter.overview import activity_bucket
 from app.experimenter.progress import progress_words
+from app.experimenter.pseudonym import participant_id, row_id
 from app.models import Participant
 from app.study.flow import Step
 from app.vocabulary import STATUS_ALIASES, ParticipantKind, ParticipantStatus
@@ -32,7 +33,8 @@ class ParticipantQuery:
     kind: str | None = None
     excluded: bool | None = None
     activity: str | None = None  # one of ACTIVITIES (participants in progress only)
-    search: str | None = None  # part of the external id or the start of the token
+    search: str | None = None  # a participant id (P00021), part of the external id, or the
+    # start of the token
     started_from: datetime | None = None
     started_to: datetime | None = None
     sort: str = "started"
@@ -80,6 +82,11 @@ class ParticipantRow:
     exclusion_reason: str | None
     online: bool
     stalled: bool
+
+    @property
+    def pseudonym(self) -> str:
+        """The id the exports know them by, e.g. "P00021"."""
+        return participant_id(self.id)
 
     @property
     def flags(self) -> tuple[str, ...]:
@@ -130,10 +137,12 @@ def _conditions(
     if query.search:
         text = query.search.strip()
         escaped = text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+        number = row_id(text)
         conditions.append(
             or_(
                 Participant.external_id.ilike(f"%{escaped}%", escape="\\"),
                 Participant.token.like(f"{escaped}%", escape="\\"),
+                *([Participant.id == number] if number is not None else []),
             )
         )
     if query.started_from is not None:

@@ -17,6 +17,7 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.experimenter.pseudonym import participant_id as participant_pseudonym
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
 from app.viewer.hub import ViewState
@@ -298,6 +299,7 @@ class Replay:
     is_practice: bool
     preview: MotionPreview
     sections: tuple[ReplaySection, ...]
+    pseudonym: str = ""  # the id the exports know the participant by, e.g. "P00021"
 
 
 def camera_during(
@@ -422,6 +424,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
             poses=poses,
             fallback=study_camera(runtime, trial.block),
         ),
+        pseudonym=participant_pseudonym(participant_id),
     )
 
 

@@ -1,7 +1,7 @@
 """The one id a participant has outside the database: the export's pseudonym, e.g. "P00017".
 
-It is their row id (stored, never reused on PostgreSQL; see README "Getting the data out"), so the
-dashboard's lists and pages, its search and every export name a person the same way.
+It is their row id (stored), so the dashboard's lists and pages, its search, the erasure form and
+every export name a person the same way.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import re
 
 PREFIX = "P"
 DIGITS = 5
-_PSEUDONYM = re.compile(r"\s*[Pp]0*(\d{1,18})\s*")
+_PSEUDONYM = re.compile(rf"\s*[Pp](\d{{{DIGITS},18}})\s*")  # as written: P and 5 digits or more
 
 
 def participant_id(number: int) -> str:
@@ -19,7 +19,7 @@ def participant_id(number: int) -> str:
 
 
 def row_id(text: str) -> int | None:
-    """The row id a pseudonym names ("P00017", "p17", "P17" -> 17), or None if it is not one.
-    A bare number is not taken as a pseudonym (it may be part of an external id)."""
+    """The row id a pseudonym names ("P00017", "p00017" -> 17), or None if it is not one.
+    Only the written form counts: "p17" or "17" may be part of an external id."""
     found = _PSEUDONYM.fullmatch(text)
     return int(found.group(1)) if found else None

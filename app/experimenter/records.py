@@ -12,6 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, selectinload
 
 from app.experimenter.progress import progress_words
+from app.experimenter.pseudonym import participant_id
 from app.models import Answer, Event, Participant, Trial
 from app.study.definition import QuestionDef
 from app.study.runtime import StudyRuntime
@@ -108,6 +109,11 @@ class ParticipantDetail:
     events: tuple[EventRecord, ...]  # newest first, at most EVENTS_SHOWN
     events_total: int
     camera_events: int
+
+    @property
+    def pseudonym(self) -> str:
+        """The id the exports know them by, e.g. "P00021"."""
+        return participant_id(self.id)
 
 
 def ranked_objects(layout: Layout, ranking: list[int], target_id: int) -> tuple[RankedObject, ...]:
