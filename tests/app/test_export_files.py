@@ -245,3 +245,18 @@ def test_the_default_study_offers_no_option_read_as_missing() -> None:
     options = [o for q in definition.questions + definition.demographics for o in q.options]
     assert "No experience" in options
     assert not set(options) & (MISSING_WORDS | set(TRAPS))
+
+
+def test_the_readmes_pandas_snippet_reads_the_files_as_written(export: Path) -> None:
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("**Reading the files without traps.**") :]
+    code = section[section.index("```python\n") + len("```python\n") :]
+    code = code[: code.index("```")]
+    assert "keep_default_na=False" in code and 'na = ""' in section
+    names: dict[str, Any] = {}
+    exec(code.replace("DIR", str(export)), names)  # the snippet as a reader runs it
+    people, responses = names["people"], names["responses"]
+    assert people["age"].dropna().tolist() == [18]
+    assert people["age_declined"].dropna().tolist() == [False, True, True]
+    assert "'None" in set(people["more_legible"])  # the participant's word, not a gap
+    assert responses["rank_1"].notna().all() and not responses["correct"].isna().any()
