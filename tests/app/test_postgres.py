@@ -82,6 +82,8 @@ def test_the_dashboard_and_the_exports_on_postgresql(tmp_path) -> None:  # type:
             "/admin/study",
             "/admin/analysis?excluded=1&models=1",
             "/admin/downloads",
+            "/admin/downloads?excluded=1&incomplete=1",
+            "/admin/participants?search=P00001",
         ):
             assert client.get(path).status_code == 200, path
         state = client.app.state  # type: ignore[attr-defined]
