@@ -18,6 +18,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.experimenter.exposure import MotionCut, motion_cuts
+from app.experimenter.pseudonym import participant_id as participant_pseudonym
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
 from app.viewer.hub import ViewState
@@ -306,6 +307,7 @@ class Replay:
     is_practice: bool
     preview: MotionPreview
     sections: tuple[ReplaySection, ...]
+    pseudonym: str = ""  # the id the exports know the participant by, e.g. "P00021"
 
 
 def camera_during(
@@ -430,6 +432,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
             poses=poses,
             fallback=study_camera(runtime, trial.block),
         ),
+        pseudonym=participant_pseudonym(participant_id),
     )
 
 

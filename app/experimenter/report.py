@@ -1,13 +1,15 @@
 """The analysis as one self-contained HTML file (``python -m app report --out DIR``).
 
 The page embeds its figures as PNG data: URIs and its styles in the page: it opens anywhere,
-offline. Next to it: ``analysis.csv`` (the tests and model terms) and ``figures/`` (PNG, SVG).
+offline. Next to it: ``analysis.csv`` (the tests and model terms), ``descriptives.csv`` (the
+descriptives), both with the selection in columns, and ``figures/`` (PNG, SVG).
 """
 
 from __future__ import annotations
 
 import base64
 from collections.abc import Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -15,16 +17,11 @@ import jinja2
 import pandas as pd
 
 from app.experimenter import figures
-from app.experimenter.analysis import (
-    CSV_COLUMNS,
-    AnalysisResult,
-    Selection,
-    analyse,
-    analysis_rows,
-)
-from app.experimenter.csvfile import write_csv
+from app.experimenter.analysis import AnalysisResult, Selection, analyse
 from app.experimenter.exposure import EXPOSURE_TOLERANCE, PlannerExposure, exposure_gaps
 from app.experimenter.numbers import FILTERS
+from app.experimenter.selection import command
+from app.experimenter.tables import write_tables
 from app.study.definition import StudyDefinition
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
@@ -77,9 +74,11 @@ def render_report(
     *,
     title: str,
     at: datetime | None = None,
+    nobody: str = "",
     exposure: Sequence[PlannerExposure] = (),
 ) -> str:
-    """The report page's HTML; ``exposure`` (the study's, ``study_exposure``) adds its table."""
+    """The report page's HTML (`nobody`: who exists when the selection matched no rankings;
+    ``exposure``: the study's, ``study_exposure``, adds its table)."""
     images = [
         {"name": name, "title": figures.TITLES[name],
          "src": data_uri(figures.figure_png(result, name))}
@@ -93,11 +92,43 @@ def render_report(
             title=title,
             images=images,
             at=(at or datetime.now(UTC)),
+            nobody=nobody,
+            command=command("report", result.selection),
             exposure=tuple(exposure),
             exposure_gaps=exposure_gaps(exposure),
             exposure_tolerance=EXPOSURE_TOLERANCE,
-        )
+        )  # fmt: skip
     )
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    page: Path
+    rows: dict[str, int]  # data rows of analysis.csv and descriptives.csv
+    note: str  # "" when rankings matched, else who exists and which switch includes them
+
+
+def write_report_files(
+    out_dir: Path,
+    responses: pd.DataFrame,
+    participants: pd.DataFrame,
+    definition: StudyDefinition | None,
+    selection: Selection | None = None,
+    *,
+    exposure: Sequence[PlannerExposure] = (),
+) -> ReportFiles:
+    """Analyse and write the report page, analysis.csv, descriptives.csv and the figures into
+    `out_dir` (``exposure``: the study's exposure table, shown in the page)."""
+    result = analyse_study(responses, participants, definition, selection)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    title = definition.title if definition is not None else "Legibility study"
+    size = definition.ranking_size if definition is not None else None
+    tables = write_tables(out_dir, result, responses, participants, ranking_size=size)
+    page = out_dir / REPORT_FILE
+    html = render_report(result, title=title, nobody=tables.note, exposure=exposure)
+    page.write_text(html, encoding="utf-8")
+    figures.write_figures(result, out_dir / "figures")
+    return ReportFiles(page=page, rows=tables.rows, note=tables.note)
 
 
 def write_report(
@@ -109,13 +140,7 @@ def write_report(
     *,
     exposure: Sequence[PlannerExposure] = (),
 ) -> Path:
-    """Analyse and write the report page, analysis.csv and the figures into `out_dir`
-    (``exposure``: the study's exposure table, shown in the page)."""
-    result = analyse_study(responses, participants, definition, selection)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    title = definition.title if definition is not None else "Legibility study"
-    page = out_dir / REPORT_FILE
-    page.write_text(render_report(result, title=title, exposure=exposure), encoding="utf-8")
-    write_csv(out_dir / "analysis.csv", CSV_COLUMNS, analysis_rows(result))
-    figures.write_figures(result, out_dir / "figures")
-    return page
+    """Analyse and write the report's files into `out_dir`; returns the page."""
+    return write_report_files(
+        out_dir, responses, participants, definition, selection, exposure=exposure
+    ).page
