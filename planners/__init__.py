@@ -8,6 +8,8 @@ Public API:
 - ``plan_bodden(start, target, objects, *, heuristic="point_position", **params)``: the legible
   trajectory optimiser of Bodden et al. (15 keyframes, SLSQP). Shape: -> (N, 3).
 - ``plan_straight_line(start, target, n)``: the baseline. Shape: -> (n, 3).
+- ``PLANNERS`` (name -> planner) and ``planner_name(name)``: the name pages and figures show
+  (``PLANNER_NAMES``: "Potential field (entropy-scaled)", "Bodden et al.", "Straight line").
 - ``legibility(trajectory, goals, target, ...)`` (Dragan et al., f(t) = T - t) and the
   point-position observer ``point_position_ranking`` / ``observer_rankings``.
 - Simulated participants (``planners.observers``): Dragan et al.'s goal inference (the default
@@ -51,12 +53,14 @@ from planners.legibility import (
     point_position_ranking,
 )
 from planners.motions import (
+    PLANNER_NAMES,
     PLANNERS,
     Motion,
     MotionRequest,
     Timing,
     check_motions,
     keep_in_workspace,
+    planner_name,
     study_motions,
 )
 from planners.observers import (
@@ -98,6 +102,7 @@ __all__ = [
     "HEURISTICS",
     "OBJECT_SIZE",
     "PLANNERS",
+    "PLANNER_NAMES",
     "Q_HOME_RIGHT",
     "Q_REST_LEFT",
     "RIGHT_ARM_JOINTS",
@@ -141,6 +146,7 @@ __all__ = [
     "plan_potential_field",
     "plan_potential_field_result",
     "plan_straight_line",
+    "planner_name",
     "point_position_log_scores",
     "point_position_ranking",
     "project_to_image",

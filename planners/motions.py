@@ -100,6 +100,18 @@ PLANNERS: Mapping[str, PlanFn] = {
     "potential_field": _potential_field,
     "bodden": _bodden,
 }
+# Planner name -> the name pages, reports and figures show (the registry's one spelling).
+PLANNER_NAMES: Mapping[str, str] = {
+    "straight_line": "Straight line",
+    "potential_field": "Potential field (entropy-scaled)",
+    "bodden": "Bodden et al.",
+}
+
+
+def planner_name(planner: str) -> str:
+    """The display name of a planner of ``PLANNERS`` ("bodden" -> "Bodden et al."); a name the
+    registry does not know is shown as it is."""
+    return PLANNER_NAMES.get(planner, planner)
 
 
 @dataclass(frozen=True)

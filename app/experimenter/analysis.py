@@ -8,16 +8,23 @@ web framework; every statistic is the scipy/statsmodels function called on the s
   practice rows; switches add pilots, simulated, excluded and not-completed participants.
 - Descriptives per block x planner x section: rankings, participants, top-1 accuracy with a 95 %
   Wilson interval, mean and median rank-distance score, mean balanced distance per rank position.
-- The paper's tests: Shapiro-Wilk on the scores; H1 (clutter) Mann-Whitney U, uncluttered vs
-  cluttered scores per planner and section; H2 (planner) Wilcoxon signed-rank paired per
-  participant per block and section, on participant means of the score and (the paper's "first
-  rank" version) on participant top-1 accuracy. Holm's correction runs over each family (all H1
-  tests; all H2 tests).
-- Added, not in the paper: a linear mixed model of the score and a logistic mixed model of top-1
-  correctness (variational Bayes), participant and target as crossed random intercepts.
+- The paper's tests, each on three outcomes: the balanced distance of the rank-1 guess ("first
+  rank", the paper's reading: it reports its tests "for the first rank"), the whole
+  rank-distance score, and top-1 correctness. Shapiro-Wilk on the scores; H1 (clutter)
+  Mann-Whitney U, uncluttered vs cluttered rankings per planner and section (it treats rankings
+  as independent, as the paper did); H2 (planner) Wilcoxon signed-rank paired per participant
+  per block and section, on participant means, the definition's first-listed planner vs its
+  second-listed.
+- Added, not in the paper: H1 within subjects (every participant sees both blocks), Wilcoxon
+  signed-rank on participant means, uncluttered vs cluttered, per planner and section; a linear
+  mixed model of the score and a logistic mixed model of top-1 correctness (variational Bayes),
+  participant and target as crossed random intercepts.
+- Holm's correction runs over each family: all H1 tests (both designs, every outcome), and all
+  H2 tests.
 
 Effect sizes are rank-biserial correlations, oriented so that a positive value means the *first*
-named condition (``a`` in "a vs b") has the higher, i.e. worse, scores:
+named condition (``a`` in "a vs b") has the higher values: worse for the score and the first
+rank, better for top-1 accuracy (``EFFECT_SIGN`` says so in one sentence):
 
 - Mann-Whitney (independent samples a, b): r = 2 U_a / (n_a n_b) - 1 = P(a > b) - P(a < b),
   ties counting one half; U_a is scipy's statistic for ``mannwhitneyu(a, b)``.
@@ -31,7 +38,7 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -54,6 +61,25 @@ MIN_N = 3  # fewer observations (or pairs) than this: the test is not run, the r
 DEFAULT_BLOCKS = ("uncluttered", "cluttered")
 ADDED = "added, not in the paper"
 RANK_COLUMN = re.compile(r"^balanced_distance_(\d+)$")
+FIRST_RANK = "balanced_distance_1"  # the paper's "first rank": the rank-1 guess's distance
+TOP1 = "correct_share"  # top-1 correctness as 0/1 (its mean: top-1 accuracy)
+# The outcomes of H1 and H2: (column of the rows, Mann-Whitney's name, Wilcoxon's name); the
+# score's Mann-Whitney keeps its first name ("Mann-Whitney U"), which analysis.csv has had.
+OUTCOMES: tuple[tuple[str, str, str], ...] = (
+    ("rank_distance_score", "Mann-Whitney U", "Wilcoxon signed-rank (mean score)"),
+    (FIRST_RANK, "Mann-Whitney U (first rank)", "Wilcoxon signed-rank (first rank)"),
+    (TOP1, "Mann-Whitney U (top-1 accuracy)", "Wilcoxon signed-rank (top-1 accuracy)"),
+)
+# Where a test comes from (analysis.csv's origin column).
+PAPER = "the paper's test"
+PAPER_READING = "the paper's test and reading (first rank)"
+INDEPENDENT = "treats rankings as independent, as the paper did"
+ADDED_PAIRED = f"{ADDED}: within subjects, paired on participant means"
+EFFECT_SIGN = (
+    "Effect: rank-biserial correlation, positive when the first-named condition (the first "
+    "block; the study's first-listed planner) has the higher values, which for the score and "
+    "the first rank means worse guesses and for top-1 accuracy better ones."
+)
 
 
 @dataclass(frozen=True)
@@ -107,6 +133,11 @@ class TestResult:
     effect_size: float = math.nan  # rank-biserial correlation, see the module docstring
     p_holm: float = math.nan  # Holm-adjusted over the hypothesis' family (NaN for normality)
     note: str = ""
+    origin: str = PAPER  # the paper's test (and reading), or added (see PAPER, ADDED_PAIRED)
+
+    @property
+    def added(self) -> bool:
+        return self.origin.startswith(ADDED)
 
 
 @dataclass(frozen=True)
@@ -154,10 +185,23 @@ class AnalysisResult:
     h2: tuple[TestResult, ...]
     models: tuple[ModelFit, ...]
     notes: tuple[str, ...] = ()
+    n_objects: dict[str, int] = field(default_factory=dict)  # per block: its layout's objects
+    kinds: tuple[tuple[str, int], ...] = ()  # analysed participants per kind ("live", ...)
 
     @property
     def tests(self) -> tuple[TestResult, ...]:
         return self.normality + self.h1 + self.h2
+
+    @property
+    def only_simulated(self) -> bool:
+        """Every analysed participant is a simulated one (figures then say so across them)."""
+        return bool(self.kinds) and all(kind == "simulated" for kind, _ in self.kinds)
+
+    def chance(self, block: str) -> float:
+        """Top-1 accuracy of random guesses in the block: 1 / its layout's objects (NaN when
+        the layout is not known)."""
+        n = self.n_objects.get(block, 0)
+        return 1 / n if n > 0 else math.nan
 
     @property
     def empty(self) -> bool:
@@ -300,6 +344,7 @@ class Where:
 
     def result(self, test: str, n: int, **values: Any) -> TestResult:
         return TestResult(
+            origin=str(values.get("origin", PAPER)),
             hypothesis=self.hypothesis,
             block=self.block,
             planner=self.planner,
@@ -349,9 +394,11 @@ def rank_biserial_paired(differences: Sequence[float] | np.ndarray) -> float:
     return float((plus - minus) / (plus + minus))
 
 
-def mann_whitney(a: np.ndarray, b: np.ndarray, where: Where) -> TestResult:
+def mann_whitney(
+    a: np.ndarray, b: np.ndarray, where: Where, test: str = "Mann-Whitney U"
+) -> TestResult:
     """Two-sided Mann-Whitney U of a vs b (scipy.stats.mannwhitneyu, its default method)."""
-    test, n = "Mann-Whitney U", len(a) + len(b)
+    n = len(a) + len(b)
     if min(len(a), len(b)) < MIN_N:
         note = f"too few scores ({len(a)} vs {len(b)}; each group needs {MIN_N})"
         return where.result(test, n, note=note)
@@ -447,36 +494,68 @@ def normality_tests(rows: pd.DataFrame) -> tuple[TestResult, ...]:
     return (*per_cell, shapiro(_scores(rows)))
 
 
+def with_outcomes(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows with ``TOP1`` (top-1 correctness as 0.0/1.0) beside ``correct``."""
+    return rows.assign(**{TOP1: rows["correct"].astype(float)})
+
+
+def outcomes(rows: pd.DataFrame) -> tuple[tuple[str, str, str], ...]:
+    """The ``OUTCOMES`` the rows have (the first rank needs the balanced_distance_1 column)."""
+    return tuple(o for o in OUTCOMES if o[0] in rows)
+
+
+def _values(rows: pd.DataFrame, column: str) -> np.ndarray:
+    return rows[column].dropna().to_numpy(dtype=float)
+
+
+def _origin(column: str, origin: str) -> str:
+    """The paper's origin of a test of `column`: its reading when that is the first rank."""
+    return PAPER_READING if column == FIRST_RANK and origin == PAPER else origin
+
+
 def clutter_tests(
-    rows: pd.DataFrame, blocks: Sequence[str], sections: Sequence[int]
+    rows: pd.DataFrame,
+    blocks: Sequence[str],
+    sections: Sequence[int],
+    planners: Sequence[str] = (),
 ) -> tuple[TestResult, ...]:
-    """H1: per planner and section, scores of the first block vs the second (Mann-Whitney)."""
+    """H1: per planner (those of `planners` first, in its order) and section, the first block
+    vs the second, on each outcome: Mann-Whitney U of the rankings (as the paper did), and,
+    added, Wilcoxon signed-rank of the participants' means in either block. One Holm family."""
     pair = _two(blocks)
     if pair is None:
         return ()
     first, second = pair
+    rows = with_outcomes(rows)
     out = []
-    for planner in sorted(set(rows["planner"])):
+    for planner in _in_order(set(rows["planner"]), planners):
         for section in sections:
             cell = rows[(rows["planner"] == planner) & (rows["section"] == section)]
             where = Where("H1", f"{first} vs {second}", planner, str(section))
-            a = _scores(cell[cell["block"] == first])
-            out.append(mann_whitney(a, _scores(cell[cell["block"] == second]), where))
+            for column, test, _ in outcomes(rows):
+                a = _values(cell[cell["block"] == first], column)
+                b = _values(cell[cell["block"] == second], column)
+                origin = f"{_origin(column, PAPER)}; {INDEPENDENT}"
+                out.append(replace(mann_whitney(a, b, where, test), origin=origin))
+            for column, _, test in outcomes(rows):
+                a, b = paired_means(cell, pair, column, by="block")
+                out.append(replace(wilcoxon(a, b, where, test), origin=ADDED_PAIRED))
     return holm(out)
 
 
 def paired_means(
-    rows: pd.DataFrame, planners: tuple[str, str], column: str
+    rows: pd.DataFrame, pair: tuple[str, str], column: str, *, by: str = "planner"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per participant with rankings of both planners: the mean of `column` under each."""
-    means = rows.groupby(["participant_id", "planner"])[column].mean().unstack("planner")
-    for planner in planners:
-        if planner not in means:
-            means[planner] = np.nan
-    both = means[list(planners)].dropna()
+    """Per participant with rankings under both values of `by` (the two planners, or the two
+    blocks): the mean of `column` under each."""
+    means = rows.groupby(["participant_id", by])[column].mean().unstack(by)
+    for value in pair:
+        if value not in means:
+            means[value] = np.nan
+    both = means[list(pair)].dropna()
     return (
-        tidy_means(both[planners[0]].to_numpy(float)),
-        tidy_means(both[planners[1]].to_numpy(float)),
+        tidy_means(both[pair[0]].to_numpy(float)),
+        tidy_means(both[pair[1]].to_numpy(float)),
     )
 
 
@@ -493,23 +572,20 @@ def planner_tests(
     sections: Sequence[int],
     blocks: Sequence[str] = (),
 ) -> tuple[TestResult, ...]:
-    """H2: per block and section, paired per participant, first planner vs second (Wilcoxon),
-    on participant mean scores and on participant top-1 accuracy."""
+    """H2: per block and section, paired per participant, the first planner vs the second
+    (Wilcoxon signed-rank), on participant means of each outcome (score, first rank, top-1)."""
     pair = _two(planners)
     if pair is None:
         return ()
-    rows = rows.assign(correct_share=rows["correct"].astype(float))
+    rows = with_outcomes(rows)
     out = []
     for block in _in_order(set(rows["block"]), blocks):
         for section in sections:
             cell = rows[(rows["block"] == block) & (rows["section"] == section)]
-            for column, test in (
-                ("rank_distance_score", "Wilcoxon signed-rank (mean score)"),
-                ("correct_share", "Wilcoxon signed-rank (top-1 accuracy)"),
-            ):
+            for column, _, test in outcomes(rows):
                 a, b = paired_means(cell, pair, column)
                 where = Where("H2", str(block), f"{pair[0]} vs {pair[1]}", str(section))
-                out.append(wilcoxon(a, b, where, test))
+                out.append(replace(wilcoxon(a, b, where, test), origin=_origin(column, PAPER)))
     return holm(out)
 
 
@@ -682,8 +758,13 @@ def analyse(
     blocks: Sequence[str] | None = None,
     planners: Sequence[str] | None = None,
     models: bool = True,
+    n_objects: Mapping[str, int] | None = None,
 ) -> AnalysisResult:
-    """Select, describe, test and (``models``) fit the mixed models."""
+    """Select, describe, test and (``models``) fit the mixed models.
+
+    ``blocks`` and ``planners`` name H1's and H2's two (the study's order: first vs second);
+    ``n_objects`` each block's number of objects (the chance line of top-1 accuracy).
+    """
     rows = select_rows(responses, participants, selection)
     notes: list[str] = []
     missing = unscored(rows)
@@ -722,16 +803,27 @@ def analyse(
         rows=rows,
         descriptives=tuple(sorted(describe(rows), key=order)),
         normality=tuple(sorted(normality_tests(rows), key=order)) if not rows.empty else (),
-        h1=clutter_tests(rows, h1_blocks, sections),
+        h1=clutter_tests(rows, h1_blocks, sections, h2_planners),
         h2=planner_tests(rows, h2_planners, sections, h1_blocks),
         models=fits,
         notes=tuple(notes),
+        n_objects=dict(n_objects or {}),
+        kinds=_kinds(rows, participants),
     )
+
+
+def _kinds(rows: pd.DataFrame, participants: pd.DataFrame) -> tuple[tuple[str, int], ...]:
+    """The analysed participants counted per kind, in the participants frame's terms."""
+    if rows.empty or "kind" not in participants:
+        return ()
+    kind = participants.set_index(participants["participant_id"].astype(str))["kind"]
+    counts = kind[kind.index.isin(set(rows["participant_id"]))].astype(str).value_counts()
+    return tuple(sorted((str(k), int(v)) for k, v in counts.items()))
 
 
 CSV_COLUMNS = (
     "hypothesis", "block", "planner", "section", "test", "term", "statistic", "p_value",
-    "p_holm", "effect_size", "ci_low", "ci_high", "n", "note",
+    "p_holm", "effect_size", "ci_low", "ci_high", "n", "note", "origin",
 )  # fmt: skip
 
 
@@ -744,10 +836,12 @@ def analysis_rows(result: AnalysisResult) -> list[dict[str, Any]]:
             "section": t.section, "test": t.test, "term": "", "statistic": t.statistic,
             "p_value": t.p_value, "p_holm": t.p_holm, "effect_size": t.effect_size,
             "ci_low": math.nan, "ci_high": math.nan, "n": t.n, "note": t.note,
+            "origin": t.origin,
         })  # fmt: skip
     for m in result.models:
         head = {"hypothesis": ADDED, "block": "all", "planner": "all", "section": "all",
-                "test": m.kind, "p_holm": math.nan, "effect_size": math.nan, "n": m.n}  # fmt: skip
+                "test": m.kind, "p_holm": math.nan, "effect_size": math.nan, "n": m.n,
+                "origin": ADDED}  # fmt: skip
         if not m.ok:
             out.append({**head, "term": "", "statistic": math.nan, "p_value": math.nan,
                         "ci_low": math.nan, "ci_high": math.nan,

@@ -133,18 +133,25 @@ ANALYSIS_COLUMNS: tuple[Column, ...] = (
     Column("block", "string", "The block tested (all: the test spans blocks)"),
     Column("planner", "string", "The planner tested (all: the test spans planners)"),
     Column("section", "string", "The section after which the rankings were made (all: every)"),
-    Column("test", "string", "The test (Shapiro-Wilk, Mann-Whitney U, Wilcoxon signed-rank ...) "
-           "or the model (mixed linear, mixed logistic)"),
+    Column("test", "string", "The test and its outcome (Shapiro-Wilk; Mann-Whitney U: the "
+           "score, Mann-Whitney U (first rank), Mann-Whitney U (top-1 accuracy); Wilcoxon "
+           "signed-rank (mean score | first rank | top-1 accuracy)) or the model (mixed linear, "
+           "mixed logistic)"),
     Column("term", "string", "The model term (empty for tests)"),
     Column("statistic", "number", "The test statistic, or the model term's coefficient"),
     Column("p_value", "number", "Two-sided p value (Wald for the linear model's terms)"),
     Column("p_holm", "number", "p value Holm-corrected over its family (all H1; all H2 tests)"),
     Column("effect_size", "number", "Rank-biserial correlation; positive: the first-named "
-           "condition has the higher (worse) scores"),
+           "condition (block: the first; planner: the study's first-listed) has the higher "
+           "values (score and first rank: worse; top-1 accuracy: better)"),
     Column("ci_low", "number", "Lower end of the coefficient's 95 % interval (models)"),
     Column("ci_high", "number", "Upper end of the coefficient's 95 % interval (models)"),
     Column("n", "integer", "Observations: rankings, or pairs of participant means"),
     Column("note", "string", "Why a test was not run, or what a fit reported"),
+    Column("origin", "string", "The paper's test (and its reading, the first rank: the "
+           "balanced distance of the rank-1 guess; Mann-Whitney treats rankings as independent, "
+           "as the paper did), or added, not in the paper (H1 paired on participant means, the "
+           "mixed models)"),
 )  # fmt: skip
 
 CODEBOOK_COLUMNS: tuple[Column, ...] = (

@@ -24,6 +24,7 @@ from app.experimenter.analysis import (
 from app.experimenter.csvfile import write_csv
 from app.experimenter.numbers import FILTERS
 from app.study.definition import StudyDefinition
+from planners import load_layout
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 REPORT_TEMPLATE = "analysis_report.html"
@@ -51,6 +52,17 @@ def study_order(
     return (blocks if len(blocks) == 2 else None), (planners if len(planners) == 2 else None)
 
 
+def layout_sizes(definition: StudyDefinition | None) -> dict[str, int]:
+    """Each block's number of objects (a layout that does not load is left out)."""
+    sizes: dict[str, int] = {}
+    for block in definition.blocks if definition is not None else ():
+        try:
+            sizes[block.name] = len(load_layout(block.layout).objects)
+        except ValueError:
+            continue
+    return sizes
+
+
 def analyse_study(
     responses: pd.DataFrame,
     participants: pd.DataFrame,
@@ -63,7 +75,8 @@ def analyse_study(
     blocks, planners = study_order(definition)
     selection = selection or Selection()
     return analyse(responses, participants, selection=selection, blocks=blocks,
-                   planners=planners, models=models)  # fmt: skip
+                   planners=planners, models=models,
+                   n_objects=layout_sizes(definition))  # fmt: skip
 
 
 def data_uri(png: bytes) -> str:

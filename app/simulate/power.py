@@ -3,8 +3,10 @@
 ``power_curves`` runs ``runs`` simulated studies for each sample size n: n participants, each
 watching every (block, target, planner) motion of the study once and ranking after every ranked
 section (observers of ``planners.observers``, drawn per person), scored as the export scores
-them (``app.experimenter.scores``), and tested exactly as the analysis tests (its
-``normality_tests``, ``clutter_tests`` and ``planner_tests``, on the rows the analysis reads).
+them (``app.experimenter.scores``, with the balanced distance of the rank-1 guess, the paper's
+"first rank"), and tested exactly as the analysis tests (its ``normality_tests``,
+``clutter_tests`` and ``planner_tests``, on the rows the analysis reads, with the study's block
+and planner order: H2 is always the first-listed planner vs the second-listed).
 The power of a test is the share of runs with p < ``ALPHA`` (and, beside it, with Holm-corrected
 p < ``ALPHA``, Holm over the test's family as the analysis corrects it). The mixed models are left
 out: a fit takes seconds, hundreds of runs would take hours.
@@ -165,6 +167,7 @@ class StudyMotions:
     distances: tuple[np.ndarray, ...]
     sections: tuple[int, ...]
     xi_order: tuple[str, ...]  # the blocks, as the analysis orders them
+    planner_order: tuple[str, ...] = ()  # the definition's planners (H2: first vs second)
 
 
 def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
@@ -205,6 +208,7 @@ def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
         distances=tuple(distances),
         sections=tuple(sections),
         xi_order=tuple(b.name for b in definition.blocks),
+        planner_order=tuple(definition.planners),
     )
 
 
@@ -231,40 +235,60 @@ def score_rankings(rankings: np.ndarray, motions: StudyMotions) -> tuple[np.ndar
     return (ranked * before).sum(axis=-1), is_target[..., 0]
 
 
+def first_rank_distances(rankings: np.ndarray, motions: StudyMotions) -> np.ndarray:
+    """The paper's "first rank": the balanced distance of the rank-1 guess (0 when it is the
+    target), as responses.csv's ``balanced_distance_1``.
+
+    Shape: rankings (P, M, S, K) goal indices -> (P, M, S).
+    """
+    ranks = np.asarray(rankings)
+    first = np.empty(ranks.shape[:3])
+    for m, d in enumerate(motions.distances):
+        first[:, m, :] = d[ranks[:, m, :, 0]]
+    return first
+
+
 def response_frame(
-    scores: np.ndarray, correct: np.ndarray, motions: StudyMotions, *, first_id: int = 1
+    scores: np.ndarray,
+    correct: np.ndarray,
+    motions: StudyMotions,
+    *,
+    first_id: int = 1,
+    first: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """The rows the analysis reads, for one simulated study.
 
-    Shape: scores, correct (n, M, S) -> n * M * S rows (participant_id, block, planner,
-    section, target_id, rank_distance_score, correct).
+    Shape: scores, correct, first (the first rank's distance, optional) (n, M, S) -> n * M * S
+    rows (participant_id, block, planner, section, target_id, rank_distance_score, correct,
+    balanced_distance_1 when given).
     """
     n, m, s = scores.shape
     people = np.repeat(np.arange(first_id, first_id + n), m * s)
     motion = np.tile(np.repeat(np.arange(m), s), n)
     keys = np.array(motions.keys, dtype=object)
-    return pd.DataFrame(
-        {
-            "participant_id": [f"S{p:05d}" for p in people],
-            "block": keys[motion, 0].astype(str),
-            "planner": keys[motion, 2].astype(str),
-            "section": np.tile(np.array(motions.sections), n * m),
-            "target_id": keys[motion, 1].astype(int),
-            "rank_distance_score": scores.reshape(-1),
-            "correct": correct.reshape(-1),
-        }
-    )
+    columns = {
+        "participant_id": [f"S{p:05d}" for p in people],
+        "block": keys[motion, 0].astype(str),
+        "planner": keys[motion, 2].astype(str),
+        "section": np.tile(np.array(motions.sections), n * m),
+        "target_id": keys[motion, 1].astype(int),
+        "rank_distance_score": scores.reshape(-1),
+        "correct": correct.reshape(-1),
+    }
+    if first is not None:
+        columns[analysis.FIRST_RANK] = first.reshape(-1)
+    return pd.DataFrame(columns)
 
 
 def study_tests(rows: pd.DataFrame, motions: StudyMotions) -> tuple[analysis.TestResult, ...]:
     """The analysis's tests of one study's rows (normality, H1, H2), as ``analysis.analyse``
     runs them (the reference ``array_tests`` must agree with)."""
     blocks = analysis.compared_blocks(rows, motions.xi_order)
-    planners = analysis.compared_planners(rows)
+    planners = analysis.compared_planners(rows, motions.planner_order or None)
     sections = motions.sections
     return (
         *analysis.normality_tests(rows),
-        *analysis.clutter_tests(rows, blocks, sections),
+        *analysis.clutter_tests(rows, blocks, sections, planners),
         *analysis.planner_tests(rows, planners, sections, blocks),
     )
 
@@ -274,13 +298,15 @@ class _Cells:
     """Which motions form each cell of the tests (boolean masks over the motions)."""
 
     blocks: tuple[str, ...]  # H1's two blocks, least cluttered first
-    planners: tuple[str, ...]  # sorted, as the analysis compares them
+    planners: tuple[str, ...]  # the definition's order, as the analysis compares them
     mask: dict[tuple[str, str], np.ndarray]  # (block, planner) -> (M,) bool
 
 
 def _cells(motions: StudyMotions) -> _Cells:
     blocks = tuple(dict.fromkeys(k[0] for k in motions.keys))
-    planners = tuple(sorted({k[2] for k in motions.keys}))
+    present = {k[2] for k in motions.keys}
+    planners = tuple(p for p in motions.planner_order if p in present)
+    planners += tuple(sorted(present - set(planners)))
     key_block = np.array([k[0] for k in motions.keys])
     key_planner = np.array([k[2] for k in motions.keys])
     mask = {(b, p): (key_block == b) & (key_planner == p) for b in blocks for p in planners}
@@ -352,19 +378,42 @@ def wilcoxon_rows(
     return [r for r in results if r is not None]
 
 
+def _outcome_values(
+    scores: np.ndarray, correct: np.ndarray, first: np.ndarray | None
+) -> list[tuple[np.ndarray, str, str]]:
+    """The analysis' ``OUTCOMES`` as arrays: (values, Mann-Whitney's name, Wilcoxon's name)."""
+    arrays = {
+        "rank_distance_score": scores,
+        analysis.FIRST_RANK: first,
+        analysis.TOP1: correct.astype(float),
+    }
+    return [
+        (values, mann_whitney, wilcoxon)
+        for column, mann_whitney, wilcoxon in analysis.OUTCOMES
+        if (values := arrays[column]) is not None
+    ]
+
+
 def batch_tests(
-    scores: np.ndarray, correct: np.ndarray, motions: StudyMotions, cells: _Cells | None = None
+    scores: np.ndarray,
+    correct: np.ndarray,
+    motions: StudyMotions,
+    cells: _Cells | None = None,
+    *,
+    first: np.ndarray | None = None,
 ) -> list[tuple[analysis.TestResult, ...]]:
     """``study_tests`` of each of R simulated studies, from their arrays: the same test
-    functions on the same values, without building the rows.
+    functions on the same values, without building the rows (``first``: the first rank's
+    distances, whose tests run when given, as the analysis runs them when the rows have them).
 
-    Shape: scores, correct (R, n, M, S) -> R tuples of tests.
+    Shape: scores, correct, first (R, n, M, S) -> R tuples of tests.
     """
     cells = cells or _cells(motions)
     runs = scores.shape[0]
     sections = motions.sections
     col = {section: i for i, section in enumerate(sections)}
     where = analysis.Where
+    outcomes = _outcome_values(scores, correct, first)
     per_run: list[list[analysis.TestResult]] = [[] for _ in range(runs)]
     for r in range(runs):
         for b in sorted(cells.blocks):
@@ -376,29 +425,37 @@ def batch_tests(
                             analysis.shapiro(values, where("normality", b, p, str(s)))
                         )
         per_run[r].append(analysis.shapiro(scores[r].reshape(-1)))
-        if len(cells.blocks) == 2:
-            first, second = cells.blocks
-            h1 = []
-            for p in cells.planners:
-                for s in sections:
-                    x = scores[r][:, cells.mask[(first, p)], col[s]].reshape(-1)
-                    y = scores[r][:, cells.mask[(second, p)], col[s]].reshape(-1)
-                    place = where("H1", f"{first} vs {second}", p, str(s))
-                    h1.append(analysis.mann_whitney(x, y, place))
-            per_run[r].extend(analysis.holm(h1))
+
+    def means(values: np.ndarray, block: str, planner: str, section: int) -> np.ndarray:
+        """Each participant's mean in one cell, per run. Shape: (R, n, M, S) -> (R, n)."""
+        return analysis.tidy_means(values[:, :, cells.mask[(block, planner)], col[section]]
+                                   .mean(axis=2))  # fmt: skip
+
+    if len(cells.blocks) == 2:
+        first_block, second_block = cells.blocks
+        h1: list[list[analysis.TestResult]] = [[] for _ in range(runs)]
+        for p in cells.planners:
+            for s in sections:
+                place = where("H1", f"{first_block} vs {second_block}", p, str(s))
+                for values, test, _ in outcomes:
+                    for r in range(runs):
+                        x = values[r][:, cells.mask[(first_block, p)], col[s]].reshape(-1)
+                        y = values[r][:, cells.mask[(second_block, p)], col[s]].reshape(-1)
+                        h1[r].append(analysis.mann_whitney(x, y, place, test))
+                for values, _, test in outcomes:
+                    x, y = means(values, first_block, p, s), means(values, second_block, p, s)
+                    for r, result in enumerate(wilcoxon_rows(x, y, place, test)):
+                        h1[r].append(result)
+        for r in range(runs):
+            per_run[r].extend(analysis.holm(h1[r]))
     if len(cells.planners) == 2:
         p0, p1 = cells.planners
-        shares = correct.astype(float)
         h2: list[list[analysis.TestResult]] = [[] for _ in range(runs)]
         for b in cells.blocks:
             for s in sections:
                 place = where("H2", b, f"{p0} vs {p1}", str(s))
-                for values, test in (
-                    (scores, "Wilcoxon signed-rank (mean score)"),
-                    (shares, "Wilcoxon signed-rank (top-1 accuracy)"),
-                ):
-                    x = analysis.tidy_means(values[:, :, cells.mask[(b, p0)], col[s]].mean(axis=2))
-                    y = analysis.tidy_means(values[:, :, cells.mask[(b, p1)], col[s]].mean(axis=2))
+                for values, _, test in outcomes:
+                    x, y = means(values, b, p0, s), means(values, b, p1, s)
                     for r, result in enumerate(wilcoxon_rows(x, y, place, test)):
                         h2[r].append(result)
         for r in range(runs):
@@ -469,8 +526,10 @@ def power_curves(
             batch = min(per_batch, runs - first)
             rankings = simulate_rankings(motions.seen, params, batch * n, rng, size=size)
             scores, correct = score_rankings(rankings, motions)
+            first_ranks = first_rank_distances(rankings, motions)
             shape = (batch, n, *scores.shape[1:])
-            tested = batch_tests(scores.reshape(shape), correct.reshape(shape), motions, cells)
+            tested = batch_tests(scores.reshape(shape), correct.reshape(shape), motions, cells,
+                                 first=first_ranks.reshape(shape))  # fmt: skip
             for run_tests in tested:
                 for test in run_tests:
                     key = _key(test)

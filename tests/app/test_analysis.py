@@ -142,23 +142,42 @@ def test_shapiro_per_cell_and_overall(
     assert overall.n == len(analysed)
 
 
+H1_MANN_WHITNEY = {
+    "Mann-Whitney U": "rank_distance_score",
+    "Mann-Whitney U (first rank)": "balanced_distance_1",
+    "Mann-Whitney U (top-1 accuracy)": "correct",
+}
+WILCOXON = {
+    "Wilcoxon signed-rank (mean score)": "rank_distance_score",
+    "Wilcoxon signed-rank (first rank)": "balanced_distance_1",
+    "Wilcoxon signed-rank (top-1 accuracy)": "correct",
+}
+
+
 def test_h1_is_mann_whitney_with_holm(
     study: tuple[pd.DataFrame, pd.DataFrame], result: analysis.AnalysisResult
 ) -> None:
     responses, _ = study
     assert result.blocks == ("uncluttered", "cluttered")
-    assert len(result.h1) == 4
-    for t in result.h1:
-        a = _cell(responses, "uncluttered", t.planner, int(t.section))["rank_distance_score"]
-        b = _cell(responses, "cluttered", t.planner, int(t.section))["rank_distance_score"]
+    assert len(result.h1) == 2 * 2 * 6  # planner x section x (3 outcomes x 2 designs)
+    mann_whitney = [t for t in result.h1 if t.test.startswith("Mann-Whitney")]
+    assert len(mann_whitney) == 12
+    for t in mann_whitney:
+        column = H1_MANN_WHITNEY[t.test]
+        a = _cell(responses, "uncluttered", t.planner, int(t.section))[column].astype(float)
+        b = _cell(responses, "cluttered", t.planner, int(t.section))[column].astype(float)
         expected = stats.mannwhitneyu(a, b, alternative="two-sided")
-        assert t.block == "uncluttered vs cluttered" and t.test == "Mann-Whitney U"
+        assert t.block == "uncluttered vs cluttered"
         assert (t.statistic, t.p_value) == pytest.approx((expected.statistic, expected.pvalue))
         assert t.effect_size == pytest.approx(2 * expected.statistic / (len(a) * len(b)) - 1)
         assert t.n == len(a) + len(b)
+        assert t.origin.endswith("treats rankings as independent, as the paper did")
+        assert not t.added
+    # One family: every H1 test, both designs and every outcome.
     holm = multipletests([t.p_value for t in result.h1], method="holm")[1]
     assert [t.p_holm for t in result.h1] == pytest.approx(list(holm))
-    assert all(t.effect_size < 0 for t in result.h1)  # the cluttered block scores worse
+    scores = [t for t in mann_whitney if t.test == "Mann-Whitney U"]
+    assert all(t.effect_size < 0 for t in scores)  # the cluttered block scores worse
 
 
 def test_h2_is_wilcoxon_on_participant_means_with_holm(
@@ -166,10 +185,10 @@ def test_h2_is_wilcoxon_on_participant_means_with_holm(
 ) -> None:
     responses, _ = study
     assert result.planners == ("bodden", "potential_field")
-    assert len(result.h2) == 2 * 2 * 2  # block x section x (score, top-1)
+    assert len(result.h2) == 2 * 2 * 3  # block x section x (score, first rank, top-1)
     for t in result.h2:
         assert t.planner == "bodden vs potential_field"
-        column = "rank_distance_score" if "mean score" in t.test else "correct"
+        column = WILCOXON[t.test]
         cells = [_cell(responses, t.block, p, int(t.section)) for p in result.planners]
         a, b = (c.groupby("participant_id")[column].mean().sort_index() for c in cells)
         expected = stats.wilcoxon(a.to_numpy(float), b.to_numpy(float))
@@ -242,8 +261,11 @@ def test_equal_scores_and_zero_differences_are_noted() -> None:
     ]
     people = pd.DataFrame([participant_row(f"p{i}") for i in range(4)])
     result = analyse(pd.DataFrame(rows), people)
-    assert all(t.note == "all scores are equal" for t in result.normality + result.h1)
-    assert all(t.note == "every difference is zero" for t in result.h2)
+    mann_whitney = [t for t in result.h1 if t.test.startswith("Mann-Whitney")]
+    paired = [t for t in result.h1 if t.test.startswith("Wilcoxon")]
+    assert len(mann_whitney) == len(paired) == 2 * 3  # section 1 (a, b) x 3 outcomes
+    assert all(t.note == "all scores are equal" for t in result.normality + tuple(mann_whitney))
+    assert all(t.note == "every difference is zero" for t in (*paired, *result.h2))
 
 
 def test_block_and_planner_names_from_parameters() -> None:
@@ -264,7 +286,11 @@ def test_block_and_planner_names_from_parameters() -> None:
     )
     assert {t.block for t in named.h1} == {"open vs dense"}
     assert {t.planner for t in named.h2} == {"c vs a"}
-    assert all(not math.isnan(t.statistic) for t in named.h1)
+    scored = [
+        t for t in named.h1 if t.test in ("Mann-Whitney U", "Wilcoxon signed-rank (mean score)")
+    ]
+    assert len(scored) == 3 * 2 * 2 and all(not math.isnan(t.statistic) for t in scored)
+    assert [t.planner for t in named.h1[::12]] == ["c", "a", "b"]  # H2's order first
 
 
 def test_no_rows_at_all() -> None:
@@ -359,3 +385,143 @@ def test_rank_biserial_from_ranks_equals_the_pairwise_definition(
     diff = x[:, None] - y[None, :]
     pairwise = (np.sum(diff > 0) - np.sum(diff < 0)) / diff.size
     assert analysis.rank_biserial_independent(x, y) == pytest.approx(pairwise)
+
+
+# --- the paper's "first rank" and the within-subjects H1 -----------------------------------
+
+
+def _hand_built() -> tuple[pd.DataFrame, pd.DataFrame, dict[tuple[str, str, str], list[float]]]:
+    """Six participants, two targets per block x planner (section 1), first-rank distances
+    written out: d[(participant, block, planner)] lists the rank-1 guess's distance per
+    target (0.0: rank 1 was the target)."""
+    d = {
+        ("p0", "uncluttered", "pf"): [0.0, 0.0], ("p0", "uncluttered", "bo"): [0.0, 0.5],
+        ("p0", "cluttered", "pf"): [0.25, 0.0], ("p0", "cluttered", "bo"): [1.0, 1.25],
+        ("p1", "uncluttered", "pf"): [0.5, 0.0], ("p1", "uncluttered", "bo"): [0.0, 0.0],
+        ("p1", "cluttered", "pf"): [0.0, 0.75], ("p1", "cluttered", "bo"): [1.5, 0.5],
+        ("p2", "uncluttered", "pf"): [0.0, 0.0], ("p2", "uncluttered", "bo"): [0.75, 0.0],
+        ("p2", "cluttered", "pf"): [0.25, 0.5], ("p2", "cluttered", "bo"): [0.5, 0.0],
+        ("p3", "uncluttered", "pf"): [0.0, 0.75], ("p3", "uncluttered", "bo"): [0.0, 0.0],
+        ("p3", "cluttered", "pf"): [0.0, 0.0], ("p3", "cluttered", "bo"): [1.75, 1.0],
+        ("p4", "uncluttered", "pf"): [0.0, 0.0], ("p4", "uncluttered", "bo"): [0.25, 0.25],
+        ("p4", "cluttered", "pf"): [0.5, 1.0], ("p4", "cluttered", "bo"): [0.75, 1.5],
+        ("p5", "uncluttered", "pf"): [0.25, 0.0], ("p5", "uncluttered", "bo"): [0.0, 0.0],
+        ("p5", "cluttered", "pf"): [1.25, 0.0], ("p5", "cluttered", "bo"): [0.0, 0.5],
+    }  # fmt: skip
+    # Values in quarters: every mean is exact, so the test sees the ties the data have.
+    rows = []
+    for (pid, block, planner), firsts in d.items():
+        for target, first in enumerate(firsts, start=1):
+            # A far first guess: the target comes third, after a second guess 0.5 away.
+            rank = 1 if first == 0.0 else 2 if first < 1.0 else 3
+            second = 0.0 if rank == 2 else 0.5
+            rows.append(ranking_row(
+                pid, block=block, planner=planner, target_id=target, target_rank=rank,
+                score=first + (second if rank == 3 else 0.0),
+                distances=(first, second, 0.0 if rank == 3 else 1.0, 1.5, 2.0),
+            ))  # fmt: skip
+    people = pd.DataFrame([participant_row(f"p{i}") for i in range(6)])
+    return pd.DataFrame(rows), people, d
+
+
+def _one(tests: tuple[analysis.TestResult, ...], **where: str) -> analysis.TestResult:
+    (found,) = [t for t in tests if all(getattr(t, k) == v for k, v in where.items())]
+    return found
+
+
+def test_the_first_rank_tests_are_scipys_on_hand_built_data() -> None:
+    responses, people, d = _hand_built()
+    result = analyse(responses, people, blocks=("uncluttered", "cluttered"),
+                     planners=("pf", "bo"), models=False)  # fmt: skip
+    people_ids = [f"p{i}" for i in range(6)]
+    # H1 as the paper ran it: every ranking's first-rank distance, uncluttered vs cluttered.
+    for planner in ("pf", "bo"):
+        a = [v for p in people_ids for v in d[(p, "uncluttered", planner)]]
+        b = [v for p in people_ids for v in d[(p, "cluttered", planner)]]
+        expected = stats.mannwhitneyu(a, b, alternative="two-sided")
+        t = _one(result.h1, planner=planner, test="Mann-Whitney U (first rank)")
+        assert (t.statistic, t.p_value) == pytest.approx((expected.statistic, expected.pvalue))
+        assert t.n == 24 and t.origin.startswith(analysis.PAPER_READING)
+    # H2, as the paper reports it ("Wilcoxon signed-rank test for the first rank"): each
+    # participant's mean first-rank distance with the first-listed planner vs the second.
+    for block in ("uncluttered", "cluttered"):
+        a = [sum(d[(p, block, "pf")]) / 2 for p in people_ids]
+        b = [sum(d[(p, block, "bo")]) / 2 for p in people_ids]
+        expected = stats.wilcoxon(a, b)
+        t = _one(result.h2, block=block, test="Wilcoxon signed-rank (first rank)")
+        assert (t.statistic, t.p_value) == pytest.approx((expected.statistic, expected.pvalue))
+        assert t.planner == "pf vs bo" and t.n == 6
+        assert t.effect_size == pytest.approx(analysis.rank_biserial_paired(np.subtract(a, b)))
+        assert t.origin == analysis.PAPER_READING
+    # The three readings disagree on these data, which is why each is a row of its own.
+    cluttered = {t.test: t.p_value for t in result.h2 if t.block == "cluttered"}
+    assert len(set(cluttered.values())) == 3
+
+
+def test_the_within_subjects_h1_is_scipys_wilcoxon_on_participant_means() -> None:
+    responses, people, d = _hand_built()
+    result = analyse(responses, people, blocks=("uncluttered", "cluttered"),
+                     planners=("pf", "bo"), models=False)  # fmt: skip
+    for planner in ("pf", "bo"):
+        for test, column in WILCOXON.items():
+            uncluttered, cluttered = [], []
+            for p in (f"p{i}" for i in range(6)):
+                means = []
+                for block in ("uncluttered", "cluttered"):
+                    mine = responses[(responses["participant_id"] == p)
+                                     & (responses["block"] == block)
+                                     & (responses["planner"] == planner)]  # fmt: skip
+                    values = [float(v) for v in mine[column]]
+                    means.append(sum(values) / len(values))
+                uncluttered.append(means[0])
+                cluttered.append(means[1])
+            t = _one(result.h1, planner=planner, test=test)
+            assert t.added and t.origin == analysis.ADDED_PAIRED
+            assert t.n == 6
+            if np.allclose(uncluttered, cluttered):
+                assert t.note == "every difference is zero"
+                continue
+            expected = stats.wilcoxon(uncluttered, cluttered)
+            assert (t.statistic, t.p_value) == pytest.approx(
+                (expected.statistic, expected.pvalue)
+            ), (planner, test)
+            assert t.effect_size == pytest.approx(
+                analysis.rank_biserial_paired(np.subtract(uncluttered, cluttered))
+            )
+    # Paired and independent tests are one Holm family.
+    holm = multipletests([t.p_value for t in result.h1], method="holm")[1]
+    assert [t.p_holm for t in result.h1] == pytest.approx(list(holm))
+
+
+def test_the_planner_order_is_the_given_one_and_flips_label_and_sign(
+    study: tuple[pd.DataFrame, pd.DataFrame],
+) -> None:
+    forward = analyse(*study, planners=("potential_field", "bodden"), models=False)
+    backward = analyse(*study, planners=("bodden", "potential_field"), models=False)
+    assert {t.planner for t in forward.h2} == {"potential_field vs bodden"}
+    assert {t.planner for t in backward.h2} == {"bodden vs potential_field"}
+    assert len(forward.h2) == len(backward.h2) == 12
+    for f, b in zip(forward.h2, backward.h2, strict=True):
+        assert (f.block, f.section, f.test) == (b.block, b.section, b.test)
+        assert f.p_value == pytest.approx(b.p_value) and f.statistic == pytest.approx(b.statistic)
+        assert f.effect_size == pytest.approx(-b.effect_size)
+    # The same order everywhere: descriptives and H1 list the first-listed planner first.
+    assert [c.planner for c in forward.descriptives[:2]] == ["potential_field"] * 2
+    assert forward.h1[0].planner == "potential_field" and backward.h1[0].planner == "bodden"
+    # Bodden's planner scores worse in clutter in these data: the sign says which way.
+    score = _one(forward.h2, block="cluttered", section="1",
+                 test="Wilcoxon signed-rank (mean score)")  # fmt: skip
+    assert score.effect_size < 0  # potential field (first-listed) lower, i.e. better
+
+
+def test_analysis_rows_say_where_each_test_comes_from(result: analysis.AnalysisResult) -> None:
+    rows = analysis_rows(result)
+    origins = {(r["hypothesis"], r["test"]): r["origin"] for r in rows}
+    assert origins[("H1", "Mann-Whitney U (first rank)")] == (
+        "the paper's test and reading (first rank); treats rankings as independent, as the "
+        "paper did"
+    )
+    assert origins[("H1", "Wilcoxon signed-rank (mean score)")].startswith(analysis.ADDED)
+    assert origins[("H2", "Wilcoxon signed-rank (first rank)")] == analysis.PAPER_READING
+    assert origins[("H2", "Wilcoxon signed-rank (mean score)")] == analysis.PAPER
+    assert origins[(analysis.ADDED, "mixed linear")] == analysis.ADDED

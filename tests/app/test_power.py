@@ -68,6 +68,7 @@ def test_the_simulated_motions_are_the_studys_analysed_ones(
 def test_scores_are_the_exports_scores(runtime: StudyRuntime, motions: power.StudyMotions) -> None:
     rankings = simulate_rankings(motions.seen, ObserverParams(), 8, np.random.default_rng(3))
     scores, correct = power.score_rankings(rankings, motions)
+    first = power.first_rank_distances(rankings, motions)
     for m, key in enumerate(motions.keys):
         layout = runtime.layouts[key[0]]
         table = {i: float(d) for i, d in zip(layout.ids, motions.distances[m], strict=True)}
@@ -77,6 +78,8 @@ def test_scores_are_the_exports_scores(runtime: StudyRuntime, motions: power.Stu
                 expected = score_with_table(ids, key[1], table)
                 assert scores[p, m, s] == pytest.approx(expected.score, abs=1e-12)
                 assert correct[p, m, s] == expected.correct
+                # The first rank: balanced_distance_1, the rank-1 guess's distance.
+                assert first[p, m, s] == pytest.approx(table[ids[0]], abs=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -113,11 +116,15 @@ def test_batch_tests_are_the_analysis_tests_of_the_rows(
     runs = 2
     rankings = simulate_rankings(motions.seen, ObserverParams(), runs * n, np.random.default_rng(n))
     scores, correct = power.score_rankings(rankings, motions)
+    first = power.first_rank_distances(rankings, motions)
     shape = (runs, n, *scores.shape[1:])
-    batched = power.batch_tests(scores.reshape(shape), correct.reshape(shape), motions)
+    batched = power.batch_tests(
+        scores.reshape(shape), correct.reshape(shape), motions, first=first.reshape(shape)
+    )
     for r in range(runs):
         people = slice(r * n, (r + 1) * n)
-        rows = power.response_frame(scores[people], correct[people], motions)
+        rows = power.response_frame(scores[people], correct[people], motions,
+                                    first=first[people])  # fmt: skip
         reference = {
             (t.hypothesis, t.block, t.planner, t.section, t.test): t
             for t in power.study_tests(rows, motions)
@@ -125,6 +132,10 @@ def test_batch_tests_are_the_analysis_tests_of_the_rows(
         got = {(t.hypothesis, t.block, t.planner, t.section, t.test): t for t in batched[r]}
         assert got.keys() == reference.keys()
         assert {k[0] for k in got} == {"normality", "H1", "H2"}
+        tests = {k[4] for k in got}
+        assert {"Mann-Whitney U (first rank)", "Wilcoxon signed-rank (first rank)"} <= tests
+        # The study's planner order: H2 is the first-listed planner vs the second-listed.
+        assert {k[2] for k in got if k[0] == "H2"} == {"potential_field vs bodden"}
         for key, expected in reference.items():
             for field in ("p_value", "p_holm", "statistic", "effect_size"):
                 value, want = getattr(got[key], field), getattr(expected, field)
@@ -140,7 +151,10 @@ def _power(result: power.PowerResult, hypothesis: str) -> np.ndarray:
 def test_a_large_effect_is_found_almost_always(runtime: StudyRuntime) -> None:
     # Clutter: 5 objects against 20 is a large effect on the score; n = 20 finds it.
     result = power.power_curves(runtime, ns=(4, 20), runs=40, seed=5)
-    h1 = _power(result, "H1")
+    scores = ("Mann-Whitney U", "Wilcoxon signed-rank (mean score)")  # either design
+    h1 = result.power[[i for i, t in enumerate(result.tests)
+                       if t.hypothesis == "H1" and t.test in scores]]  # fmt: skip
+    assert len(h1) == 2 * 2 * 2  # planner x section x design
     assert np.all(h1[:, 1] >= 0.95)
     assert np.all(h1[:, 1] >= h1[:, 0])  # more people, more power
     assert result.simulated == 40 * 24

@@ -223,3 +223,14 @@ def test_cli_plot_report_cache_and_errors(
     assert cli(["--cache-dir", str(cache), "plot", "nope"]) == 2
     assert "unknown layout 'nope'" in capsys.readouterr().err
     assert cli(["--cache-dir", str(cache), "plot", "uncluttered-row", "--targets", "9"]) == 2
+
+
+def test_every_planner_has_one_display_name() -> None:
+    from planners import PLANNER_NAMES, PLANNERS, planner_name
+
+    assert set(PLANNER_NAMES) == set(PLANNERS)
+    assert len(set(PLANNER_NAMES.values())) == len(PLANNER_NAMES)  # one name per planner
+    assert planner_name("potential_field") == "Potential field (entropy-scaled)"
+    assert planner_name("bodden") == "Bodden et al."
+    assert planner_name("straight_line") == "Straight line"
+    assert planner_name("someone_elses") == "someone_elses"  # unknown: shown as it is
