@@ -24,7 +24,7 @@ web framework; every statistic is the scipy/statsmodels function called on the s
 
 Effect sizes are rank-biserial correlations, oriented so that a positive value means the *first*
 named condition (``a`` in "a vs b") has the higher values: worse for the score and the first
-rank, better for top-1 accuracy (``EFFECT_SIGN`` says so in one sentence):
+rank, better for top-1 accuracy (``AnalysisResult.effect_sign`` says so in one sentence):
 
 - Mann-Whitney (independent samples a, b): r = 2 U_a / (n_a n_b) - 1 = P(a > b) - P(a < b),
   ties counting one half; U_a is scipy's statistic for ``mannwhitneyu(a, b)``.
@@ -46,6 +46,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 from statsmodels.stats.proportion import proportion_confint
+
+from app.experimenter.labels import effect_sentence
 
 MAX_CROSSED_ROWS = 20_000  # the crossed linear fit holds rows x (participants + targets) floats
 # Above this many rankings (about 800 participants of the default study) the mixed models are
@@ -75,11 +77,6 @@ PAPER = "the paper's test"
 PAPER_READING = "the paper's test and reading (first rank)"
 INDEPENDENT = "treats rankings as independent, as the paper did"
 ADDED_PAIRED = f"{ADDED}: within subjects, paired on participant means"
-EFFECT_SIGN = (
-    "Effect: rank-biserial correlation, positive when the first-named condition (the first "
-    "block; the study's first-listed planner) has the higher values, which for the score and "
-    "the first rank means worse guesses and for top-1 accuracy better ones."
-)
 
 
 @dataclass(frozen=True)
@@ -191,6 +188,12 @@ class AnalysisResult:
     @property
     def tests(self) -> tuple[TestResult, ...]:
         return self.normality + self.h1 + self.h2
+
+    @property
+    def effect_sign(self) -> str:
+        """The effect's sign in one sentence, naming H1's first block and H2's first planner."""
+        return effect_sentence(_two(self.blocks) and self.blocks[0],
+                               _two(self.planners) and self.planners[0])  # fmt: skip
 
     @property
     def only_simulated(self) -> bool:

@@ -1,9 +1,12 @@
-"""Numbers as the analysis tables show them (Jinja filters num and pvalue)."""
+"""Numbers as the analysis tables show them (Jinja filters num and pvalue; planner and term
+name planners by their display names)."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
+
+from app.experimenter.labels import planner_label, term_label
 
 
 def fmt_number(value: Any, digits: int = 3) -> str:
@@ -27,4 +30,4 @@ def fmt_p(value: Any) -> str:
     return f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}"
 
 
-FILTERS = {"num": fmt_number, "pvalue": fmt_p}
+FILTERS = {"num": fmt_number, "pvalue": fmt_p, "planner": planner_label, "term": term_label}

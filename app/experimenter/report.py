@@ -93,7 +93,13 @@ def render_report(result: AnalysisResult, *, title: str, at: datetime | None = N
     return (
         environment()
         .get_template(REPORT_TEMPLATE)
-        .render(result=result, title=title, images=images, at=(at or datetime.now(UTC)))
+        .render(
+            result=result,
+            title=title,
+            images=images,
+            at=(at or datetime.now(UTC)),
+            figure_caption=figures.caption(result),
+        )
     )
 
 

@@ -27,6 +27,7 @@ import pandas as pd
 from scipy import stats
 
 from app.experimenter import analysis
+from app.experimenter.labels import effect_sentence, planner_label
 from app.experimenter.scores import balanced_distance_table
 from app.simulate.observers import DEFAULT_MODEL_OBSERVER, OBSERVER_PARAMS, block_camera
 from app.study.runtime import MotionKey, StudyRuntime
@@ -47,6 +48,8 @@ OBSERVERS: dict[str, ObserverParams] = OBSERVER_PARAMS
 DEFAULT_OBSERVER = DEFAULT_MODEL_OBSERVER
 # scipy's wilcoxon (method "auto") tests up to this many pairs with ties or zeros exhaustively.
 PERMUTATION_MAX_PAIRS = 13
+WILCOXON_EXACT_MAX_PAIRS = 50  # above it scipy's wilcoxon is always the normal approximation
+MANN_WHITNEY_EXACT_MAX = 8  # both groups larger: scipy's mannwhitneyu is the normal approximation
 
 
 @dataclass(frozen=True)
@@ -61,7 +64,8 @@ class TestKey:
 
     @property
     def label(self) -> str:
-        where = " · ".join(v for v in (self.block, self.planner) if v != "all")
+        planner = planner_label(self.planner)  # display names, as the pages show them
+        where = " · ".join(v for v in (self.block, planner) if v != "all")
         section = "all sections" if self.section == "all" else f"section {self.section}"
         return f"{self.hypothesis} {where} {section}: {self.test}".replace("  ", " ")
 
@@ -327,21 +331,52 @@ def _permutation_rows(d: np.ndarray) -> np.ndarray:
     return tied | np.any(d == 0, axis=1)
 
 
+def _paired_effects(d: np.ndarray) -> np.ndarray:
+    """``analysis.rank_biserial_paired`` of every row. Shape: d (R, n) -> (R,)."""
+    ranks = stats.rankdata(np.where(d == 0, np.nan, np.abs(d)), axis=1, nan_policy="omit")
+    plus = np.nansum(ranks * (d > 0), axis=1)
+    minus = np.nansum(ranks * (d < 0), axis=1)
+    with np.errstate(invalid="ignore"):
+        return (plus - minus) / (plus + minus)
+
+
+def _scipy_wilcoxon_method(d: np.ndarray) -> np.ndarray:
+    """Per row, the method scipy's default ("auto") picks for rows tested neither one by one
+    nor by permutation: "exact" without ties and zeros (up to 50 pairs), else "asymptotic".
+
+    Shape: d (R, n) -> (R,) str.
+    """
+    magnitude = np.sort(np.abs(d), axis=1)
+    plain = ~np.any(np.diff(magnitude, axis=1) == 0, axis=1) & ~np.any(d == 0, axis=1)
+    if d.shape[1] > WILCOXON_EXACT_MAX_PAIRS:
+        plain[:] = False
+    return np.where(plain, "exact", "asymptotic")
+
+
 def wilcoxon_rows(
     a: np.ndarray, b: np.ndarray, where: analysis.Where, test: str
 ) -> list[analysis.TestResult]:
-    """``analysis.wilcoxon`` of every row pair (a[r], b[r]), with the same p-values: rows that
-    scipy would test by exhaustive permutation are tested in one vectorised
+    """``analysis.wilcoxon`` of every row pair (a[r], b[r]), with the same p-values, in a few
+    vectorised calls: the rows that scipy would test by exhaustive permutation in one
     ``permutation_test`` (scipy's own wilcoxon runs it one sign flip at a time: 1 s a row), the
-    others one by one.
+    others in one ``wilcoxon`` call per method scipy would choose for them (``axis=1``); rows
+    the analysis does not test (too few pairs, no difference) get its notes one by one.
 
     Shape: a, b (R, n).
     """
     d = a - b
     results: list[analysis.TestResult | None] = [None] * len(d)
-    batch = _permutation_rows(d) & ~np.all(d == 0, axis=1) & (d.shape[1] >= analysis.MIN_N)
-    for r in np.flatnonzero(~batch):
+    tested = ~np.all(d == 0, axis=1) & (d.shape[1] >= analysis.MIN_N)
+    for r in np.flatnonzero(~tested):
         results[r] = analysis.wilcoxon(a[r], b[r], where, test)
+    batch = _permutation_rows(d) & tested
+    effects = _paired_effects(d)
+
+    def store(rows: np.ndarray, statistics: np.ndarray, p_values: np.ndarray) -> None:
+        for r, statistic, p_value in zip(rows, statistics, p_values, strict=True):
+            results[r] = where.result(test, d.shape[1], statistic=statistic, p_value=p_value,
+                                      effect_size=effects[r])  # fmt: skip
+
     if batch.any():
         d_batch = d[batch]
         # The signed-rank statistic r+ of every sign flip, as scipy's: ranks of |d| without
@@ -353,7 +388,7 @@ def wilcoxon_rows(
         def r_plus(flipped: np.ndarray, axis: int = -1) -> np.ndarray:
             return np.nansum(ranks * (np.moveaxis(flipped, axis, -1) > 0), axis=-1)
 
-        tested = stats.permutation_test(
+        permuted = stats.permutation_test(
             (d_batch,),
             r_plus,
             permutation_type="samples",
@@ -361,20 +396,45 @@ def wilcoxon_rows(
             alternative="two-sided",
             axis=1,
         )
-        r_minus = np.nansum(ranks, axis=1) - tested.statistic
-        for r, statistic, p_value in zip(
-            np.flatnonzero(batch),
-            np.minimum(tested.statistic, r_minus),
-            tested.pvalue,
-            strict=True,
-        ):
-            results[r] = where.result(
-                test,
-                d.shape[1],
-                statistic=statistic,
-                p_value=p_value,
-                effect_size=analysis.rank_biserial_paired(d[r]),
-            )
+        r_minus = np.nansum(ranks, axis=1) - permuted.statistic
+        store(np.flatnonzero(batch), np.minimum(permuted.statistic, r_minus), permuted.pvalue)
+    rest = tested & ~batch
+    methods = _scipy_wilcoxon_method(d)
+    for method in ("exact", "asymptotic"):
+        rows = np.flatnonzero(rest & (methods == method))
+        if rows.size:
+            found = stats.wilcoxon(a[rows], b[rows], method=method, axis=1)
+            store(rows, np.atleast_1d(found.statistic), np.atleast_1d(found.pvalue))
+    return [r for r in results if r is not None]
+
+
+def mann_whitney_rows(
+    a: np.ndarray, b: np.ndarray, where: analysis.Where, test: str
+) -> list[analysis.TestResult]:
+    """``analysis.mann_whitney`` of every row pair (a[r], b[r]), with the same p-values: when
+    both groups hold more than 8 values scipy's default is the normal approximation for every
+    row, so the rows are tested in one ``mannwhitneyu`` call (``axis=1``); otherwise, and for
+    rows without variation (a note), one by one.
+
+    Shape: a (R, n_a), b (R, n_b).
+    """
+    n_a, n_b = a.shape[1], b.shape[1]
+    if min(n_a, n_b) <= MANN_WHITNEY_EXACT_MAX:
+        return [analysis.mann_whitney(a[r], b[r], where, test) for r in range(len(a))]
+    results: list[analysis.TestResult | None] = [None] * len(a)
+    varying = np.ptp(np.concatenate([a, b], axis=1), axis=1) > 0
+    for r in np.flatnonzero(~varying):
+        results[r] = analysis.mann_whitney(a[r], b[r], where, test)
+    rows = np.flatnonzero(varying)
+    if rows.size:
+        found = stats.mannwhitneyu(a[rows], b[rows], alternative="two-sided",
+                                   method="asymptotic", axis=1)  # fmt: skip
+        statistics, p_values = np.atleast_1d(found.statistic), np.atleast_1d(found.pvalue)
+        for r, statistic, p_value in zip(rows, statistics, p_values, strict=True):
+            # The rank-biserial correlation from U_a, as rank_biserial_independent has it.
+            effect = 2 * statistic / (n_a * n_b) - 1
+            results[r] = where.result(test, n_a + n_b, statistic=statistic, p_value=p_value,
+                                      effect_size=effect)  # fmt: skip
     return [r for r in results if r is not None]
 
 
@@ -438,10 +498,10 @@ def batch_tests(
             for s in sections:
                 place = where("H1", f"{first_block} vs {second_block}", p, str(s))
                 for values, test, _ in outcomes:
-                    for r in range(runs):
-                        x = values[r][:, cells.mask[(first_block, p)], col[s]].reshape(-1)
-                        y = values[r][:, cells.mask[(second_block, p)], col[s]].reshape(-1)
-                        h1[r].append(analysis.mann_whitney(x, y, place, test))
+                    x = values[:, :, cells.mask[(first_block, p)], col[s]].reshape(runs, -1)
+                    y = values[:, :, cells.mask[(second_block, p)], col[s]].reshape(runs, -1)
+                    for r, result in enumerate(mann_whitney_rows(x, y, place, test)):
+                        h1[r].append(result)
                 for values, _, test in outcomes:
                     x, y = means(values, first_block, p, s), means(values, second_block, p, s)
                     for r, result in enumerate(wilcoxon_rows(x, y, place, test)):
@@ -596,10 +656,20 @@ def power_rows(result: PowerResult) -> list[dict[str, Any]]:
     return rows
 
 
+def effect_sign(result: PowerResult) -> str:
+    """The effect's sign in one sentence, naming H1's first block and H2's first planner (the
+    study's first-listed) as the result's tests name them."""
+    first = {
+        t.hypothesis: (t.block if t.hypothesis == "H1" else t.planner).split(" vs ")[0]
+        for t in result.tests
+        if t.hypothesis in ("H1", "H2")
+    }
+    return effect_sentence(first.get("H1"), first.get("H2"))
+
+
 def format_power(result: PowerResult) -> str:
     """A plain-text table: one line per test, its power at each n, and its mean effect size
-    (rank-biserial) at the largest n: positive when the first-named condition has the higher
-    values (for scores: worse guesses; for top-1 accuracy: better)."""
+    (rank-biserial) at the largest n, its sign explained (``effect_sign``)."""
     name_width = max(len(t.label) for t in result.tests) if result.tests else 10
     head = (
         f"{'test':<{name_width}}"
@@ -610,8 +680,8 @@ def format_power(result: PowerResult) -> str:
         f"power: share of {result.runs} simulated studies with p < {ALPHA} (observer "
         f"{result.observer}, seed {result.seed}; {result.simulated} simulated participants in "
         f"{result.seconds:.1f} s, {result.participants_per_second:.0f} per second); effect: "
-        "mean rank-biserial at the largest n, positive when the first-named condition has the "
-        "higher values (scores: worse, top-1 accuracy: better)",
+        "the mean over the simulated studies at the largest n.",
+        effect_sign(result),
         head,
     ]
 

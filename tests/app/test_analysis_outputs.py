@@ -11,10 +11,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from fastapi.testclient import TestClient
+from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 from app.api.routes import dashboard_analysis
 from app.experimenter import figures
-from app.experimenter.analysis import CSV_COLUMNS, Selection, analyse
+from app.experimenter.analysis import CSV_COLUMNS, AnalysisResult, Selection, analyse
 from app.experimenter.report import REPORT_FILE, write_report
 from app.simulate.bot import walk
 from tests.app.admin_session import sign_in
@@ -58,6 +60,85 @@ def test_figures_without_data_and_with_one_planner(tmp_path: Path) -> None:
     assert all(figures.figure_png(one, n).startswith(PNG_MAGIC) for n in figures.FIGURES)
 
 
+def _texts(fig: Figure) -> list[str]:
+    """Every text a reader sees in the figure: titles, axis labels, legends, captions."""
+    return [t.get_text() for t in fig.findobj(Text) if t.get_visible() and t.get_text()]
+
+
+def _study_result(
+    study: tuple[pd.DataFrame, pd.DataFrame], *, simulated: bool = False
+) -> AnalysisResult:
+    responses, people = study
+    if simulated:
+        people = people.assign(kind="simulated")
+    return analyse(responses, people, selection=Selection(include_simulated=simulated),
+                   blocks=("uncluttered", "cluttered"), planners=("potential_field", "bodden"),
+                   models=False, n_objects={"uncluttered": 5, "cluttered": 10})  # fmt: skip
+
+
+def test_the_accuracy_figure_has_the_chance_line_n_and_the_selection(
+    study: tuple[pd.DataFrame, pd.DataFrame],
+) -> None:
+    result = _study_result(study)
+    fig = figures.accuracy_figure(result)
+    axes = fig.get_axes()
+    assert [ax.get_title().split("\n")[0] for ax in axes] == ["uncluttered", "cluttered"]
+    for ax, objects in zip(axes, (5, 10), strict=True):
+        (chance,) = [line for line in ax.get_lines() if line.get_gid() == figures.CHANCE_GID]
+        assert set(chance.get_ydata()) == {1 / objects}  # 1 / the layout's objects
+        assert "n = 8 participants" in ax.get_title()
+        assert ax.get_xlabel() and ax.get_ylabel()  # every panel's axes, not only the first
+    texts = _texts(fig)
+    assert "chance 1/5" in texts and "chance 1/10" in texts
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:2] == ["Potential field (entropy-scaled)", "Bodden et al."]  # study order
+    assert "95 % Wilson interval" in legend and any("chance" in t for t in legend)
+    (caption,) = [t for t in fig.texts if t.get_gid() == "caption"]
+    assert result.selection.words in caption.get_text() and "8 live" in caption.get_text()
+    assert figures.SIMULATED not in texts
+
+
+@pytest.mark.parametrize("name", figures.FIGURES)
+def test_every_figure_labels_every_axis_and_names_planners_for_people(
+    study: tuple[pd.DataFrame, pd.DataFrame], name: str
+) -> None:
+    fig = figures.BUILDERS[name](_study_result(study))
+    for ax in fig.get_axes():
+        assert ax.get_xlabel() and ax.get_ylabel(), (name, ax.get_title())
+        assert "n = 8 participants" in ax.get_title()
+    texts = " ".join(_texts(fig))
+    assert "Potential field (entropy-scaled)" in texts and "Bodden et al." in texts
+    assert "potential_field" not in texts and "bodden" not in texts  # no raw ids
+    assert "Selection: live participants" in texts
+    assert fig.legends  # line and box styles explained
+
+
+@pytest.mark.parametrize("name", figures.FIGURES)
+def test_a_figure_of_simulated_participants_only_says_so_across_it(
+    study: tuple[pd.DataFrame, pd.DataFrame], name: str
+) -> None:
+    simulated = _study_result(study, simulated=True)
+    assert simulated.only_simulated and simulated.kinds == (("simulated", 8),)
+    marks = [t for t in figures.BUILDERS[name](simulated).texts if t.get_gid() == "simulated"]
+    assert [t.get_text() for t in marks] == [figures.SIMULATED]
+    assert "8 simulated" in figures.caption(simulated)
+    # One live participant among them: no mark (the caption says who is in it).
+    responses, people = study
+    people = people.assign(kind="simulated")
+    people.loc[0, "kind"] = "live"
+    mixed = analyse(responses, people, selection=Selection(include_simulated=True), models=False)
+    assert not mixed.only_simulated
+    assert not [t for t in figures.BUILDERS[name](mixed).texts if t.get_gid() == "simulated"]
+
+
+def test_the_chance_line_comes_from_the_studys_layouts() -> None:
+    from app.experimenter.report import layout_sizes
+    from app.study.definition_loader import load_definition
+
+    assert layout_sizes(load_definition()) == {"uncluttered": 5, "cluttered": 20}
+    assert layout_sizes(None) == {}
+
+
 def test_unknown_figure_or_format() -> None:
     result = analyse(pd.DataFrame([ranking_row("p")]), pd.DataFrame(), models=False)
     with pytest.raises(KeyError):
@@ -76,12 +157,21 @@ def test_the_report_is_self_contained(
     assert "<link" not in html and "<script" not in html
     assert html.count('src="data:image/png;base64,') == len(figures.FIGURES)
     for words in ("Descriptives", "Mann", "Wilcoxon", "Shapiro", "added, not in the paper",
-                  "variational Bayes", "uncluttered vs cluttered"):  # fmt: skip
-        assert words in html
+                  "variational Bayes", "uncluttered vs cluttered", "Mann-Whitney U (first rank)",
+                  "treats rankings as independent, as the paper did", "Bodden et al.",
+                  "Effect: rank-biserial correlation", "Selection: live participants",
+                  "Reference levels"):  # fmt: skip
+        assert words in html, words
     with (tmp_path / "report" / "analysis.csv").open(encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == list(CSV_COLUMNS)
-    assert {r["test"] for r in rows} >= {"Mann-Whitney U", "mixed linear", "mixed logistic"}
+    assert {r["test"] for r in rows} >= {"Mann-Whitney U", "mixed linear", "mixed logistic",
+                                         "Mann-Whitney U (first rank)",
+                                         "Wilcoxon signed-rank (first rank)"}  # fmt: skip
+    assert {r["origin"] for r in rows if r["test"] == "Wilcoxon signed-rank (first rank)"} == {
+        "added, not in the paper: within subjects, paired on participant means",  # H1
+        "the paper's test and reading (first rank)",  # H2
+    }
     assert len(list((tmp_path / "report" / "figures").iterdir())) == 6
 
 
@@ -130,7 +220,7 @@ def test_the_page_with_a_walked_participant(client: TestClient) -> None:
     sign_in(client)
     page = client.get("/admin/analysis")
     assert page.status_code == 200, page.text[:500]
-    assert "Descriptives" in page.text and "straight_line" in page.text
+    assert "Descriptives" in page.text and "Straight line" in page.text  # its display name
     assert "H2 needs two planners" in page.text
     assert "<script" not in page.text and "style=" not in page.text
     for name in figures.FIGURES:
@@ -154,6 +244,16 @@ def test_the_page_with_a_whole_study_and_the_switches(
     assert page.status_code == 200
     assert "rankings of 7 participants" in page.text
     assert "Mann-Whitney U" in page.text and "Wilcoxon signed-rank (mean score)" in page.text
+    # The paper's first-rank tests, the added within-subjects H1, each labelled.
+    assert "Mann-Whitney U (first rank)" in page.text
+    assert "Wilcoxon signed-rank (first rank)" in page.text
+    assert "treats rankings as independent, as the paper did" in page.text
+    assert 'class="tag">added, not in the paper' in page.text
+    # Planners by their display names, the effect's sign in one sentence, who is in a figure.
+    assert "Bodden et al. vs Potential field (entropy-scaled)" in page.text
+    assert "bodden vs potential_field" not in page.text
+    assert "Effect: rank-biserial correlation, positive when the first-named condition" in page.text
+    assert "Selection: live participants; completed" in page.text
     assert "mixed logistic" not in page.text and "Not fitted" in page.text  # asked for below
     fitted = client.get("/admin/analysis", params={"models": "1"})
     assert "mixed logistic" in fitted.text and "variational Bayes" in fitted.text

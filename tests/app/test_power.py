@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -82,9 +83,9 @@ def test_scores_are_the_exports_scores(runtime: StudyRuntime, motions: power.Stu
                 assert first[p, m, s] == pytest.approx(table[ids[0]], abs=1e-12)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(
-    n=st.integers(1, 20),
+    n=st.one_of(st.integers(1, 20), st.integers(45, 60)),  # permutation, exact, normal
     rows=st.integers(1, 6),
     seed=st.integers(0, 10_000),
     values=st.sampled_from([(0.0, 0.2, 0.4, 1.0), (0.0, 1.0), (0.1, 0.35, 0.9, 2.5, 3.0)]),
@@ -109,7 +110,39 @@ def test_wilcoxon_rows_are_the_analysis_wilcoxon(n, rows, seed, values) -> None:
             assert got[r].effect_size == pytest.approx(expected.effect_size)
 
 
-@pytest.mark.parametrize("n", [4, 12, 30])
+@settings(max_examples=40, deadline=None)
+@given(
+    sizes=st.sampled_from([(2, 3), (5, 7), (9, 9), (10, 20), (40, 80)]),
+    rows=st.integers(1, 5),
+    seed=st.integers(0, 10_000),
+    values=st.sampled_from([(0.0, 1.0), (0.0, 0.2, 0.4, 1.0), None]),
+)
+def test_mann_whitney_rows_are_the_analysis_mann_whitney(sizes, rows, seed, values) -> None:
+    # 0/1 values (top-1 correctness), few distinct values (ties), continuous; small groups are
+    # tested one by one, larger ones in one call.
+    rng = np.random.default_rng(seed)
+    shape_a, shape_b = (rows, sizes[0]), (rows, sizes[1])
+    if values is None:
+        a, b = rng.normal(size=shape_a), rng.normal(0.3, 1, size=shape_b)
+    else:
+        a, b = rng.choice(values, size=shape_a), rng.choice(values, size=shape_b)
+    if seed % 4 == 0:
+        a[0], b[0] = 1.0, 1.0  # a row without variation: a note
+    where = analysis.Where("H1", "u vs c", "p", "1")
+    got = power.mann_whitney_rows(a, b, where, "Mann-Whitney U (test)")
+    assert len(got) == rows
+    for r in range(rows):
+        expected = analysis.mann_whitney(a[r], b[r], where, "Mann-Whitney U (test)")
+        if math.isnan(expected.p_value):
+            assert math.isnan(got[r].p_value) and got[r].note == expected.note
+        else:
+            assert got[r].p_value == pytest.approx(expected.p_value, rel=1e-9)
+            assert got[r].statistic == pytest.approx(expected.statistic)
+            assert got[r].effect_size == pytest.approx(expected.effect_size)
+            assert got[r].n == expected.n
+
+
+@pytest.mark.parametrize("n", [4, 12, 30, 60])
 def test_batch_tests_are_the_analysis_tests_of_the_rows(
     motions: power.StudyMotions, n: int
 ) -> None:
@@ -312,7 +345,71 @@ def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, c
         power_table = page.text.split("<h3>Normality checks</h3>")[0]
         assert "Shapiro" not in power_table.split('<table class="analysis">')[-1]
         assert "Normality checks" in page.text
+        # H2 as the Analysis page has it: the study's first-listed planner vs the second, by
+        # their display names, the effect's sign in one sentence under the table.
+        assert "Potential field (entropy-scaled) vs Bodden et al." in page.text
+        assert "bodden vs potential_field" not in page.text
+        assert "Effect: rank-biserial correlation, positive when the first-named condition" in (
+            page.text
+        )
+        assert "treats rankings as independent, as the paper did" in page.text
         figure = client.get("/admin/pilot/power/1.png")
         assert figure.status_code == 200 and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
         assert client.get("/admin/pilot?run=99").status_code == 404
         assert client.get("/admin/pilot/power/99.png").status_code == 404
+
+
+def test_the_power_figure_explains_its_lines_and_says_it_is_simulated(
+    runtime: StudyRuntime,
+) -> None:
+    from matplotlib.text import Text
+
+    from app.experimenter.pilot import TARGET_POWER, power_figure
+
+    result = power.power_curves(runtime, ns=(4, 6), runs=3, seed=1)
+    fig = power_figure(result)
+    axes = fig.get_axes()
+    assert len(axes) == 3  # H1 Mann-Whitney, H1 paired (added), H2
+    assert "as the paper did" in axes[0].get_title() and "added" in axes[1].get_title()
+    assert "Potential field (entropy-scaled) vs Bodden et al." in axes[2].get_title()
+    for ax in axes:
+        assert ax.get_xlabel() == "participants (n)" and ax.get_ylabel().startswith("power")
+        assert ax.get_legend() is not None  # the colours: which cell each line is
+    (styles,) = fig.legends  # the line styles: outcome, and the target power
+    labels = [t.get_text() for t in styles.get_texts()]
+    assert labels == ["outcome: first rank", "outcome: score", "outcome: top-1 accuracy",
+                      f"target power {TARGET_POWER}"]  # fmt: skip
+    drawn = {line.get_linestyle() for ax in axes for line in ax.get_lines()}
+    assert drawn == {handle.get_linestyle() for handle in styles.legend_handles}
+    texts = [t.get_text() for t in fig.findobj(Text)]
+    assert "SIMULATED DATA" in texts
+    assert not any("potential_field" in t or "bodden" in t for t in texts)  # display names
+
+
+def test_h2_follows_the_definitions_planner_order(motions: power.StudyMotions) -> None:
+    # The same motions with the planners listed the other way round: the label and the sign flip.
+    backwards = replace(motions, planner_order=tuple(reversed(motions.planner_order)))
+    rankings = simulate_rankings(motions.seen, ObserverParams(), 2 * 12, np.random.default_rng(4))
+    scores, correct = power.score_rankings(rankings, motions)
+    shape = (2, 12, *scores.shape[1:])
+    args = (scores.reshape(shape), correct.reshape(shape))
+
+    def h2(study: power.StudyMotions) -> dict[tuple[str, str, str], analysis.TestResult]:
+        tests = power.batch_tests(*args, study)[0]
+        return {(t.block, t.section, t.test): t for t in tests if t.hypothesis == "H2"}
+
+    forward, backward = h2(motions), h2(backwards)
+    assert motions.planner_order == ("potential_field", "bodden")
+    assert {t.planner for t in forward.values()} == {"potential_field vs bodden"}
+    assert {t.planner for t in backward.values()} == {"bodden vs potential_field"}
+    for key, f in forward.items():
+        assert f.p_value == pytest.approx(backward[key].p_value)
+        assert f.effect_size == pytest.approx(-backward[key].effect_size)
+    reversed_result = power.PowerResult(
+        ns=(4,), runs=1, seed=0, observer="random", params={}, study_hash="",
+        tests=(power.TestKey("H2", "cluttered", "bodden vs potential_field", "1", "t"),),
+        power=np.zeros((1, 1)), power_holm=np.zeros((1, 1)), effect=np.zeros((1, 1)),
+        seconds=1.0, simulated=4,
+    )  # fmt: skip
+    text = power.effect_sign(reversed_result)
+    assert "Bodden et al., the study's first-listed planner, in H2" in text

@@ -104,6 +104,7 @@ async def analysis_page(
         query=_query(selection),
         figure_names=figures.FIGURES,
         figure_titles=figures.TITLES,
+        figure_caption=figures.caption(result),
     )
 
 

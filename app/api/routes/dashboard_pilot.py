@@ -25,6 +25,7 @@ from app.simulate.power import (
     MAX_RUNS,
     OBSERVERS,
     PowerResult,
+    effect_sign,
 )
 
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
@@ -105,6 +106,7 @@ async def pilot_page(
         form=form,
         max_runs=MAX_RUNS,
         study_hash=study_hash,
+        effect_sign=effect_sign(result) if result is not None else "",
     )
 
 
