@@ -14,7 +14,8 @@ DATA" across when every analysed participant is a simulated one.
 from __future__ import annotations
 
 import io
-from collections.abc import Callable
+import textwrap
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -39,6 +40,8 @@ TITLES = {
 FORMATS = ("png", "svg")
 DPI = 110
 SIMULATED = "SIMULATED DATA"
+MIN_WIDTH = 7.5  # inches: room for the caption and the legend under a single panel
+CAPTION_CHARS_PER_INCH = 17  # at the caption's 7.5 pt
 CHANCE_GID = "chance"  # the gid of the chance lines (tests find them by it)
 CAPTION_GID = "caption"
 SIMULATED_GID = "simulated"
@@ -75,21 +78,33 @@ def _n(result: AnalysisResult, block: str, section: int | None = None) -> str:
 def caption(result: AnalysisResult) -> str:
     """Who is in the figure: the selection, the participants per kind, the rankings."""
     kinds = ", ".join(f"{n} {kind}" for kind, n in result.kinds) or "none"
+    people = "participant" if result.n_participants == 1 else "participants"
     return (
-        f"Selection: {result.selection.words}. {result.n_participants} participants "
-        f"({kinds}), {result.n_rankings} rankings."
+        f"Selection: {result.selection.words}. {result.n_participants} {people} ({kinds}), "
+        f"{result.n_rankings} rankings."
     )
 
 
 def _frame(fig: Figure, result: AnalysisResult) -> Figure:
     """The caption over the panels and, for simulated participants only, the mark across."""
     # Above the panels (the layout keeps room for it; below them is the legend's place).
-    fig.suptitle(caption(result), fontsize=7.5, color="#333333", gid=CAPTION_GID)
+    text = textwrap.fill(caption(result), int(fig.get_figwidth() * CAPTION_CHARS_PER_INCH))
+    fig.suptitle(text, fontsize=7.5, color="#333333", gid=CAPTION_GID)
     if result.only_simulated:
         fig.text(0.5, 0.55, SIMULATED, ha="center", va="center", rotation=20, fontsize=44,
                  fontweight="bold", color="#c0392b", alpha=0.22, gid=SIMULATED_GID,
                  zorder=10)  # fmt: skip
     return fig
+
+
+def _legend(fig: Figure, handles: Sequence[Patch | Line2D]) -> None:
+    """One legend under the panels, in as many columns as the figure's width holds."""
+    columns = min(len(handles), max(1, int(fig.get_figwidth() / 2.3)))
+    fig.legend(handles=list(handles), loc="outside lower center", ncol=columns, fontsize="small")
+
+
+def _width(panels: int, each: float) -> float:
+    return max(each * panels, MIN_WIDTH)
 
 
 def _empty(fig: Figure, result: AnalysisResult) -> Figure:
@@ -107,7 +122,8 @@ def rank_distance_figure(result: AnalysisResult) -> Figure:
         return _empty(Figure(figsize=(6, 3)), result)
     cells = _cells(result)
     colours = _colours(planners)
-    fig = Figure(figsize=(4.6 * len(sections), 3.4 * len(blocks) + 0.6), layout="constrained")
+    fig = Figure(figsize=(_width(len(sections), 4.6), 3.4 * len(blocks) + 0.6),
+                 layout="constrained")  # fmt: skip
     axes = fig.subplots(len(blocks), len(sections), squeeze=False, sharey=True)
     n_ranks = max(len(c.mean_balanced_distance) for c in result.descriptives)
     x = np.arange(1, n_ranks + 1)
@@ -128,8 +144,7 @@ def rank_distance_figure(result: AnalysisResult) -> Figure:
             ax.set_xlabel("rank position of the guess")
             ax.set_ylabel("mean balanced distance\nto the target (lower: better)")
             ax.yaxis.set_tick_params(labelleft=True)
-    handles = [Patch(facecolor=colours[p], label=planner_label(p)) for p in planners]
-    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")
+    _legend(fig, [Patch(facecolor=colours[p], label=planner_label(p)) for p in planners])
     return _frame(fig, result)
 
 
@@ -139,7 +154,7 @@ def accuracy_figure(result: AnalysisResult) -> Figure:
         return _empty(Figure(figsize=(6, 3)), result)
     cells = _cells(result)
     colours = _colours(planners)
-    fig = Figure(figsize=(4.8 * len(blocks), 4.2), layout="constrained")
+    fig = Figure(figsize=(_width(len(blocks), 4.8), 4.2), layout="constrained")
     axes = fig.subplots(1, len(blocks), squeeze=False, sharey=True)[0]
     x = np.arange(len(sections))
     width = 0.8 / max(len(planners), 1)
@@ -171,7 +186,7 @@ def accuracy_figure(result: AnalysisResult) -> Figure:
     if any(line.get_gid() == CHANCE_GID for ax in axes for line in ax.get_lines()):
         handles.append(Line2D([], [], color=CHANCE_COLOUR, linestyle="--",
                               label="chance: 1 / the block's number of objects"))  # fmt: skip
-    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")
+    _legend(fig, handles)
     return _frame(fig, result)
 
 
@@ -198,7 +213,7 @@ def scores_figure(result: AnalysisResult) -> Figure:
         return _empty(Figure(figsize=(6, 3)), result)
     rows = result.rows
     colours = _colours(planners)
-    fig = Figure(figsize=(4.8 * len(blocks), 4.2), layout="constrained")
+    fig = Figure(figsize=(_width(len(blocks), 4.8), 4.2), layout="constrained")
     axes = fig.subplots(1, len(blocks), squeeze=False, sharey=True)[0]
     width = 0.8 / max(len(planners), 1)
     for ax, block in zip(axes, blocks, strict=True):
@@ -233,7 +248,7 @@ def scores_figure(result: AnalysisResult) -> Figure:
         Line2D([], [], color="black", marker="o", markerfacecolor="none", linestyle="none",
                label="beyond the whiskers"),
     ]  # fmt: skip
-    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize="small")
+    _legend(fig, handles)
     return _frame(fig, result)
 
 
