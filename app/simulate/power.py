@@ -3,8 +3,10 @@
 ``power_curves`` runs ``runs`` simulated studies for each sample size n: n participants, each
 watching every (block, target, planner) motion of the study once and ranking after every ranked
 section (observers of ``planners.observers``, drawn per person), scored as the export scores
-them (``app.experimenter.scores``), and tested exactly as the analysis tests (its
-``normality_tests``, ``clutter_tests`` and ``planner_tests``, on the rows the analysis reads).
+them (``app.experimenter.scores``, with the balanced distance of the rank-1 guess, the paper's
+"first rank"), and tested exactly as the analysis tests (its ``normality_tests``,
+``clutter_tests`` and ``planner_tests``, on the rows the analysis reads, with the study's block
+and planner order: H2 is always the first-listed planner vs the second-listed).
 The power of a test is the share of runs with p < ``ALPHA`` (and, beside it, with Holm-corrected
 p < ``ALPHA``, Holm over the test's family as the analysis corrects it). The mixed models are left
 out: a fit takes seconds, hundreds of runs would take hours.
@@ -25,6 +27,7 @@ import pandas as pd
 from scipy import stats
 
 from app.experimenter import analysis
+from app.experimenter.labels import effect_sentence, planner_label
 from app.experimenter.scores import balanced_distance_table
 from app.simulate.observers import DEFAULT_MODEL_OBSERVER, OBSERVER_PARAMS, block_camera
 from app.study.runtime import MotionKey, StudyRuntime
@@ -47,6 +50,8 @@ DEFAULT_OBSERVER = DEFAULT_MODEL_OBSERVER
 STUDY_KEYS = ("study_name", "study_file")
 # scipy's wilcoxon (method "auto") tests up to this many pairs with ties or zeros exhaustively.
 PERMUTATION_MAX_PAIRS = 13
+WILCOXON_EXACT_MAX_PAIRS = 50  # above it scipy's wilcoxon is always the normal approximation
+MANN_WHITNEY_EXACT_MAX = 8  # both groups larger: scipy's mannwhitneyu is the normal approximation
 
 
 @dataclass(frozen=True)
@@ -61,7 +66,8 @@ class TestKey:
 
     @property
     def label(self) -> str:
-        where = " · ".join(v for v in (self.block, self.planner) if v != "all")
+        planner = planner_label(self.planner)  # display names, as the pages show them
+        where = " · ".join(v for v in (self.block, planner) if v != "all")
         section = "all sections" if self.section == "all" else f"section {self.section}"
         return f"{self.hypothesis} {where} {section}: {self.test}".replace("  ", " ")
 
@@ -168,6 +174,7 @@ class StudyMotions:
     distances: tuple[np.ndarray, ...]
     sections: tuple[int, ...]
     xi_order: tuple[str, ...]  # the blocks, as the analysis orders them
+    planner_order: tuple[str, ...] = ()  # the definition's planners (H2: first vs second)
 
 
 def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
@@ -208,6 +215,7 @@ def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
         distances=tuple(distances),
         sections=tuple(sections),
         xi_order=tuple(b.name for b in definition.blocks),
+        planner_order=tuple(definition.planners),
     )
 
 
@@ -234,40 +242,60 @@ def score_rankings(rankings: np.ndarray, motions: StudyMotions) -> tuple[np.ndar
     return (ranked * before).sum(axis=-1), is_target[..., 0]
 
 
+def first_rank_distances(rankings: np.ndarray, motions: StudyMotions) -> np.ndarray:
+    """The paper's "first rank": the balanced distance of the rank-1 guess (0 when it is the
+    target), as responses.csv's ``balanced_distance_1``.
+
+    Shape: rankings (P, M, S, K) goal indices -> (P, M, S).
+    """
+    ranks = np.asarray(rankings)
+    first = np.empty(ranks.shape[:3])
+    for m, d in enumerate(motions.distances):
+        first[:, m, :] = d[ranks[:, m, :, 0]]
+    return first
+
+
 def response_frame(
-    scores: np.ndarray, correct: np.ndarray, motions: StudyMotions, *, first_id: int = 1
+    scores: np.ndarray,
+    correct: np.ndarray,
+    motions: StudyMotions,
+    *,
+    first_id: int = 1,
+    first: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """The rows the analysis reads, for one simulated study.
 
-    Shape: scores, correct (n, M, S) -> n * M * S rows (participant_id, block, planner,
-    section, target_id, rank_distance_score, correct).
+    Shape: scores, correct, first (the first rank's distance, optional) (n, M, S) -> n * M * S
+    rows (participant_id, block, planner, section, target_id, rank_distance_score, correct,
+    balanced_distance_1 when given).
     """
     n, m, s = scores.shape
     people = np.repeat(np.arange(first_id, first_id + n), m * s)
     motion = np.tile(np.repeat(np.arange(m), s), n)
     keys = np.array(motions.keys, dtype=object)
-    return pd.DataFrame(
-        {
-            "participant_id": [f"S{p:05d}" for p in people],
-            "block": keys[motion, 0].astype(str),
-            "planner": keys[motion, 2].astype(str),
-            "section": np.tile(np.array(motions.sections), n * m),
-            "target_id": keys[motion, 1].astype(int),
-            "rank_distance_score": scores.reshape(-1),
-            "correct": correct.reshape(-1),
-        }
-    )
+    columns = {
+        "participant_id": [f"S{p:05d}" for p in people],
+        "block": keys[motion, 0].astype(str),
+        "planner": keys[motion, 2].astype(str),
+        "section": np.tile(np.array(motions.sections), n * m),
+        "target_id": keys[motion, 1].astype(int),
+        "rank_distance_score": scores.reshape(-1),
+        "correct": correct.reshape(-1),
+    }
+    if first is not None:
+        columns[analysis.FIRST_RANK] = first.reshape(-1)
+    return pd.DataFrame(columns)
 
 
 def study_tests(rows: pd.DataFrame, motions: StudyMotions) -> tuple[analysis.TestResult, ...]:
     """The analysis's tests of one study's rows (normality, H1, H2), as ``analysis.analyse``
     runs them (the reference ``array_tests`` must agree with)."""
     blocks = analysis.compared_blocks(rows, motions.xi_order)
-    planners = analysis.compared_planners(rows)
+    planners = analysis.compared_planners(rows, motions.planner_order or None)
     sections = motions.sections
     return (
         *analysis.normality_tests(rows),
-        *analysis.clutter_tests(rows, blocks, sections),
+        *analysis.clutter_tests(rows, blocks, sections, planners),
         *analysis.planner_tests(rows, planners, sections, blocks),
     )
 
@@ -277,13 +305,15 @@ class _Cells:
     """Which motions form each cell of the tests (boolean masks over the motions)."""
 
     blocks: tuple[str, ...]  # H1's two blocks, least cluttered first
-    planners: tuple[str, ...]  # sorted, as the analysis compares them
+    planners: tuple[str, ...]  # the definition's order, as the analysis compares them
     mask: dict[tuple[str, str], np.ndarray]  # (block, planner) -> (M,) bool
 
 
 def _cells(motions: StudyMotions) -> _Cells:
     blocks = tuple(dict.fromkeys(k[0] for k in motions.keys))
-    planners = tuple(sorted({k[2] for k in motions.keys}))
+    present = {k[2] for k in motions.keys}
+    planners = tuple(p for p in motions.planner_order if p in present)
+    planners += tuple(sorted(present - set(planners)))
     key_block = np.array([k[0] for k in motions.keys])
     key_planner = np.array([k[2] for k in motions.keys])
     mask = {(b, p): (key_block == b) & (key_planner == p) for b in blocks for p in planners}
@@ -304,21 +334,52 @@ def _permutation_rows(d: np.ndarray) -> np.ndarray:
     return tied | np.any(d == 0, axis=1)
 
 
+def _paired_effects(d: np.ndarray) -> np.ndarray:
+    """``analysis.rank_biserial_paired`` of every row. Shape: d (R, n) -> (R,)."""
+    ranks = stats.rankdata(np.where(d == 0, np.nan, np.abs(d)), axis=1, nan_policy="omit")
+    plus = np.nansum(ranks * (d > 0), axis=1)
+    minus = np.nansum(ranks * (d < 0), axis=1)
+    with np.errstate(invalid="ignore"):
+        return (plus - minus) / (plus + minus)
+
+
+def _scipy_wilcoxon_method(d: np.ndarray) -> np.ndarray:
+    """Per row, the method scipy's default ("auto") picks for rows tested neither one by one
+    nor by permutation: "exact" without ties and zeros (up to 50 pairs), else "asymptotic".
+
+    Shape: d (R, n) -> (R,) str.
+    """
+    magnitude = np.sort(np.abs(d), axis=1)
+    plain = ~np.any(np.diff(magnitude, axis=1) == 0, axis=1) & ~np.any(d == 0, axis=1)
+    if d.shape[1] > WILCOXON_EXACT_MAX_PAIRS:
+        plain[:] = False
+    return np.where(plain, "exact", "asymptotic")
+
+
 def wilcoxon_rows(
     a: np.ndarray, b: np.ndarray, where: analysis.Where, test: str
 ) -> list[analysis.TestResult]:
-    """``analysis.wilcoxon`` of every row pair (a[r], b[r]), with the same p-values: rows that
-    scipy would test by exhaustive permutation are tested in one vectorised
+    """``analysis.wilcoxon`` of every row pair (a[r], b[r]), with the same p-values, in a few
+    vectorised calls: the rows that scipy would test by exhaustive permutation in one
     ``permutation_test`` (scipy's own wilcoxon runs it one sign flip at a time: 1 s a row), the
-    others one by one.
+    others in one ``wilcoxon`` call per method scipy would choose for them (``axis=1``); rows
+    the analysis does not test (too few pairs, no difference) get its notes one by one.
 
     Shape: a, b (R, n).
     """
     d = a - b
     results: list[analysis.TestResult | None] = [None] * len(d)
-    batch = _permutation_rows(d) & ~np.all(d == 0, axis=1) & (d.shape[1] >= analysis.MIN_N)
-    for r in np.flatnonzero(~batch):
+    tested = ~np.all(d == 0, axis=1) & (d.shape[1] >= analysis.MIN_N)
+    for r in np.flatnonzero(~tested):
         results[r] = analysis.wilcoxon(a[r], b[r], where, test)
+    batch = _permutation_rows(d) & tested
+    effects = _paired_effects(d)
+
+    def store(rows: np.ndarray, statistics: np.ndarray, p_values: np.ndarray) -> None:
+        for r, statistic, p_value in zip(rows, statistics, p_values, strict=True):
+            results[r] = where.result(test, d.shape[1], statistic=statistic, p_value=p_value,
+                                      effect_size=effects[r])  # fmt: skip
+
     if batch.any():
         d_batch = d[batch]
         # The signed-rank statistic r+ of every sign flip, as scipy's: ranks of |d| without
@@ -330,7 +391,7 @@ def wilcoxon_rows(
         def r_plus(flipped: np.ndarray, axis: int = -1) -> np.ndarray:
             return np.nansum(ranks * (np.moveaxis(flipped, axis, -1) > 0), axis=-1)
 
-        tested = stats.permutation_test(
+        permuted = stats.permutation_test(
             (d_batch,),
             r_plus,
             permutation_type="samples",
@@ -338,36 +399,84 @@ def wilcoxon_rows(
             alternative="two-sided",
             axis=1,
         )
-        r_minus = np.nansum(ranks, axis=1) - tested.statistic
-        for r, statistic, p_value in zip(
-            np.flatnonzero(batch),
-            np.minimum(tested.statistic, r_minus),
-            tested.pvalue,
-            strict=True,
-        ):
-            results[r] = where.result(
-                test,
-                d.shape[1],
-                statistic=statistic,
-                p_value=p_value,
-                effect_size=analysis.rank_biserial_paired(d[r]),
-            )
+        r_minus = np.nansum(ranks, axis=1) - permuted.statistic
+        store(np.flatnonzero(batch), np.minimum(permuted.statistic, r_minus), permuted.pvalue)
+    rest = tested & ~batch
+    methods = _scipy_wilcoxon_method(d)
+    for method in ("exact", "asymptotic"):
+        rows = np.flatnonzero(rest & (methods == method))
+        if rows.size:
+            found = stats.wilcoxon(a[rows], b[rows], method=method, axis=1)
+            store(rows, np.atleast_1d(found.statistic), np.atleast_1d(found.pvalue))
     return [r for r in results if r is not None]
 
 
+def mann_whitney_rows(
+    a: np.ndarray, b: np.ndarray, where: analysis.Where, test: str
+) -> list[analysis.TestResult]:
+    """``analysis.mann_whitney`` of every row pair (a[r], b[r]), with the same p-values: when
+    both groups hold more than 8 values scipy's default is the normal approximation for every
+    row, so the rows are tested in one ``mannwhitneyu`` call (``axis=1``); otherwise, and for
+    rows without variation (a note), one by one.
+
+    Shape: a (R, n_a), b (R, n_b).
+    """
+    n_a, n_b = a.shape[1], b.shape[1]
+    if min(n_a, n_b) <= MANN_WHITNEY_EXACT_MAX:
+        return [analysis.mann_whitney(a[r], b[r], where, test) for r in range(len(a))]
+    results: list[analysis.TestResult | None] = [None] * len(a)
+    varying = np.ptp(np.concatenate([a, b], axis=1), axis=1) > 0
+    for r in np.flatnonzero(~varying):
+        results[r] = analysis.mann_whitney(a[r], b[r], where, test)
+    rows = np.flatnonzero(varying)
+    if rows.size:
+        found = stats.mannwhitneyu(a[rows], b[rows], alternative="two-sided",
+                                   method="asymptotic", axis=1)  # fmt: skip
+        statistics, p_values = np.atleast_1d(found.statistic), np.atleast_1d(found.pvalue)
+        for r, statistic, p_value in zip(rows, statistics, p_values, strict=True):
+            # The rank-biserial correlation from U_a, as rank_biserial_independent has it.
+            effect = 2 * statistic / (n_a * n_b) - 1
+            results[r] = where.result(test, n_a + n_b, statistic=statistic, p_value=p_value,
+                                      effect_size=effect)  # fmt: skip
+    return [r for r in results if r is not None]
+
+
+def _outcome_values(
+    scores: np.ndarray, correct: np.ndarray, first: np.ndarray | None
+) -> list[tuple[np.ndarray, str, str]]:
+    """The analysis' ``OUTCOMES`` as arrays: (values, Mann-Whitney's name, Wilcoxon's name)."""
+    arrays = {
+        "rank_distance_score": scores,
+        analysis.FIRST_RANK: first,
+        analysis.TOP1: correct.astype(float),
+    }
+    return [
+        (values, mann_whitney, wilcoxon)
+        for column, mann_whitney, wilcoxon in analysis.OUTCOMES
+        if (values := arrays[column]) is not None
+    ]
+
+
 def batch_tests(
-    scores: np.ndarray, correct: np.ndarray, motions: StudyMotions, cells: _Cells | None = None
+    scores: np.ndarray,
+    correct: np.ndarray,
+    motions: StudyMotions,
+    cells: _Cells | None = None,
+    *,
+    first: np.ndarray | None = None,
 ) -> list[tuple[analysis.TestResult, ...]]:
     """``study_tests`` of each of R simulated studies, from their arrays: the same test
-    functions on the same values, without building the rows.
+    functions on the same values, without building the rows (``first``: the first rank's
+    distances, whose tests run when given, as the analysis runs them when the rows have them).
 
-    Shape: scores, correct (R, n, M, S) -> R tuples of tests.
+    Shape: scores, correct, first (R, n, M, S) -> R tuples of tests.
     """
     cells = cells or _cells(motions)
     runs = scores.shape[0]
     sections = motions.sections
     col = {section: i for i, section in enumerate(sections)}
     where = analysis.Where
+    outcomes = _outcome_values(scores, correct, first)
     per_run: list[list[analysis.TestResult]] = [[] for _ in range(runs)]
     for r in range(runs):
         for b in sorted(cells.blocks):
@@ -379,29 +488,37 @@ def batch_tests(
                             analysis.shapiro(values, where("normality", b, p, str(s)))
                         )
         per_run[r].append(analysis.shapiro(scores[r].reshape(-1)))
-        if len(cells.blocks) == 2:
-            first, second = cells.blocks
-            h1 = []
-            for p in cells.planners:
-                for s in sections:
-                    x = scores[r][:, cells.mask[(first, p)], col[s]].reshape(-1)
-                    y = scores[r][:, cells.mask[(second, p)], col[s]].reshape(-1)
-                    place = where("H1", f"{first} vs {second}", p, str(s))
-                    h1.append(analysis.mann_whitney(x, y, place))
-            per_run[r].extend(analysis.holm(h1))
+
+    def means(values: np.ndarray, block: str, planner: str, section: int) -> np.ndarray:
+        """Each participant's mean in one cell, per run. Shape: (R, n, M, S) -> (R, n)."""
+        return analysis.tidy_means(values[:, :, cells.mask[(block, planner)], col[section]]
+                                   .mean(axis=2))  # fmt: skip
+
+    if len(cells.blocks) == 2:
+        first_block, second_block = cells.blocks
+        h1: list[list[analysis.TestResult]] = [[] for _ in range(runs)]
+        for p in cells.planners:
+            for s in sections:
+                place = where("H1", f"{first_block} vs {second_block}", p, str(s))
+                for values, test, _ in outcomes:
+                    x = values[:, :, cells.mask[(first_block, p)], col[s]].reshape(runs, -1)
+                    y = values[:, :, cells.mask[(second_block, p)], col[s]].reshape(runs, -1)
+                    for r, result in enumerate(mann_whitney_rows(x, y, place, test)):
+                        h1[r].append(result)
+                for values, _, test in outcomes:
+                    x, y = means(values, first_block, p, s), means(values, second_block, p, s)
+                    for r, result in enumerate(wilcoxon_rows(x, y, place, test)):
+                        h1[r].append(result)
+        for r in range(runs):
+            per_run[r].extend(analysis.holm(h1[r]))
     if len(cells.planners) == 2:
         p0, p1 = cells.planners
-        shares = correct.astype(float)
         h2: list[list[analysis.TestResult]] = [[] for _ in range(runs)]
         for b in cells.blocks:
             for s in sections:
                 place = where("H2", b, f"{p0} vs {p1}", str(s))
-                for values, test in (
-                    (scores, "Wilcoxon signed-rank (mean score)"),
-                    (shares, "Wilcoxon signed-rank (top-1 accuracy)"),
-                ):
-                    x = analysis.tidy_means(values[:, :, cells.mask[(b, p0)], col[s]].mean(axis=2))
-                    y = analysis.tidy_means(values[:, :, cells.mask[(b, p1)], col[s]].mean(axis=2))
+                for values, _, test in outcomes:
+                    x, y = means(values, b, p0, s), means(values, b, p1, s)
                     for r, result in enumerate(wilcoxon_rows(x, y, place, test)):
                         h2[r].append(result)
         for r in range(runs):
@@ -472,8 +589,10 @@ def power_curves(
             batch = min(per_batch, runs - first)
             rankings = simulate_rankings(motions.seen, params, batch * n, rng, size=size)
             scores, correct = score_rankings(rankings, motions)
+            first_ranks = first_rank_distances(rankings, motions)
             shape = (batch, n, *scores.shape[1:])
-            tested = batch_tests(scores.reshape(shape), correct.reshape(shape), motions, cells)
+            tested = batch_tests(scores.reshape(shape), correct.reshape(shape), motions, cells,
+                                 first=first_ranks.reshape(shape))  # fmt: skip
             for run_tests in tested:
                 for test in run_tests:
                     key = _key(test)
@@ -541,10 +660,20 @@ def power_rows(result: PowerResult) -> list[dict[str, Any]]:
     return rows
 
 
+def effect_sign(result: PowerResult) -> str:
+    """The effect's sign in one sentence, naming H1's first block and H2's first planner (the
+    study's first-listed) as the result's tests name them."""
+    first = {
+        t.hypothesis: (t.block if t.hypothesis == "H1" else t.planner).split(" vs ")[0]
+        for t in result.tests
+        if t.hypothesis in ("H1", "H2")
+    }
+    return effect_sentence(first.get("H1"), first.get("H2"))
+
+
 def format_power(result: PowerResult) -> str:
     """A plain-text table: one line per test, its power at each n, and its mean effect size
-    (rank-biserial) at the largest n: positive when the first-named condition has the higher
-    values (for scores: worse guesses; for top-1 accuracy: better)."""
+    (rank-biserial) at the largest n, its sign explained (``effect_sign``)."""
     name_width = max(len(t.label) for t in result.tests) if result.tests else 10
     head = (
         f"{'test':<{name_width}}"
@@ -555,8 +684,8 @@ def format_power(result: PowerResult) -> str:
         f"power: share of {result.runs} simulated studies with p < {ALPHA} (observer "
         f"{result.observer}, seed {result.seed}; {result.simulated} simulated participants in "
         f"{result.seconds:.1f} s, {result.participants_per_second:.0f} per second); effect: "
-        "mean rank-biserial at the largest n, positive when the first-named condition has the "
-        "higher values (scores: worse, top-1 accuracy: better)",
+        "the mean over the simulated studies at the largest n.",
+        effect_sign(result),
         head,
     ]
 

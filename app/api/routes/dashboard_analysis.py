@@ -107,6 +107,7 @@ async def analysis_page(
         command=command("report", selection),
         figure_names=figures.FIGURES,
         figure_titles=figures.TITLES,
+        figure_caption=figures.caption(analysed.result),
     )
 
 

@@ -26,6 +26,7 @@ from app.simulate.power import (
     MAX_RUNS,
     OBSERVERS,
     PowerResult,
+    effect_sign,
 )
 from app.study.definition_loader import load_definition
 
@@ -130,6 +131,7 @@ async def pilot_page(
         served_study=pilot.SERVED_STUDY,
         compare_id=compare,
         comparison=comparison,
+        effect_sign=effect_sign(result) if result is not None else "",
     )
 
 
