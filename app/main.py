@@ -133,12 +133,16 @@ def create_app(
         viewer_server = None
         if settings.viewer_enabled:
             from app.viewer.client_bundle import viser_client
-            from app.viewer.scene import CameraSpec, prepare_tiles, robot_assets
+            from app.viewer.scene import CameraSpec, prepare_labels, prepare_tiles, robot_assets
             from app.viewer.server import ViewerServer
 
             viewer = definition.viewer
             assets = robot_assets(settings.mesh_ratio, str(settings.cache_dir))
             prepare_tiles(runtime.layouts.values(), definition.ranking_size)
+            prepare_labels(
+                (runtime.layouts[block.name], CameraSpec(*definition.camera_of(block.name)))
+                for block in definition.blocks
+            )
             viser_client()  # unpacked now (0.1 s), not while the first viewer page waits
             viewer_server = ViewerServer(
                 host=settings.viser_host,

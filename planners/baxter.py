@@ -50,6 +50,7 @@ import importlib.metadata
 import math
 import sys
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,6 +75,22 @@ RIGHT_ARM_JOINTS: tuple[str, ...] = (
 )
 LEFT_ARM_JOINTS: tuple[str, ...] = tuple(n.replace("right_", "left_") for n in RIGHT_ARM_JOINTS)
 GRIPPER_FRAME = "right_gripper"
+# The right arm from shoulder to gripper, as a viewer must show it: the frame of every arm joint
+# (right_upper_shoulder is s0, on the shoulder; right_lower_elbow e1, the elbow) and the gripper.
+ARM_FRAMES: tuple[str, ...] = (
+    "right_upper_shoulder",
+    "right_lower_shoulder",
+    "right_upper_elbow",
+    "right_lower_elbow",
+    "right_upper_forearm",
+    "right_lower_forearm",
+    "right_wrist",
+    GRIPPER_FRAME,
+)
+# The head's screen (Baxter's face): its frame, and a box about that frame's origin, in the base
+# frame's axes, about as large as the screen's mesh (which spans 10 x 27 x 18 cm; metres).
+HEAD_FRAME = "screen"
+HEAD_HALF_EXTENT: tuple[float, float, float] = (0.05, 0.134, 0.09)
 
 # Published home configuration of the study code (s0, s1, e0, e1, w0, w1, w2).
 Q_HOME_RIGHT: np.ndarray = np.array([-1.3009, -1.1064, 1.1765, 2.1888, -0.5662, 0.8754, -2.5081])
@@ -309,6 +326,22 @@ class Baxter:
         out = np.empty((len(q_arm), 4, 4))
         for i, q in enumerate(q_arm):
             out[i] = self._fk_se3(q).homogeneous
+        return out
+
+    def frame_positions(self, q_arm: np.ndarray, frames: Sequence[str]) -> np.ndarray:
+        """Base-frame origins of these frames (any of the model's, e.g. ARM_FRAMES) at each
+        configuration of the right arm.  Shape: q_arm (T, 7) -> (T, len(frames), 3)."""
+        q_arm = _check_batch(q_arm, 7, "q_arm")
+        model, data = self._model, self._data
+        for name in frames:
+            if not model.existFrame(name):
+                raise ValueError(f"the model has no frame {name!r}")
+        ids = [model.getFrameId(name) for name in frames]
+        out = np.empty((len(q_arm), len(ids), 3))
+        for t, q in enumerate(q_arm):
+            pin.forwardKinematics(model, data, self._full_q(q))
+            for k, frame_id in enumerate(ids):
+                out[t, k] = pin.updateFramePlacement(model, data, frame_id).translation
         return out
 
     def local_joint_poses(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

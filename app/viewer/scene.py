@@ -9,18 +9,20 @@ World frame: floor at z = 0, robot base at BASE_HEIGHT_IN_WORLD.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Callable, Coroutine, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import viser
 from viser import _messages as viser_messages
 from viser.transforms import SO3
 
+from app.viewer import labels
 from app.viewer.assets import Asset, mesh_asset
+from app.viewer.labels import LABEL_LIFT, LabelSpot
 from app.viewer.stream import READY_NODE, ArmStream
 from planners import (
     BASE_HEIGHT_IN_WORLD,
@@ -34,6 +36,9 @@ from planners import (
 from planners.baxter import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS
 from planners.meshes import VisualMesh, merge_rigid, robot_visuals
 
+if TYPE_CHECKING:
+    from PIL import ImageDraw
+
 ROBOT_ROOT = "/baxter"
 TABLE_COLOR = (176, 132, 84)
 TABLE_THICKNESS = 0.03
@@ -44,16 +49,14 @@ CAMERA_LOOK_AT = (0.45, -0.45, 0.95)
 CAMERA_UP = (0.0, 0.0, 1.0)
 
 # Labels are tiles lying flat on the table beside their object, in front of it as the camera
-# sees it where there is room (else to a side, else behind): part of the 3D scene, so they are
-# in place from the first frame, never float over another object, and neighbours hide them
-# rather than they the neighbours. A tile is a child of its object: a click on it picks that
-# object. An invisible box a little larger than the object is the object's other click target;
-# objects further apart than OBJECT_SIZE + 2 * PICK_MARGIN never share a click target.
+# sees it where there is room, each sized so that it reads the same on screen wherever it lies,
+# and placed where no object hides it (app/viewer/labels.py): part of the 3D scene, so they are
+# in place from the first frame and never float over another object. A tile is a child of its
+# object: a click on it picks that object. An invisible box a little larger than the object is
+# the object's other click target; objects further apart than OBJECT_SIZE + 2 * PICK_MARGIN
+# never share a click target.
 PICK_MARGIN = 0.008
-LABEL_TILE = (0.05, 0.032)  # width (along the view's horizontal) x depth on the table, metres
-LABEL_GAP = 0.006  # between an object and its tile, and between tiles and other objects
-LABEL_LIFT = 0.001  # above the table top, so the tile is not lost in it
-LABEL_TILE_PX = 100  # texture height; the width follows the tile's aspect
+LABEL_TILE_PX = 100  # texture height; the width follows labels.LABEL_ASPECT
 LABEL_COLOR = (255, 255, 255)
 LABEL_INK = (29, 35, 48)
 # Rank badges: a gold tile "C #k" over the object's label tile, and a gold disc under the object.
@@ -149,12 +152,7 @@ def object_node_name(object_id: int) -> str:
 
 def view_axes(camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
     """(right, away) on the table as this camera sees it: unit vectors in the xy plane."""
-    forward = np.subtract(camera.look_at, camera.position)[:2].astype(float)
-    if np.linalg.norm(forward) < 1e-9:  # looking straight down: the robot is "away"
-        forward = np.array([-1.0, 0.0])
-    away = forward / np.linalg.norm(forward)
-    right = np.array([away[1], -away[0]])
-    return right, away
+    return labels.view_axes(camera.position, camera.look_at)
 
 
 def tile_wxyz(camera: CameraSpec) -> tuple[float, float, float, float]:
@@ -165,141 +163,119 @@ def tile_wxyz(camera: CameraSpec) -> tuple[float, float, float, float]:
     return (w, x, y, z)
 
 
-def label_spots(layout: Layout, camera: CameraSpec) -> dict[int, tuple[float, float]]:
-    """Where each object's tile lies: (x, y) offset from the object's centre (metres).
-
-    The first free spot of: in front, front-right, front-left, right, left, behind; free means
-    on the table, clear of the tiles placed before and of every other object's footprint and
-    of the strip of table behind it that the object hides from the camera (else, failing that,
-    clear of the footprints only; behind its own object only as the last resort).
-    """
-    right, away = view_axes(camera)
-    width, depth = LABEL_TILE
-    front = OBJECT_SIZE / 2 + LABEL_GAP + depth / 2
-    side = OBJECT_SIZE / 2 + LABEL_GAP + width / 2
-    candidates = [(0.0, -front), (side, -front), (-side, -front), (side, 0.0), (-side, 0.0)]
-    candidates.append((0.0, front))
-    reach = OBJECT_SIZE / math.sqrt(2)  # an object's footprint, square or round, fits in this
-    placed: list[np.ndarray] = []  # tile centres, (u, v) in the view's axes
-    spots: dict[int, tuple[float, float]] = {}
-    # The table an object hides behind it: its height over the tangent of the camera's pitch.
-    run = float(np.linalg.norm(np.subtract(camera.look_at, camera.position)[:2]))
-    hidden = OBJECT_SIZE * run / max(camera.position[2] - camera.look_at[2], 1e-9)
-    uv = {
-        obj.id: np.array([obj.position[:2] @ right, obj.position[:2] @ away])
-        for obj in layout.objects
-    }
-    for obj in layout.objects:
-        chosen = candidates[0]
-        free = [
-            (du, dv)
-            for du, dv in candidates
-            if _on_table(obj.position[:2] + du * right + dv * away, right, away)
-            and _tile_is_free(uv[obj.id] + (du, dv), obj.id, uv, placed, reach, 0.0)
-        ]
-        seen = [  # behind its own object, a tile is hidden by it
-            c
-            for c in free
-            if c[1] <= 0 and _tile_is_free(uv[obj.id] + c, obj.id, uv, placed, reach, hidden)
-        ]
-        if seen or free:
-            chosen = (seen or free)[0]
-        placed.append(uv[obj.id] + chosen)
-        offset = chosen[0] * right + chosen[1] * away
-        spots[obj.id] = (float(offset[0]), float(offset[1]))
-    return spots
+def label_spots(layout: Layout, camera: CameraSpec) -> dict[int, LabelSpot]:
+    """Where each object's tile lies for this camera, and how large (app/viewer/labels.py)."""
+    return labels.label_spots(layout, camera.position, camera.look_at)
 
 
-def _tile_is_free(
-    centre: np.ndarray,
-    object_id: int,
-    uv: dict[int, np.ndarray],
-    placed: list[np.ndarray],
-    reach: float,
-    hidden: float,
-) -> bool:
-    """Clear of the placed tiles, and of the other objects swept `hidden` away from the view."""
-    width, depth = LABEL_TILE
-    for other, at in uv.items():
-        if other == object_id:
-            continue
-        du = abs(at[0] - centre[0]) - width / 2
-        dv_near = at[1] - centre[1]  # the object's centre relative to the tile's, "away" axis
-        if dv_near >= 0:  # the object is beyond the tile
-            dv = max(dv_near - depth / 2, 0.0)
-        elif dv_near > -hidden:  # the tile is in the strip the object hides
-            dv = 0.0
-        else:  # the tile is beyond that strip
-            dv = max(-dv_near - hidden - depth / 2, 0.0)
-        if math.hypot(max(du, 0.0), dv) < reach + LABEL_GAP:
-            return False
-    return all(
-        abs(du) >= width + LABEL_GAP or abs(dv) >= depth + LABEL_GAP
-        for du, dv in (tile - centre for tile in placed)
-    )
+TileShape = Literal["tile", "square", "disc"]
+TILE_SHAPES: tuple[TileShape, ...] = ("tile", "square", "disc")
 
 
-def _on_table(centre_xy: np.ndarray, right: np.ndarray, away: np.ndarray) -> bool:
-    width, depth = LABEL_TILE
-    for su in (-0.5, 0.5):
-        for sv in (-0.5, 0.5):
-            x, y = centre_xy + su * width * right + sv * depth * away
-            if not (TABLE.x_min <= x <= TABLE.x_max and TABLE.y_min <= y <= TABLE.y_max):
-                return False
-    return True
+def tile_shape(spot: LabelSpot, obj: SceneObject) -> TileShape:
+    """A table tile's texture, or a lid's: a square on a block, a disc on a can."""
+    if not spot.on_top:
+        return "tile"
+    return "disc" if obj.shape == "cylinder" else "square"
 
 
 @lru_cache(maxsize=256)
-def tile_image(text: str, background: tuple[int, int, int]) -> np.ndarray:
-    """A label tile's texture: `text` centred on `background`, a thin dark border. RGB uint8."""
+def tile_image(
+    text: str, background: tuple[int, int, int], shape: TileShape = "tile"
+) -> np.ndarray:
+    """A label's texture: `text` centred on `background` with a thin dark border; a table tile
+    is LABEL_ASPECT times as wide as high, a lid square, a disc transparent outside its circle.
+    RGB uint8 (RGBA for a disc)."""
     from PIL import Image, ImageDraw, ImageFont
 
     height = LABEL_TILE_PX
-    width = round(height * LABEL_TILE[0] / LABEL_TILE[1])
-    image = Image.new("RGB", (width, height), background)
+    width = round(height * labels.LABEL_ASPECT) if shape == "tile" else height
+    image = Image.new("RGBA", (width, height), (*background, 0 if shape == "disc" else 255))
     draw = ImageDraw.Draw(image)
-    draw.rectangle((0, 0, width - 1, height - 1), outline=LABEL_INK, width=4)
-    size = int(height * 0.78)
-    while True:  # the largest font (Pillow's own, no download) that fits
-        font = ImageFont.load_default(size=size)
-        left, top, right, bottom = draw.textbbox((0, 0), text, font=font)
-        if (right - left <= width * 0.88 and bottom - top <= height * 0.8) or size <= 8:
-            break
-        size -= 2
+    if shape == "disc":
+        draw.ellipse(
+            (0, 0, width - 1, height - 1), fill=(*background, 255), outline=LABEL_INK, width=4
+        )
+    else:
+        draw.rectangle((0, 0, width - 1, height - 1), outline=LABEL_INK, width=4)
+    # The text's box, as shares of the texture's width and height (a disc's within its circle).
+    room = (0.62, 0.62) if shape == "disc" else (0.86, 0.74)
+    box = (width * room[0], height * room[1])
+    # On one line, or where that makes the letters larger (a badge on a lid), on two.
+    layouts = [text.replace(" ", "\n", 1)] if " " in text else []
+    best = max(([text, *layouts]), key=lambda t: _fitted_font(draw, t, box)[0])
+    size, (left, top, right, bottom) = _fitted_font(draw, best, box)
+    font = ImageFont.load_default(size=size)
     x = (width - (right - left)) / 2 - left
     y = (height - (bottom - top)) / 2 - top
-    draw.text((x, y), text, fill=LABEL_INK, font=font)
+    draw.multiline_text((x, y), best, fill=LABEL_INK, font=font, align="center", spacing=4)
+    pixels = np.asarray(image if shape == "disc" else image.convert("RGB"), dtype=np.uint8)
     # viser maps an image's first row to the plane's -y edge: flip it so the text's top is +y.
-    return np.ascontiguousarray(np.asarray(image, dtype=np.uint8)[::-1])
+    return np.ascontiguousarray(pixels[::-1])
 
 
-@lru_cache(maxsize=1024)
-def tile_png(text: str, background: tuple[int, int, int]) -> bytes:
+def _fitted_font(
+    draw: ImageDraw.ImageDraw, text: str, box: tuple[float, float]
+) -> tuple[int, tuple[float, float, float, float]]:
+    """The largest size of Pillow's own font (no download) at which `text` fits in `box`
+    (width, height), and the text's bounding box at that size."""
+    from PIL import ImageFont
+
+    size = LABEL_TILE_PX
+    while True:
+        font = ImageFont.load_default(size=size)
+        left, top, right, bottom = draw.multiline_textbbox(
+            (0, 0), text, font=font, align="center", spacing=4
+        )
+        if (right - left <= box[0] and bottom - top <= box[1]) or size <= 8:
+            return size, (left, top, right, bottom)
+        size -= 2
+
+
+def tile_png(text: str, background: tuple[int, int, int], shape: TileShape = "tile") -> bytes:
     """`tile_image` as PNG bytes, drawn and encoded once per process.
 
     Every viewer of a layout shows the same tiles; viser's add_image would draw and encode each
     again for every viewer (3-4 ms a tile, through imageio after a failed `import cv2`), which
     made building the cluttered table's 20 tiles the largest part of a view's build.
     """
+    return _tile_png(text, background, shape)
+
+
+@lru_cache(maxsize=1024)
+def _tile_png(text: str, background: tuple[int, int, int], shape: TileShape) -> bytes:
     import io
 
     from PIL import Image
 
     buffer = io.BytesIO()
-    Image.fromarray(tile_image(text, background)).save(buffer, format="PNG")
+    Image.fromarray(tile_image(text, background, shape)).save(buffer, format="PNG")
     return buffer.getvalue()
 
 
 def prepare_tiles(layouts: Iterable[Layout], ranks: int) -> int:
-    """Make every label and rank badge of these layouts ahead (about 1 ms a tile), so that no
-    viewer's build or ranking waits for one; the number of tiles."""
+    """Make every label and rank badge of these layouts ahead (about 1 ms a tile), as a table
+    tile and as the object's lid, so that no viewer's build or ranking waits for one; the
+    number of tiles."""
     made = 0
     for layout in layouts:
         for obj in layout.objects:
-            tile_png(obj.label, LABEL_COLOR)
-            for rank in range(1, ranks + 1):
-                tile_png(badge_text(obj.label, rank), RANK_COLOR)
-            made += 1 + ranks
+            lid = tile_shape(LabelSpot((0.0, 0.0), (0.0, 0.0), 0.0, on_top=True), obj)
+            for shape in ("tile", lid):
+                tile_png(obj.label, LABEL_COLOR, shape)
+                for rank in range(1, ranks + 1):
+                    tile_png(badge_text(obj.label, rank), RANK_COLOR, shape)
+                made += 1 + ranks
+    return made
+
+
+def prepare_labels(views: Iterable[tuple[Layout, CameraSpec]]) -> int:
+    """Work out where the tiles of these tables lie for these cameras ahead (0.1-0.4 s each),
+    so that no viewer's build waits for it; the number of tables."""
+    made = 0
+    for layout, camera in views:
+        label_spots(layout, camera)
+        made += 1
     return made
 
 
@@ -338,8 +314,8 @@ class ViserClientView:
         self._lock = threading.RLock()
         self._arm_frames: list[viser.FrameHandle] = []
         self._objects: dict[int, viser.SceneNodeHandle] = {}
-        self._labels: dict[int, str] = {}  # object id -> label
-        self._label_spots: dict[int, tuple[float, float]] = {}  # object id -> tile offset
+        self._shown: dict[int, SceneObject] = {}  # object id -> the object on the table
+        self._label_spots: dict[int, LabelSpot] = {}  # object id -> its tile
         self._badges: list[viser.SceneNodeHandle] = []
         self._path: viser.SceneNodeHandle | None = None
 
@@ -426,7 +402,7 @@ class ViserClientView:
         with self._lock, self.client.atomic():
             for handle in self._objects.values():
                 handle.remove()  # children (label, click targets, badge) too
-            self._labels = {obj.id: obj.label for obj in layout.objects}
+            self._shown = {obj.id: obj for obj in layout.objects}
             self._label_spots = label_spots(layout, self._camera)
             self._objects = {obj.id: self._add_object(obj) for obj in layout.objects}
             self._badges = []
@@ -448,8 +424,7 @@ class ViserClientView:
             handle = scene.add_box(
                 name, color=_rgb(obj.color), dimensions=(OBJECT_SIZE,) * 3, position=p_world
             )
-        dx, dy = self._label_spots[obj.id]
-        self._add_tile(f"{name}/label", obj.label, LABEL_COLOR, (dx, dy, LABEL_LIFT))
+        self._add_tile(f"{name}/label", obj, obj.label, LABEL_COLOR, LABEL_LIFT)
         if self._on_pick is not None:
             size = OBJECT_SIZE + 2 * PICK_MARGIN
             self._add_click_target(f"{name}/pick", (size, size, size), (0.0, 0.0, 0.0))
@@ -459,27 +434,31 @@ class ViserClientView:
     def _add_tile(
         self,
         name: str,
+        obj: SceneObject,
         text: str,
         background: tuple[int, int, int],
-        at: tuple[float, float, float],
+        lift: float,
     ) -> viser.SceneNodeHandle:
-        """A flat tile on the table; `at` is its offset from the object's centre, z from the
-        table top."""
-        dx, dy, lift = at
+        """The object's label tile (on the table, or its lid), `lift` above the table top or the
+        object's top."""
+        spot = self._label_spots[obj.id]
+        dx, dy = spot.offset
+        width, depth = spot.size
         # What scene.add_image sends, with the PNG made once (tile_png); viser is pinned exactly.
         message = viser_messages.ImageMessage(
             name=name,
             props=viser_messages.ImageProps(
                 _format="png",
-                _data=tile_png(text, background),
-                render_width=LABEL_TILE[0],
-                render_height=LABEL_TILE[1],
+                _data=tile_png(text, background, tile_shape(spot, obj)),
+                render_width=width,
+                render_height=depth,
                 cast_shadow=False,
                 receive_shadow=False,
                 scale=1.0,
             ),
         )
-        position = (dx, dy, -OBJECT_SIZE / 2 + lift)
+        z = OBJECT_SIZE / 2 if spot.on_top else -OBJECT_SIZE / 2
+        position = (dx, dy, z + lift)
         return viser.ImageHandle._make(
             self.client.scene, message, name, tile_wxyz(self._camera), position, True
         )
@@ -527,12 +506,9 @@ class ViserClientView:
 
     def _add_badge(self, object_id: int, rank: int) -> list[viser.SceneNodeHandle]:
         name = object_node_name(object_id)
-        dx, dy = self._label_spots[object_id]
+        obj = self._shown[object_id]
         tile = self._add_tile(
-            f"{name}/rank",
-            badge_text(self._labels[object_id], rank),
-            RANK_COLOR,
-            (dx, dy, RANK_LIFT),
+            f"{name}/rank", obj, badge_text(obj.label, rank), RANK_COLOR, RANK_LIFT
         )
         disc = self.client.scene.add_cylinder(
             f"{name}/rank_disc",

@@ -1,7 +1,9 @@
 """The default study's cameras: each block's camera frames its table, looks down enough that depth
-reads, keeps every object and every gripper sample of every motion on screen, and shows the
+reads, keeps every object on screen and the whole robot a participant watches: the robot's head
+and the moving arm, from shoulder to gripper, at every sample of every motion. It shows the
 objects apart from each other. Pinhole projection as viser draws it (75 deg vertical field of
 view) in a 16:10 view and in a narrower one (the browser tests' 3D pane); no browser needed.
+The labels on the table are checked from the same cameras in tests/app/test_labels.py.
 """
 
 from __future__ import annotations
@@ -19,15 +21,20 @@ from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime, build_runtime
 from app.viewer.projection import REFERENCE_VIEW_PX, pitch_down_deg, project
 from app.viewer.scene import world_from_base
-from planners import BASE_HEIGHT_IN_WORLD, OBJECT_SIZE
+from planners import BASE_HEIGHT_IN_WORLD, OBJECT_SIZE, Q_HOME_RIGHT, load_baxter
+from planners.baxter import ARM_FRAMES, HEAD_FRAME, HEAD_HALF_EXTENT
 
 CLUTTERED_STUDY = Path(__file__).resolve().parents[1] / "browser" / "cluttered_study.toml"
 WIDTH, HEIGHT = REFERENCE_VIEW_PX
 VIEWS = (REFERENCE_VIEW_PX, (WIDTH, round(WIDTH / 1.2)))  # 16:10, and 1.2:1 (1048 x 850 px)
 SCREEN_MARGIN_PX = 25  # everything stays this far inside the view's edges
-MIN_OBJECT_SEPARATION_PX = 30  # centres of two objects at least this far apart on screen
-PITCH_DOWN_DEG = (35.0, 50.0)
-MIN_WIDTH_FILLED = 0.55  # the objects of a block span at least this share of the view's width
+MIN_OBJECT_SEPARATION_PX = 25  # centres of two objects at least this far apart on screen
+# Looking down at least this far, so the table's depth reads; at most so far that the robot's
+# head stays in view above the table.
+PITCH_DOWN_DEG = (25.0, 50.0)
+# The objects of a block span at least this share of the 16:10 view's width (the robot, its
+# head and arm in view, takes the upper part of it).
+MIN_WIDTH_FILLED = 0.33
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +60,38 @@ def test_every_block_has_its_own_camera_looking_down(runtime: StudyRuntime) -> N
         position, look_at = runtime.definition.camera_of(block.name)
         low, high = PITCH_DOWN_DEG
         assert low <= pitch_down_deg(position, look_at) <= high, block.name
+
+
+def head_corners() -> np.ndarray:
+    """The 8 corners of a box round the head's screen, world frame. Shape: (8, 3)."""
+    screen = load_baxter().frame_positions(Q_HOME_RIGHT[None, :], [HEAD_FRAME])[0, 0]
+    offsets = np.array(list(itertools.product(*((-h, h) for h in HEAD_HALF_EXTENT))))
+    return world_from_base(screen) + offsets
+
+
+def test_the_whole_arm_and_the_head_stay_in_view_in_every_motion(runtime: StudyRuntime) -> None:
+    """Shoulder, elbow, wrist and gripper (every joint frame of the arm) at every sample of
+    every motion, and the head's screen, inside every block's view."""
+    baxter = load_baxter()
+    head = head_corners()
+    checked = 0
+    for name in block_names(runtime):
+        position, look_at = runtime.definition.camera_of(name)
+        points = [head]
+        for (block, _target, _planner), motion in runtime.motions.items():
+            if block == name:
+                frames = baxter.frame_positions(motion.trajectory.q, ARM_FRAMES)
+                points.append(frames.reshape(-1, 3) + (0.0, 0.0, BASE_HEIGHT_IN_WORLD))
+                checked += 1
+        for width, height in VIEWS:
+            pixels = project(np.concatenate(points), position, look_at, width, height)
+            assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
+            x, y = pixels[:, 0], pixels[:, 1]
+            margin = min(x.min(), width - x.max(), y.min(), height - y.max())
+            assert margin >= SCREEN_MARGIN_PX, (
+                f"{name}: the robot only {margin:.0f} px inside a {width} x {height} view"
+            )
+    assert checked == len(runtime.motions)
 
 
 def test_objects_and_the_gripper_stay_on_screen_in_every_motion(runtime: StudyRuntime) -> None:

@@ -35,6 +35,7 @@ from app.viewer.scene import (
     RANK_COLOR,
     CameraSpec,
     RobotAssets,
+    _tile_png,
     badge_text,
     object_node_name,
     prepare_tiles,
@@ -368,12 +369,12 @@ def tile_text(message: viewer_client.ServerMessage, object_id: int, rank: int) -
 
 def test_tiles_are_made_ahead_once_per_process() -> None:
     layout = load_layout(LAYOUT)
-    assert prepare_tiles([layout], 3) == len(layout.objects) * 4
-    before = tile_png.cache_info()
+    assert prepare_tiles([layout], 3) == len(layout.objects) * 4 * 2  # a table tile and a lid
+    before = _tile_png.cache_info()
     first = layout.objects[0].label
     png = tile_png(badge_text(first, 3), RANK_COLOR)
-    assert tile_png.cache_info().hits == before.hits + 1  # made ahead, not again
-    assert tile_png.cache_info().misses == before.misses
+    assert _tile_png.cache_info().hits == before.hits + 1  # made ahead, not again
+    assert _tile_png.cache_info().misses == before.misses
     image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
     assert np.array_equal(image, tile_image(badge_text(first, 3), RANK_COLOR))
 
@@ -398,25 +399,31 @@ def test_labels_are_tiles_on_the_table_from_the_first_frame(free_rig: Rig) -> No
 
 
 def test_label_tiles_cover_no_other_object() -> None:
-    """Every tile lies clear of every other object's footprint and of every other tile."""
-    from app.viewer.scene import LABEL_TILE, label_spots, view_axes
+    """Every tile on the table lies clear of every other object's footprint and of every other
+    tile (tests/app/test_labels.py checks what the camera sees of them)."""
+    from app.viewer.scene import label_spots, view_axes
     from planners import OBJECT_SIZE
 
     for name in (LAYOUT, "cluttered-tools"):
         layout = load_layout(name)
         camera = CameraSpec((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
-        spots = label_spots(layout, camera)
+        spots = {i: s for i, s in label_spots(layout, camera).items() if not s.on_top}
         right, away = view_axes(camera)
         xy = {o.id: o.position[:2] for o in layout.objects}
         uv = {i: np.array([p @ right, p @ away]) for i, p in xy.items()}
-        tiles = {i: uv[i] + (np.array(spots[i]) @ right, np.array(spots[i]) @ away) for i in uv}
-        half = np.array(LABEL_TILE) / 2
+        tiles = {
+            i: uv[i] + (np.array(s.offset) @ right, np.array(s.offset) @ away)
+            for i, s in spots.items()
+        }
         for i, tile in tiles.items():
+            half = np.array(spots[i].size) / 2
             for j in uv:
                 if j != i:  # the other object's square footprint, corners included
                     gap = np.maximum(np.abs(uv[j] - tile) - half, 0.0)
                     assert np.linalg.norm(gap) >= OBJECT_SIZE / np.sqrt(2), (name, i, j)
-                    assert (np.abs(tiles[j] - tile) >= 2 * half).any(), (name, i, j)
+                    if j in tiles:
+                        other = np.array(spots[j].size) / 2
+                        assert (np.abs(tiles[j] - tile) >= half + other).any(), (name, i, j)
 
 
 def test_badges_are_numbered_as_the_lists(free_rig: Rig) -> None:

@@ -1,9 +1,10 @@
 """The cluttered table in real headless Chromium, seen from its block's default camera.
 
-Every one of its objects is clicked where the camera puts it on screen and must be the one
-picked (it fills a rank, and a second click removes it again); ranks chosen with the lists badge
-the objects with the lists' numbers, empty ranks included. Screenshots of both blocks' views go
-to test-artifacts/browser/ (cluttered-*.png, uncluttered-view.png).
+Every one of its objects, and every one of their label tiles, is clicked where the camera puts
+it on screen and must be the one picked (it fills a rank, and a second click removes it again);
+ranks chosen with the lists badge the objects with the lists' numbers, empty ranks included.
+Screenshots of both blocks' views go to test-artifacts/browser/ (cluttered-*.png,
+uncluttered-view.png).
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ import json
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.core.config import Settings
 from app.simulate.chromium import CHROMIUM
 from app.study.definition_loader import load_definition
+from app.viewer.labels import LABEL_LIFT, label_spots, lid_z, table_top_z
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, load_layout
@@ -107,16 +110,24 @@ def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str
 
     box = frame.bounding_box()
     assert box is not None
-    missed: list[str] = []
+    spots = label_spots(layout, position, look_at)
+    targets = []  # (what is clicked, its object, the world point clicked)
     for obj in layout.objects:
-        top = world_from_base(obj.position) + (0.0, 0.0, OBJECT_SIZE / 2)
-        x, y = project(top, position, look_at, box["width"], box["height"])
+        centre = world_from_base(obj.position)
+        targets.append((f"{obj.label}", obj, centre + (0.0, 0.0, OBJECT_SIZE / 2)))
+        spot = spots[obj.id]
+        z = lid_z(centre) if spot.on_top else table_top_z() + LABEL_LIFT
+        tile = np.array([*(centre[:2] + spot.offset), z])
+        targets.append((f"{obj.label}'s label", obj, tile))
+    missed: list[str] = []
+    for what, obj, point in targets:
+        x, y = project(point, position, look_at, box["width"], box["height"])
         for present in (True, False):  # the first click ranks it, the second removes it
             page.mouse.click(box["x"] + x, box["y"] + y)
             try:
                 wait_ranked(page, obj.id, present)
             except Exception:  # noqa: BLE001 - collect every miss, then fail once
-                missed.append(f"{obj.label} (id {obj.id}): got {ranked(page)}")
+                missed.append(f"{what} (id {obj.id}): got {ranked(page)}")
                 break
         if ranked(page) != [None] * definition.ranking_size:
             page.reload()  # a wrong pick: start the next object from empty lists

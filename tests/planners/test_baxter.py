@@ -304,3 +304,18 @@ def test_ik_path_checks_the_step_from_q_start(robot: bx.Baxter, T_home: np.ndarr
     q_start = Q_HOME_RIGHT + np.array([0.4, 0, 0, 0, 0, 0, 0])  # not where the path begins
     with pytest.raises(IKError, match="path sample 0 of 1: joint right_"):
         robot.ik_path(T_home[None, :3, 3], T_home[:3, :3], q_start)
+
+
+def test_frame_positions_follow_the_arm(robot: bx.Baxter) -> None:
+    """The gripper frame's origin is fk's; the shoulder (s0) stays put while the arm moves;
+    the head's screen sits above the shoulders."""
+    rng = np.random.default_rng(4)
+    q = bx.Q_HOME_RIGHT + rng.uniform(-0.2, 0.2, size=(4, 7))
+    frames = robot.frame_positions(q, bx.ARM_FRAMES)
+    assert frames.shape == (4, len(bx.ARM_FRAMES), 3)
+    np.testing.assert_allclose(frames[:, -1], robot.fk_batch(q)[:, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(frames[:, 0], frames[:1, 0].repeat(4, axis=0), atol=1e-12)
+    head = robot.frame_positions(bx.Q_HOME_RIGHT[None, :], [bx.HEAD_FRAME])[0, 0]
+    assert head[2] > frames[:, 0, 2].max() + 0.4
+    with pytest.raises(ValueError, match="no frame"):
+        robot.frame_positions(q, ["no_such_frame"])
