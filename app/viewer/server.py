@@ -35,6 +35,11 @@ log = logging.getLogger(__name__)
 UPSTREAM_PATH_PREFIX = "/p/"
 # Key light above and behind the participant's viewpoint, shining toward the world origin.
 KEY_LIGHT_POSITION = (3.0, -2.0, 4.0)
+# Fill light from the participants' side of the table, level with the arm, shining toward the
+# world origin: it lights the faces of the arm and gripper turned toward the participant (the
+# key light comes from above and leaves them dark when the arm is seen from below).
+FILL_LIGHT_POSITION = (3.0, -0.8, 1.0)
+FILL_LIGHT_INTENSITY = 1.2
 # Camera reports: at most one per client per interval, plus the pose it came to rest at.
 CAMERA_LOG_INTERVAL_S = 0.5
 # The close code for a connection to the internal server that names no participant or preview.
@@ -103,6 +108,9 @@ def configure_lighting(scene: viser.SceneApi) -> None:
         "/lights/sky", sky_color=(255, 255, 255), ground_color=(110, 100, 90), intensity=1.5
     )
     scene.add_light_directional("/lights/key", intensity=1.5, position=KEY_LIGHT_POSITION)
+    scene.add_light_directional(
+        "/lights/fill", intensity=FILL_LIGHT_INTENSITY, position=FILL_LIGHT_POSITION
+    )
 
 
 def camera_drifted(spec: CameraSpec, position: Vec3, look_at: Vec3) -> bool:

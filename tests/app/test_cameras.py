@@ -9,7 +9,9 @@ The labels on the table are checked from the same cameras in tests/app/test_labe
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime, build_runtime
 from app.viewer.projection import REFERENCE_VIEW_PX, pitch_down_deg, project
 from app.viewer.scene import world_from_base
+from app.viewer.server import configure_lighting
 from planners import BASE_HEIGHT_IN_WORLD, OBJECT_SIZE, Q_HOME_RIGHT, load_baxter
 from planners.baxter import ARM_FRAMES, HEAD_FRAME, HEAD_HALF_EXTENT
 
@@ -150,3 +153,27 @@ def test_a_participants_view_carries_the_camera_of_the_block_shown(settings: Set
         assert snapshot is not None
         view, _pose = snapshot
         assert view.camera == definition.camera_of("cluttered")  # the practice's block
+
+
+def test_a_light_shines_on_the_arms_side_that_each_camera_sees(runtime: StudyRuntime) -> None:
+    """Of the directional lights (three.js: shining from where they stand toward the world's
+    origin), one falls on the face of the arm turned to each block camera: within 30 degrees of
+    the direction from the elbow to the camera."""
+    lights: list[tuple[str, dict[str, Any]]] = []
+
+    class Scene:
+        def __getattr__(self, name: str) -> Callable[..., None]:
+            return lambda *args, **kwargs: lights.append((name, kwargs))
+
+    configure_lighting(Scene())  # type: ignore[arg-type]
+    directional = [
+        np.asarray(kw["position"], float) for name, kw in lights if name == "add_light_directional"
+    ]
+    towards = np.array([d / np.linalg.norm(d) for d in directional])
+    elbow = load_baxter().frame_positions(Q_HOME_RIGHT[None, :], ["right_lower_elbow"])[0, 0]
+    for name in block_names(runtime):
+        position, _look_at = runtime.definition.camera_of(name)
+        to_camera = np.asarray(position) - world_from_base(elbow)
+        to_camera /= np.linalg.norm(to_camera)
+        best = np.degrees(np.arccos(np.clip(towards @ to_camera, -1.0, 1.0))).min()
+        assert best <= 30.0, f"{name}: the nearest light is {best:.0f} degrees off"
