@@ -83,9 +83,10 @@ DEFAULT_FOV_Y_DEG = 75.0
 # large beta.
 DEFAULT_BETA_MEDIAN = 50.0
 # Per normalised image unit (the image's half height): the same belief as DEFAULT_BETA_MEDIAN for
-# points at the look-at distance of the default study's cameras (0.57-0.64 m at 75 degrees: an
-# image unit is 0.43-0.49 m there), rounded.
-DEFAULT_BETA_MEDIAN_CAMERA = 23.0
+# points as far from the default study's cameras as its objects (on average 0.99 m in front of
+# the camera for the cluttered table, 1.03 m for the row, at 75 degrees: an image unit is
+# 0.76-0.79 m there), rounded.
+DEFAULT_BETA_MEDIAN_CAMERA = 39.0
 # Standard deviation of log beta between people: the middle 95 % of betas lie within a factor
 # e^(1.96 * 0.5) = 2.7 of the median.
 DEFAULT_BETA_SPREAD = 0.5

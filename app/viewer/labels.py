@@ -54,7 +54,7 @@ OWN_OBJECT_NEARER = 0.8
 # height hold for any view, since viser's vertical field of view is fixed.
 PLACEMENT_VIEW_PX = (1048, 850)
 # Candidate spots go out from the object in these steps of the tile's own size.
-_STEPS = (0.0, 0.5, 1.0)
+_STEPS = (0.0, 0.25, 0.5, 1.0)
 
 Size = tuple[float, float]
 
@@ -209,12 +209,12 @@ class _Placer:
 
     def candidates(self, obj_id: int, share: float) -> list[tuple[np.ndarray, Size]]:
         """Tiles (centre xy, size) round the object, in the order they are tried: in front
-        (then further out and shifted sideways), beside it, behind it. Each is sized where it
+        (then further out, then shifted sideways), beside it, behind it. Each is sized where it
         lies (sized at the object's foot, placed, then sized again there)."""
         xy = self.centres[obj_id][:2]
         shifts = (0.0, 0.5, -0.5, 1.0, -1.0)
         # (side clearances, depth clearances, widths out, depths out) of each spot's offset.
-        recipes = [(shift, -1.0, 0.0, -step) for step in _STEPS for shift in shifts]
+        recipes = [(shift, -1.0, 0.0, -step) for shift in shifts for step in _STEPS]
         recipes += [(sign, 0.0, sign * step, 0.0) for step in _STEPS for sign in (1.0, -1.0)]
         recipes += [(shift, 1.0, 0.0, step) for step in _STEPS for shift in shifts[:3]]
         plan = np.array(recipes)
