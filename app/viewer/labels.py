@@ -34,11 +34,11 @@ Vec3 = tuple[float, float, float]
 
 # Every tile's height on screen, as a share of the view's height (viser's vertical field of
 # view is fixed, so the share holds for any window): 0.028 is 24 px of the 850 px-high 3D pane
-# of a 1400 x 850 window, the letter on it 18 px.
+# of a 1400 x 850 window, the letter on it about 17 px.
 LABEL_VIEW_HEIGHT = 0.028
 # The readable minimum: no tile is lower on screen than this share of the view's height (20 px
-# of an 850 px-high view, the letter on it 15 px); tests/app/test_labels.py holds every camera
-# of the shipped studies to it.
+# of an 850 px-high view, the letter on it about 14 px); tests/app/test_labels.py holds every
+# block camera of the shipped studies to it.
 MIN_LABEL_VIEW_HEIGHT = 0.024
 LABEL_SHRINK_STEPS = 4  # heights tried from the first down to the minimum
 LABEL_ASPECT = 1.5  # a table tile's width over its height, on screen and in its texture
@@ -305,7 +305,7 @@ class _Placer:
         # Lids first, for the objects no table tile round them would be seen at all; their
         # outlines (a lid may be larger than its object) then keep table tiles away.
         for obj_id in self.ids:
-            if not any(self.free(obj_id, share) for share in shares[-1:]):
+            if not self.free(obj_id, shares[-1]):
                 spots[obj_id], quad = self.lid(obj_id)
                 self.obstacles.append(convex_hull(quad))
         if any(spot.on_top for spot in spots.values()):
