@@ -24,6 +24,7 @@ from app.viewer import labels
 from app.viewer.assets import Asset, mesh_asset
 from app.viewer.labels import LABEL_LIFT, LabelSpot
 from app.viewer.stream import READY_NODE, ArmStream
+from app.vocabulary import ordinal
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     OBJECT_SIZE,
@@ -59,7 +60,8 @@ PICK_MARGIN = 0.008
 LABEL_TILE_PX = 100  # texture height; the width follows labels.LABEL_ASPECT
 LABEL_COLOR = (255, 255, 255)
 LABEL_INK = (29, 35, 48)
-# Rank badges: a gold tile "C #k" over the object's label tile, and a gold disc under the object.
+# Rank badges: a gold tile "1st", "2nd", ... over the object's label tile (ranks are ordinals,
+# labels letters: neither reads as the other), and a gold disc under the object.
 RANK_COLOR = (255, 190, 0)
 RANK_LIFT = 0.002
 RANK_DISC_RADIUS = OBJECT_SIZE / 2 + 0.004  # clear of the label tile
@@ -264,7 +266,7 @@ def prepare_tiles(layouts: Iterable[Layout], ranks: int) -> int:
             for shape in ("tile", lid):
                 tile_png(obj.label, LABEL_COLOR, shape)
                 for rank in range(1, ranks + 1):
-                    tile_png(badge_text(obj.label, rank), RANK_COLOR, shape)
+                    tile_png(badge_text(rank), RANK_COLOR, shape)  # cached: once per shape
                 made += 1 + ranks
     return made
 
@@ -279,9 +281,9 @@ def prepare_labels(views: Iterable[tuple[Layout, CameraSpec]]) -> int:
     return made
 
 
-def badge_text(label: str, rank: int) -> str:
-    """What a ranked object's gold tile says."""
-    return f"{label} #{rank}"
+def badge_text(rank: int) -> str:
+    """What a ranked object's gold tile says: the rank as an ordinal ("1st", "2nd", "11th")."""
+    return ordinal(rank)
 
 
 def world_from_base(p_base: np.ndarray) -> np.ndarray:
@@ -494,8 +496,8 @@ class ViserClientView:
         return clicked
 
     def show_ranking(self, ranking: Sequence[int | None]) -> None:
-        """Badge the ranked objects with their rank: ranking[k] gets "#k+1"; None is an empty
-        rank (numbered as the lists are: the ranks after it keep their numbers)."""
+        """Badge the ranked objects with their rank: ranking[k] gets badge_text(k + 1); None is
+        an empty rank (numbered as the lists are: the ranks after it keep their numbers)."""
         with self._lock, self.client.atomic():
             for handle in self._badges:
                 handle.remove()
@@ -507,9 +509,7 @@ class ViserClientView:
     def _add_badge(self, object_id: int, rank: int) -> list[viser.SceneNodeHandle]:
         name = object_node_name(object_id)
         obj = self._shown[object_id]
-        tile = self._add_tile(
-            f"{name}/rank", obj, badge_text(obj.label, rank), RANK_COLOR, RANK_LIFT
-        )
+        tile = self._add_tile(f"{name}/rank", obj, badge_text(rank), RANK_COLOR, RANK_LIFT)
         disc = self.client.scene.add_cylinder(
             f"{name}/rank_disc",
             radius=RANK_DISC_RADIUS,

@@ -38,28 +38,28 @@ FOUR_CUBES = {
     "objects": [
         {
             "id": 1,
-            "label": "1",
+            "label": "A",
             "shape": "cube",
             "color": "#D62728",
             "position": [0.5, -0.3, -0.15],
         },
         {
             "id": 2,
-            "label": "2",
+            "label": "B",
             "shape": "cube",
             "color": "#1F77B4",
             "position": [0.5, -0.5, -0.15],
         },
         {
             "id": 3,
-            "label": "3",
+            "label": "C",
             "shape": "cube",
             "color": "#2CA02C",
             "position": [0.7, -0.3, -0.15],
         },
         {
             "id": 4,
-            "label": "4",
+            "label": "D",
             "shape": "cube",
             "color": "#FF7F0E",
             "position": [0.7, -0.5, -0.15],

@@ -52,7 +52,7 @@ from app.viewer.server import (
 )
 from planners import load_layout
 
-LAYOUT = "uncluttered-row"  # objects 1..5
+LAYOUT = "uncluttered-row"  # objects 1..5, labelled A..E
 LAST_OBJECT = 5
 QUIET_S = 0.6  # how long "nothing arrives" is watched for (only ever to see that nothing does)
 WAIT_S = 30.0  # how long something awaited may take on a busy machine before the test fails
@@ -360,23 +360,32 @@ def badge(name: str) -> Callable[[viewer_client.ServerMessage], bool]:
     return viewer_client.is_message("ImageMessage", f"{name}/rank")
 
 
-def tile_text(message: viewer_client.ServerMessage, object_id: int, rank: int) -> bool:
-    """True if an image message carries the tile of this object's badge for this rank."""
-    image = Image.open(io.BytesIO(message["props"]["_data"])).convert("RGB")
-    label = load_layout(LAYOUT).by_id(object_id).label
-    return bool(np.array_equal(np.asarray(image), tile_image(badge_text(label, rank), RANK_COLOR)))
+def tile_text(message: viewer_client.ServerMessage, rank: int) -> bool:
+    """True if an image message carries the badge tile of this rank."""
+    image = Image.open(io.BytesIO(message["props"]["_data"]))
+    return bool(np.array_equal(np.asarray(image), tile_image(badge_text(rank), RANK_COLOR)))
+
+
+def test_badges_say_the_rank_as_an_ordinal() -> None:
+    ordinals = [badge_text(rank) for rank in (1, 2, 3, 4, 5, 11, 12, 13, 21, 22, 23, 111)]
+    assert ordinals == [
+        *("1st", "2nd", "3rd", "4th", "5th", "11th", "12th", "13th"),
+        *("21st", "22nd", "23rd", "111th"),
+    ]
+    labels = {o.label for name in (LAYOUT, "cluttered-tools") for o in load_layout(name).objects}
+    assert all(label.isalpha() for label in labels)  # a label never reads as a rank
+    assert not labels & {badge_text(rank) for rank in range(1, 21)}
 
 
 def test_tiles_are_made_ahead_once_per_process() -> None:
     layout = load_layout(LAYOUT)
     assert prepare_tiles([layout], 3) == len(layout.objects) * 4 * 2  # a table tile and a lid
     before = _tile_png.cache_info()
-    first = layout.objects[0].label
-    png = tile_png(badge_text(first, 3), RANK_COLOR)
+    png = tile_png(badge_text(3), RANK_COLOR)
     assert _tile_png.cache_info().hits == before.hits + 1  # made ahead, not again
     assert _tile_png.cache_info().misses == before.misses
     image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-    assert np.array_equal(image, tile_image(badge_text(first, 3), RANK_COLOR))
+    assert np.array_equal(image, tile_image(badge_text(3), RANK_COLOR))
 
 
 def test_labels_are_tiles_on_the_table_from_the_first_frame(free_rig: Rig) -> None:
@@ -432,18 +441,18 @@ def test_badges_are_numbered_as_the_lists(free_rig: Rig) -> None:
         free_rig.hub.show_ranking("known-a", [3, 1])
         first = await ws.receive_until(badge(object_node_name(3)))
         second = await ws.receive_until(badge(object_node_name(1)))
-        assert tile_text(first, 3, 1) and tile_text(second, 1, 2)
+        assert tile_text(first, 1) and tile_text(second, 2)
         # A viewer that connects now (a reload) draws the same badges.
         late, _ = await attach(free_rig, "known-a")
-        assert tile_text(await late.receive_until(badge(object_node_name(3))), 3, 1)
+        assert tile_text(await late.receive_until(badge(object_node_name(3))), 1)
         # Unranking object 3 leaves rank 1 empty: object 1 keeps its number, as in the lists.
         free_rig.hub.show_ranking("known-a", [None, 1, 4, None])
         removed = await ws.receive_until(
             viewer_client.is_message("RemoveSceneNodeMessage", f"{object_node_name(3)}/rank")
         )
         assert removed
-        assert tile_text(await ws.receive_until(badge(object_node_name(1))), 1, 2)
-        assert tile_text(await ws.receive_until(badge(object_node_name(4))), 4, 3)
+        assert tile_text(await ws.receive_until(badge(object_node_name(1))), 2)
+        assert tile_text(await ws.receive_until(badge(object_node_name(4))), 3)
         await ws.close()
         await late.close()
 

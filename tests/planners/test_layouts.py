@@ -20,7 +20,9 @@ def test_the_row_loads() -> None:
     layout = load_layout("uncluttered-row")
     assert layout.name == "uncluttered-row" and layout.description
     assert layout.ids == (1, 2, 3, 4, 5)
-    assert [o.label for o in layout.objects] == ["1", "2", "3", "4", "5"]
+    assert [o.label for o in layout.objects] == ["A", "B", "C", "D", "E"]  # numbers are ranks
+    names = ["red block", "blue block", "green block", "orange block", "pink block"]
+    assert [o.name for o in layout.objects] == names
     assert {o.shape for o in layout.objects} == {"cube"}
     assert len({o.color.lower() for o in layout.objects}) == 5
     positions = layout.positions
@@ -86,10 +88,15 @@ def test_the_row_colours_are_okabe_ito() -> None:
     assert len(set(colours)) == 5 and set(colours) <= okabe_ito
 
 
-def test_optional_fields_default_sensibly() -> None:
+def test_optional_fields_default_sensibly(tmp_path: Path) -> None:
     row = load_layout("uncluttered-row")
     assert row.targets == row.ids  # every object may be a target
-    assert row.objects[0].name == row.objects[0].label
+    unnamed = _valid()
+    del unnamed["objects"][0]["name"]
+    path = tmp_path / "unnamed.json"
+    path.write_text(json.dumps(unnamed))
+    first = load_layout(path).objects[0]
+    assert first.name == first.label == "A"
 
 
 def test_lookup_by_name_file_name_and_path() -> None:
@@ -153,7 +160,7 @@ BAD_FILES = [
     (_drop(("objects", 2, "color")), r"objects\[2\]: missing keys \['color'\]"),
     (_set(("objects", 2, "size"), 0.05), r"objects\[2\]: unknown keys \['size'\]"),
     (_set(("objects", 1, "id"), 1), r"object ids must be unique, repeated: \[1\]"),
-    (_set(("objects", 1, "label"), "1"), r"object labels must be unique, repeated: \['1'\]"),
+    (_set(("objects", 1, "label"), "A"), r"object labels must be unique, repeated: \['A'\]"),
     (_set(("objects", 0, "id"), "1"), r"objects\[0\]: id must be an integer"),
     (_set(("objects", 0, "id"), True), r"objects\[0\]: id must be an integer"),
     (_set(("objects", 0, "id"), 1.5), r"objects\[0\]: id must be an integer"),

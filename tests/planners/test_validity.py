@@ -105,7 +105,7 @@ def test_failures_name_the_motion(tmp_path, capsys) -> None:
     request = MotionRequest(row, 2, "straight_line")
     (motion,) = study_motions([request], cache_dir=tmp_path, progress=None, on_invalid="error")
     ((title, check),) = check_motions([motion])
-    assert title == "uncluttered-row target 2 (id 2) straight_line" and check.ok
+    assert title == "uncluttered-row target B (id 2) straight_line" and check.ok
     assert format_failures([(title, check)]) == ""
     bad = check_motion(np.array([[0.3, 0.0, Z], [0.8, 0.0, Z]]), scene(), 3)
     text = format_failures([("test target T (id 3) straight_line", bad)])
@@ -148,6 +148,6 @@ def test_study_motions_enforce_the_minimum_section_duration(tmp_path) -> None:
     shortest = float(motion.trajectory.section_durations().min())
     study_motions([request], cache_dir=tmp_path, progress=None, on_invalid="error",
                   min_section_duration=shortest)  # fmt: skip
-    with pytest.raises(ValueError, match=r"target 2 \(id 2\) straight_line: section \d lasts"):
+    with pytest.raises(ValueError, match=r"target B \(id 2\) straight_line: section \d lasts"):
         study_motions([request], cache_dir=tmp_path, progress=None, on_invalid="error",
                       min_section_duration=shortest + 0.01)  # fmt: skip
