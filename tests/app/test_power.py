@@ -10,6 +10,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -48,6 +49,19 @@ def runtime(cache: Path) -> StudyRuntime:
 @pytest.fixture(scope="module")
 def motions(runtime: StudyRuntime) -> power.StudyMotions:
     return power.study_motions(runtime)
+
+
+def _same_tests(got: list[Any], expected: list[Any]) -> None:
+    """The batched tests equal scipy's one call per row (a note where scipy has no p)."""
+    assert len(got) == len(expected)
+    for mine, theirs in zip(got, expected, strict=True):
+        if math.isnan(theirs.p_value):
+            assert math.isnan(mine.p_value) and mine.note == theirs.note
+        else:
+            assert mine.p_value == pytest.approx(theirs.p_value, rel=1e-9)
+            assert mine.statistic == pytest.approx(theirs.statistic)
+            assert mine.effect_size == pytest.approx(theirs.effect_size)
+            assert mine.n == theirs.n
 
 
 def test_the_simulated_motions_are_the_studys_analysed_ones(
@@ -99,15 +113,10 @@ def test_wilcoxon_rows_are_the_analysis_wilcoxon(n, rows, seed, values) -> None:
         b = b + rng.normal(0, 1e-3, size=b.shape)  # no ties: scipy's exact branch
     where = analysis.Where("H2", "block", "p vs q", "1")
     got = power.wilcoxon_rows(a, b, where, "Wilcoxon signed-rank (test)")
-    assert len(got) == rows
-    for r in range(rows):
-        expected = analysis.wilcoxon(a[r], b[r], where, "Wilcoxon signed-rank (test)")
-        if math.isnan(expected.p_value):
-            assert math.isnan(got[r].p_value) and got[r].note == expected.note
-        else:
-            assert got[r].p_value == pytest.approx(expected.p_value, rel=1e-9)
-            assert got[r].statistic == pytest.approx(expected.statistic)
-            assert got[r].effect_size == pytest.approx(expected.effect_size)
+    expected = [
+        analysis.wilcoxon(a[r], b[r], where, "Wilcoxon signed-rank (test)") for r in range(rows)
+    ]
+    _same_tests(got, expected)
 
 
 @settings(max_examples=40, deadline=None)
@@ -130,16 +139,10 @@ def test_mann_whitney_rows_are_the_analysis_mann_whitney(sizes, rows, seed, valu
         a[0], b[0] = 1.0, 1.0  # a row without variation: a note
     where = analysis.Where("H1", "u vs c", "p", "1")
     got = power.mann_whitney_rows(a, b, where, "Mann-Whitney U (test)")
-    assert len(got) == rows
-    for r in range(rows):
-        expected = analysis.mann_whitney(a[r], b[r], where, "Mann-Whitney U (test)")
-        if math.isnan(expected.p_value):
-            assert math.isnan(got[r].p_value) and got[r].note == expected.note
-        else:
-            assert got[r].p_value == pytest.approx(expected.p_value, rel=1e-9)
-            assert got[r].statistic == pytest.approx(expected.statistic)
-            assert got[r].effect_size == pytest.approx(expected.effect_size)
-            assert got[r].n == expected.n
+    expected = [
+        analysis.mann_whitney(a[r], b[r], where, "Mann-Whitney U (test)") for r in range(rows)
+    ]
+    _same_tests(got, expected)
 
 
 @pytest.mark.parametrize("n", [4, 12, 30, 60])
