@@ -72,7 +72,6 @@ from bench.processes import (  # noqa: E402
 )
 from bench.scratch_db import fresh_database  # noqa: E402
 
-SERVER_COMMAND = ["-m", "app", "serve"]
 QUIET_S = 1.5  # no message for this long: the scene is complete
 SECTION_QUIET_S = 0.5  # no frame for this long after a play: the section has ended
 CPU_SAMPLE_S = 0.05  # the server's CPU time is read this often

@@ -280,7 +280,6 @@ async def require_page_csrf(request: Request, session: AdminPageDep) -> None:
 
 
 AdminDep = Depends(require_admin)
-AdminSessionDep = Annotated[AdminSession | None, Depends(require_admin)]
 AdminPageDep = Annotated[AdminSession, Depends(require_admin_page)]
 CsrfDep = Depends(require_csrf)
 PageCsrfDep = Depends(require_page_csrf)

@@ -282,8 +282,3 @@ def set_control(
 def audit_log(session: Session, *, limit: int = AUDIT_SHOWN) -> list[AuditEntry]:
     """The newest audit entries first."""
     return list(session.scalars(select(AuditEntry).order_by(AuditEntry.id.desc()).limit(limit)))
-
-
-def count_erasures(session: Session) -> int:
-    """How many participants were erased on request."""
-    return int(session.scalar(select(func.count()).where(AuditEntry.action == "erased")) or 0)

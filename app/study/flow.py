@@ -16,7 +16,6 @@ StepKind = Literal[
     "consent", "check", "instructions", "play", "rank", "question", "demographics", "done"
 ]
 STEP_KINDS: tuple[str, ...] = get_args(StepKind)
-TRIAL_KINDS = frozenset({"play", "rank"})  # the kinds with a trial position and a section
 
 
 @dataclass(frozen=True)

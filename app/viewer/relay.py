@@ -15,7 +15,6 @@ import contextlib
 import re
 from functools import lru_cache
 
-import viser
 import websockets
 from fastapi import WebSocket, WebSocketDisconnect
 from websockets.exceptions import ConnectionClosed
@@ -24,7 +23,6 @@ from app.study.definition import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
 from app.viewer.client_bundle import VISER_CLIENT_HTML, viser_client
 from app.viewer.stream import STREAM_QUERY, ArmStream, ArmStreams
 
-VISER_SUBPROTOCOL = f"viser-v{viser.__version__}"
 # viser's client only retries a dropped websocket while document.hasFocus() is true, which is
 # false inside an iframe while the participant works in the parent page: make it always true.
 # Participants see only the scene: viser's control panel (server URL, scene tree, camera reset)
