@@ -8,6 +8,7 @@ process writes.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import os
@@ -294,8 +295,12 @@ class PowerJobs:
                     },
                     stdout=subprocess.DEVNULL,
                     stderr=errors,
-                    preexec_fn=lambda: os.nice(NICENESS),  # noqa: PLW1509 (no threads yet)
                 )
+            # Lowered from here, not in the child before exec: the server runs threads, and
+            # code between fork and exec in a threaded process is unsafe.
+            with contextlib.suppress(OSError):  # it may have ended already
+                current = os.getpriority(os.PRIO_PROCESS, self._process.pid)
+                os.setpriority(os.PRIO_PROCESS, self._process.pid, current + NICENESS)
             return True
 
     def status(self) -> JobStatus:
