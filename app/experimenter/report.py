@@ -143,18 +143,3 @@ def write_report_files(
     page.write_text(html, encoding="utf-8")
     figures.write_figures(result, out_dir / "figures")
     return ReportFiles(page=page, rows=tables.rows, note=tables.note)
-
-
-def write_report(
-    out_dir: Path,
-    responses: pd.DataFrame,
-    participants: pd.DataFrame,
-    definition: StudyDefinition | None,
-    selection: Selection | None = None,
-    *,
-    exposure: Sequence[PlannerExposure] = (),
-) -> Path:
-    """Analyse and write the report's files into `out_dir`; returns the page."""
-    return write_report_files(
-        out_dir, responses, participants, definition, selection, exposure=exposure
-    ).page

@@ -18,7 +18,7 @@ from app.api.routes import dashboard_analysis
 from app.experimenter import figures
 from app.experimenter.analysis import CSV_COLUMNS, AnalysisResult, Selection, analyse
 from app.experimenter.columns import SELECTION_COLUMNS
-from app.experimenter.report import REPORT_FILE, write_report
+from app.experimenter.report import REPORT_FILE, write_report_files
 from app.simulate.bot import walk
 from tests.app.admin_session import sign_in
 from tests.app.analysis_data import participant_row, random_study, ranking_row
@@ -151,7 +151,7 @@ def test_unknown_figure_or_format() -> None:
 def test_the_report_is_self_contained(
     study: tuple[pd.DataFrame, pd.DataFrame], tmp_path: Path
 ) -> None:
-    page = write_report(tmp_path / "report", *study, None)
+    page = write_report_files(tmp_path / "report", *study, None).page
     assert page.name == REPORT_FILE
     html = page.read_text(encoding="utf-8")
     assert not EXTERNAL.search(html), EXTERNAL.search(html)
@@ -180,7 +180,9 @@ def test_the_report_is_self_contained(
 
 
 def test_the_report_without_rankings(tmp_path: Path) -> None:
-    page = write_report(tmp_path, pd.DataFrame([ranking_row("p")]).iloc[0:0], pd.DataFrame(), None)
+    page = write_report_files(
+        tmp_path, pd.DataFrame([ranking_row("p")]).iloc[0:0], pd.DataFrame(), None
+    ).page
     html = page.read_text(encoding="utf-8")
     assert "nothing to analyse" in html and not EXTERNAL.search(html)
 

@@ -57,6 +57,20 @@ def block_names(runtime: StudyRuntime) -> list[str]:
     return [block.name for block in runtime.definition.blocks]
 
 
+def _inside_every_view(
+    name: str, points: np.ndarray, position: Any, look_at: Any, what: str
+) -> None:
+    """Every point projects at least SCREEN_MARGIN_PX inside each of VIEWS. Shape: (N, 3)."""
+    for width, height in VIEWS:
+        pixels = project(points, position, look_at, width, height)
+        assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
+        x, y = pixels[:, 0], pixels[:, 1]
+        margin = min(x.min(), width - x.max(), y.min(), height - y.max())
+        assert margin >= SCREEN_MARGIN_PX, (
+            f"{name}: {what} only {margin:.0f} px inside a {width} x {height} view"
+        )
+
+
 def test_every_block_has_its_own_camera_looking_down(runtime: StudyRuntime) -> None:
     for block in runtime.definition.blocks:
         assert block.camera is not None, block.name
@@ -86,14 +100,7 @@ def test_the_whole_arm_and_the_head_stay_in_view_in_every_motion(runtime: StudyR
                 frames = baxter.frame_positions(motion.trajectory.q, ARM_FRAMES)
                 points.append(frames.reshape(-1, 3) + (0.0, 0.0, BASE_HEIGHT_IN_WORLD))
                 checked += 1
-        for width, height in VIEWS:
-            pixels = project(np.concatenate(points), position, look_at, width, height)
-            assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
-            x, y = pixels[:, 0], pixels[:, 1]
-            margin = min(x.min(), width - x.max(), y.min(), height - y.max())
-            assert margin >= SCREEN_MARGIN_PX, (
-                f"{name}: the robot only {margin:.0f} px inside a {width} x {height} view"
-            )
+        _inside_every_view(name, np.concatenate(points), position, look_at, "the robot")
     assert checked == len(runtime.motions)
 
 
@@ -109,14 +116,7 @@ def test_objects_and_the_gripper_stay_on_screen_in_every_motion(runtime: StudyRu
                 gripper = motion.trajectory.p_base_gripper + (0.0, 0.0, BASE_HEIGHT_IN_WORLD)
                 points.append(gripper)
                 checked += 1
-        for width, height in VIEWS:
-            pixels = project(np.concatenate(points), position, look_at, width, height)
-            assert not np.isnan(pixels).any(), f"{name}: a point behind the camera"
-            x, y = pixels[:, 0], pixels[:, 1]
-            margin = min(x.min(), width - x.max(), y.min(), height - y.max())
-            assert margin >= SCREEN_MARGIN_PX, (
-                f"{name}: only {margin:.0f} px inside a {width} x {height} view"
-            )
+        _inside_every_view(name, np.concatenate(points), position, look_at, "the table")
     assert checked == len(runtime.motions)
 
 

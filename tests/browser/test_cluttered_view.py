@@ -10,19 +10,17 @@ uncluttered-view.png).
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from app.core.config import Settings
 from app.simulate.chromium import CHROMIUM
 from app.study.definition_loader import load_definition
 from app.viewer.labels import LABEL_LIFT, label_spots, lid_z, table_top_z
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, load_layout
+from tests.browser.conftest import CLUTTERED_STUDY
 from tests.browser.pages import (
     STEP_TIMEOUT_MS,
     VIEWPORT,
@@ -33,20 +31,11 @@ from tests.browser.pages import (
     until,
     wait_step,
 )
-from tests.conftest import serve_in_thread, with_viewer
 
-STUDY = Path(__file__).resolve().parent / "cluttered_study.toml"
 CLICK_TIMEOUT_MS = 10_000
 
 pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
-
-
-@pytest.fixture
-def cluttered_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    study = settings.model_copy(update={"definition": STUDY})
-    with serve_in_thread(with_viewer(study, mesh_cache, playback_speed=4.0)) as address:
-        yield f"http://{address}"
 
 
 def ranked(page) -> list[int | None]:  # type: ignore[no-untyped-def]
@@ -67,7 +56,7 @@ def wait_ranked(page, object_id: int, present: bool) -> None:  # type: ignore[no
 def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str, browser) -> None:  # type: ignore[no-untyped-def]
     import httpx
 
-    definition = load_definition(STUDY)
+    definition = load_definition(CLUTTERED_STUDY)
     assert definition.practice is not None and definition.practice.block == "cluttered"
     layout = load_layout(definition.block("cluttered").layout)
     position, look_at = definition.camera_of("cluttered")

@@ -5,18 +5,16 @@ study's overview camera would put them."""
 from __future__ import annotations
 
 import io
-from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from app.core.config import Settings
 from app.simulate.chromium import CHROMIUM
 from app.study.definition_loader import load_definition
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, Layout, load_layout
+from tests.browser.conftest import CLUTTERED_STUDY
 from tests.browser.pages import (
     STEP_TIMEOUT_MS,
     VIEWPORT,
@@ -26,22 +24,14 @@ from tests.browser.pages import (
     shot,
     wait_step,
 )
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
+from tests.conftest import ADMIN_PASSWORD
 
-STUDY = Path(__file__).resolve().parent / "cluttered_study.toml"
 # An object is "where the camera puts it" when the pixels around that spot have its colour.
 COLOUR_DISTANCE = 60.0
 PATCH_PX = 2
 
 pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
-
-
-@pytest.fixture
-def cluttered_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
-    study = settings.model_copy(update={"definition": STUDY})
-    with serve_in_thread(with_viewer(study, mesh_cache, playback_speed=4.0)) as address:
-        yield f"http://{address}"
 
 
 def objects_in_place(png: bytes, layout: Layout, camera: tuple) -> int:
@@ -80,7 +70,7 @@ def objects_in_place(png: bytes, layout: Layout, camera: tuple) -> int:
 
 
 def test_a_replay_plays_from_the_participants_camera(cluttered_server: str, browser) -> None:  # type: ignore[no-untyped-def]
-    definition = load_definition(STUDY)
+    definition = load_definition(CLUTTERED_STUDY)
     layout = load_layout(definition.block("cluttered").layout)
     theirs = definition.camera_of("cluttered")
     overview = (definition.viewer.camera_position, definition.viewer.camera_look_at)
