@@ -32,7 +32,7 @@ def test_an_example_study_loads_and_every_motion_plays(path: Path, tmp_path: Pat
 
 
 def test_the_readme_shows_the_kitchen_layout_as_shipped() -> None:
-    readme = (REPO / "README.md").read_text()
+    readme = (REPO / "docs" / "study-definition.md").read_text()
     shown = re.search(r"```json\n(\{\"name\": \"kitchen\".*?)```", readme, re.DOTALL)
     assert shown is not None
     shipped = json.loads((REPO / "studies" / "kitchen.json").read_text())

@@ -248,8 +248,9 @@ def test_the_default_study_offers_no_option_read_as_missing() -> None:
 
 
 def test_the_readmes_pandas_snippet_reads_the_files_as_written(export: Path) -> None:
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
-    section = readme[readme.index("**Reading the files without traps.**") :]
+    docs = Path(__file__).resolve().parents[2] / "docs" / "exports.md"
+    readme = docs.read_text(encoding="utf-8")
+    section = readme[readme.index("## Reading the files without traps") :]
     code = section[section.index("```python\n") + len("```python\n") :]
     code = code[: code.index("```")]
     assert "keep_default_na=False" in code and 'na = ""' in section

@@ -333,8 +333,8 @@ def test_the_pilot_page_compares_two_study_files(
 def test_the_readme_quotes_the_exposure_of_both_study_files(
     default_runtime: StudyRuntime, equal_runtime: StudyRuntime
 ) -> None:
-    readme = (REPO / "README.md").read_text()
-    section = readme.split("### Before you run: exposure", 1)[1].split("\n## ", 1)[0]
+    readme = (REPO / "docs" / "analysis.md").read_text()
+    section = readme.split("## Before you run: exposure", 1)[1].split("\n## ", 1)[0]
     words = {"potential_field": "potential field", "bodden": "Bodden"}
 
     def share(spread) -> str:  # type: ignore[no-untyped-def]
