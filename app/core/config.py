@@ -28,7 +28,10 @@ class Settings(BaseSettings):
         description="SQLAlchemy URL; SQLite (default) or postgresql+psycopg://...",
     )
     admin_password: SecretStr | None = Field(
-        default=None, description="Password of the admin dashboard (user 'admin')."
+        default=None, description=(
+            "Password of the dashboard and of the admin API (HTTP Basic user 'admin'); "
+            "default: generated once and kept in data/admin-password."
+        ),
     )
     secret_key: SecretStr | None = Field(
         default=None,
@@ -53,10 +56,20 @@ class Settings(BaseSettings):
         gt=0,
         description="A participant in progress not seen for this long counts as stalled.",
     )
-    host: str = "127.0.0.1"
-    port: int = Field(default=8000, ge=0, le=65535)
+    host: str = Field(
+        default="127.0.0.1",
+        description=(
+            "Address the server listens on (`serve --host`); 0.0.0.0 for every interface, e.g. "
+            "participants on a lab network."
+        ),
+    )
+    port: int = Field(default=8000, ge=0, le=65535, description="Port (`serve --port`).")
     public_url: str | None = Field(
-        default=None, description="Base URL participants use, if behind a proxy."
+        default=None,
+        description=(
+            "Base URL participants use (printed, signed and resume links), e.g. "
+            "https://study.example.org behind a proxy; https also makes cookies Secure."
+        ),
     )
     viser_host: str = Field(default="127.0.0.1", description="Internal viser server host.")
     viser_port: int = Field(default=0, ge=0, le=65535, description="0 picks a free port.")
@@ -64,15 +77,25 @@ class Settings(BaseSettings):
     require_viewer: bool = Field(
         default=True, description="Hold each section until the participant's 3D view is attached."
     )
-    playback_hz: float = Field(default=30.0, gt=0, le=120)
+    playback_hz: float = Field(
+        default=30.0, gt=0, le=120, description="Playback samples per second."
+    )
     playback_speed: float = Field(
         default=1.0, gt=0, le=100, description="Time scale of playback; >1 only for tests/demos."
     )
-    mesh_ratio: float = Field(default=0.25, gt=0, le=1)
+    mesh_ratio: float = Field(
+        default=0.25,
+        gt=0,
+        le=1,
+        description="Fraction of the robot meshes' faces kept (fewer on the head and pedestal).",
+    )
     definition: Path | None = Field(
         default=None, description="Study definition (TOML); default: the paper's study."
     )
-    cache_dir: Path = Path("data") / "cache"
+    cache_dir: Path = Field(
+        default=Path("data") / "cache",
+        description="Where decimated meshes and planned motions are cached.",
+    )
     worker_threads: int = Field(
         default=8,
         ge=1,
@@ -99,12 +122,16 @@ class Settings(BaseSettings):
         ge=0,
         description=(
             "New participants per client address and minute (bursts of as many); 0: no limit. "
-            "Behind a proxy the address comes from X-Forwarded-For (STUDY_TRUSTED_PROXIES)."
+            "Raise it for a lab whose computers share one address. Behind a proxy the address "
+            "comes from X-Forwarded-For (STUDY_TRUSTED_PROXIES)."
         ),
     )
     require_external_id: str | None = Field(
         default=None,
-        description="Enrol only links that carry this parameter, e.g. PROLIFIC_PID.",
+        description=(
+            "Enrol only links that carry this parameter, e.g. PROLIFIC_PID; other links get a "
+            "polite page (403 from the API)."
+        ),
     )
     trusted_proxies: str = Field(
         default="",
