@@ -28,7 +28,8 @@ class Settings(BaseSettings):
         description="SQLAlchemy URL; SQLite (default) or postgresql+psycopg://...",
     )
     admin_password: SecretStr | None = Field(
-        default=None, description=(
+        default=None,
+        description=(
             "Password of the dashboard and of the admin API (HTTP Basic user 'admin'); "
             "default: generated once and kept in data/admin-password."
         ),
