@@ -158,7 +158,8 @@ class Settings(BaseSettings):
             "Names this server process: stored with every section it plays, so that at a "
             "restart it clears only its own interrupted sections, and (only when set) sent as "
             "X-Study-Process on every response. Default: host name and port, not sent. Unique "
-            "per process when several serve one database."
+            "per process when several serve one database (letters, digits and ._:-, at most "
+            "64, e.g. app-1)."
         ),
     )
 
