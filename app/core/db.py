@@ -161,7 +161,7 @@ class Database:
         the write-ahead log still holds the pages as they were, so it is copied into the
         database and emptied (a TRUNCATE checkpoint, which waits for readers as a writer does).
         Returns SQLite's (busy, log frames, checkpointed frames); None on PostgreSQL, whose
-        deleted rows stay in its files until VACUUM (see the README).
+        deleted rows stay in its files until VACUUM (see docs/running-a-study.md).
         """
         if not self.is_sqlite:
             return None
