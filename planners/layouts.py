@@ -18,6 +18,7 @@ an explicit path.  Every problem in a file raises its own ``ValueError`` naming 
 
 from __future__ import annotations
 
+import importlib.resources
 import json
 import re
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-LAYOUT_DIR = Path(__file__).resolve().parent / "layouts"
+LAYOUT_DIR = Path(str(importlib.resources.files("planners") / "layouts"))
 LAYOUT_FRAME = "base"
 # The unit of every position in a layout file and of Layout.positions (planners.clutter's
 # LENGTH_UNITS name it; the published clutteredness depends on it).

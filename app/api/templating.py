@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from datetime import datetime
-from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
@@ -12,10 +11,10 @@ from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
 from app.core.auth import CSRF_FIELD, AdminSession
+from app.core.resources import TEMPLATE_DIR
 from app.experimenter.numbers import FILTERS as ANALYSIS_FILTERS
 from app.vocabulary import duration_words, status_words
 
-TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 NO_STORE = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
 
 templates = Jinja2Templates(directory=TEMPLATE_DIR)  # autoescapes .html templates

@@ -7,13 +7,15 @@ from pathlib import Path
 from alembic import command
 from alembic.config import Config
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+from app.core.resources import MIGRATIONS_DIR
 
 
 def alembic_config(database_url: str) -> Config:
-    """Alembic config pointing at migrations/ with the given database URL."""
-    config = Config(str(REPO_ROOT / "alembic.ini"))
-    config.set_main_option("script_location", str(REPO_ROOT / "migrations"))
+    """Alembic config for the package's migrations and the given database URL (no alembic.ini:
+    it works from any folder, installed or in the checkout)."""
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("path_separator", "os")
     config.attributes["database_url"] = database_url
     return config
 

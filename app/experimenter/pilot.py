@@ -30,14 +30,12 @@ from matplotlib.lines import Line2D  # noqa: E402
 from sqlalchemy.orm import Session  # noqa: E402
 
 from app import crud  # noqa: E402
+from app.core.resources import STUDIES_DIR  # noqa: E402
 from app.experimenter.labels import planner_label  # noqa: E402
 from app.simulate.power import ALPHA, PowerResult, TestKey  # noqa: E402
 
 DPI = 110
 TARGET_POWER = 0.8  # the dash-dotted line of the figure: the usual planning goal
-REPO_ROOT = Path(__file__).resolve().parents[2]
-# The example studies a power simulation can run on besides the served one (its second file).
-STUDIES_DIR = REPO_ROOT / "studies"
 SERVED_STUDY = ""  # the form's name of the served study file
 NICENESS = 10  # the simulation's process yields the CPU to the server's
 
@@ -48,7 +46,7 @@ def study_label(source: str | Path | None) -> str:
         return "(unknown study file)"
     path = Path(source).resolve()
     try:
-        return str(path.relative_to(REPO_ROOT))
+        return str(path.relative_to(STUDIES_DIR.parent))
     except ValueError:
         return str(path)
 
@@ -287,7 +285,6 @@ class PowerJobs:
             with self._errors.open("wb") as errors:
                 self._process = subprocess.Popen(
                     command,
-                    cwd=REPO_ROOT,
                     env={
                         **os.environ,
                         **self._environment,

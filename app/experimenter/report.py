@@ -16,6 +16,7 @@ from pathlib import Path
 import jinja2
 import pandas as pd
 
+from app.core.resources import TEMPLATE_DIR
 from app.experimenter import figures
 from app.experimenter.analysis import AnalysisResult, Selection, analyse
 from app.experimenter.exposure import EXPOSURE_TOLERANCE, PlannerExposure, exposure_gaps
@@ -25,7 +26,6 @@ from app.experimenter.tables import write_tables
 from app.study.definition import StudyDefinition
 from planners import load_layout
 
-TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "templates"
 REPORT_TEMPLATE = "analysis_report.html"
 REPORT_FILE = "analysis-report.html"
 

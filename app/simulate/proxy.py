@@ -19,10 +19,9 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from app.core.resources import NGINX_CONFIG
 from app.simulate.server import STOP_TIMEOUT_S, ServerProcess, free_port
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-NGINX_CONFIG = REPO_ROOT / "deploy" / "nginx-scale.conf"
 NGINX_CANDIDATES = ("/usr/sbin/nginx", "/usr/local/sbin/nginx")
 START_TIMEOUT_S = 15.0
 UPSTREAM_BLOCK = re.compile(r"(upstream\s+study_app\s*\{)(.*?)(\})", re.S)

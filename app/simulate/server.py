@@ -19,7 +19,6 @@ from pathlib import Path
 
 START_TIMEOUT_S = 120.0
 STOP_TIMEOUT_S = 30.0
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def free_port() -> int:
@@ -38,12 +37,12 @@ class ServerProcess:
         *,
         port: int | None = None,
         log_path: Path | None = None,
-        cwd: Path = REPO_ROOT,
+        cwd: Path | None = None,
     ) -> None:
         self.port = port or free_port()
         self.env = {**os.environ, **env, "STUDY_HOST": "127.0.0.1", "STUDY_PORT": str(self.port)}
         self.log_path = log_path
-        self.cwd = cwd  # where relative paths (data/, the generated password) are
+        self.cwd = cwd  # where relative paths (data/, the generated password) are; None: here
         self.process: subprocess.Popen[bytes] | None = None
         self.starts = 0
 

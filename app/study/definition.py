@@ -17,7 +17,9 @@ from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
 
-DEFAULT_DEFINITION_PATH = Path(__file__).resolve().parent / "default.toml"
+from app.core import resources
+
+DEFAULT_DEFINITION_PATH = resources.DEFAULT_DEFINITION_PATH
 PREFER_NOT_TO_SAY = "Prefer not to say"
 QUESTION_KINDS: tuple[str, ...] = ("text", "number", "choice")
 DEFAULT_MAX_LENGTH = 2000

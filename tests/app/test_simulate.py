@@ -37,7 +37,7 @@ from app.simulate.command import (
 )
 from app.simulate.crowd import run_crowd
 from app.simulate.observers import ModelParticipant, Observer, Seen, shown_motion
-from app.simulate.server import REPO_ROOT, free_port
+from app.simulate.server import free_port
 from app.simulate.walker import ParticipantRun, Walker
 from app.study.definition_loader import load_definition
 from app.study.runtime import build_runtime
@@ -45,6 +45,7 @@ from app.vocabulary import duration_words
 from planners import ObserverParams, observer_evidence, point_position_ranking
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY, serve_in_thread, with_viewer
 
+REPO_ROOT = Path(__file__).resolve().parents[2]
 LOAD_STUDY = REPO_ROOT / "tests" / "load" / "load_study.toml"
 TABLE_ROW = re.compile(r"^(\S+)\s+(\S+)\s+(\d+)\s+(\d+)\s+(\d\.\d{3})$", re.MULTILINE)
 

@@ -16,10 +16,10 @@ import pandas as pd
 import pytest
 
 from app.experimenter.analysis import CellSummary, Selection, analyse
-from app.simulate.server import REPO_ROOT
 from app.study.definition import DEFAULT_DEFINITION_PATH
 from app.study.definition_loader import load_definition
 
+REPO_ROOT = Path(__file__).resolve().parents[2]
 PEOPLE = 40
 ROW = re.compile(r"^(\S+)\s+(\S+)\s+(\d+)\s+(\d+)\s+(\d\.\d{3})$", re.MULTILINE)
 

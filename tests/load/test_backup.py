@@ -20,11 +20,11 @@ import httpx
 
 from app.core.backup import backup_sqlite
 from app.simulate.crowd import crowd
-from app.simulate.server import REPO_ROOT
 from app.simulate.walker import Walker
 from tests.load.checkpoints import Checkpoints, held
 from tests.load.stored import read_stored
 
+REPO_ROOT = Path(__file__).resolve().parents[2]
 PARTICIPANTS = 20
 # Before which of the load study's 18 rankings the crowd waits for a backup to start.
 RANKINGS_PER_PARTICIPANT = 18

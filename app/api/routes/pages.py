@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import html
 from collections.abc import Mapping
-from pathlib import Path
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, HTTPException, Request, status
@@ -20,6 +19,7 @@ from app.api.deps import (
     too_many_enrolments,
 )
 from app.api.resume import keep_resume_secret, resume_secret
+from app.core.resources import STATIC_DIR
 from app.models import utcnow
 from app.schemas import check_url_params
 from app.study import enrolment
@@ -30,7 +30,6 @@ from app.vocabulary import ParticipantKind
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
 
-STATIC_DIR = Path(__file__).resolve().parents[3] / "static"
 NO_INDEX = {"X-Robots-Tag": "noindex", "Cache-Control": "no-store"}
 
 
