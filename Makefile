@@ -32,10 +32,12 @@ $(NGINX):
 test: $(STAMP) $(CHROMIUM) $(NGINX)
 	$(BIN)/python -m pytest -q
 
+# vulture finds dead code; its paths and the names frameworks call are in pyproject.toml.
 lint: $(STAMP)
 	$(BIN)/ruff check app planners tests bench docs
 	$(BIN)/ruff format --check app planners tests bench docs
 	$(BIN)/mypy app planners
+	$(BIN)/vulture
 
 bench: $(STAMP) $(NGINX)
 	$(BIN)/python -m bench.kinematics

@@ -678,17 +678,6 @@ def count_dashboard_sessions(session: Session, *, now: datetime) -> int:
 # -- resuming on another device ----------------------------------------------------------------
 
 
-def set_resume_code(
-    session: Session, *, participant_id: int, code_hash: str, expires_at: datetime
-) -> None:
-    """Give the participant a one-time resume link (its code's hash), replacing any earlier."""
-    session.execute(
-        update(Participant)
-        .where(Participant.id == participant_id)
-        .values(resume_code_hash=code_hash, resume_code_expires_at=expires_at)
-    )
-
-
 def get_participant_by_resume_code(session: Session, *, code_hash: str) -> Row | None:
     """The participant whose resume link has this code's hash (with its expiry), or None."""
     return session.execute(

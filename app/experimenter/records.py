@@ -38,7 +38,6 @@ class RankingRecord:
     target_rank: int | None  # None when the target was not ranked
     submitted_at: datetime
     response_ms: int
-    client_response_ms: int | None
 
     @property
     def correct(self) -> bool:
@@ -245,7 +244,6 @@ def _trial_record(runtime: StudyRuntime, trial: Trial) -> TrialRecord:
                 target_rank=target_rank,
                 submitted_at=ranking.submitted_at,
                 response_ms=ranking.response_time_ms,
-                client_response_ms=ranking.client_response_time_ms,
             )
         )
     return TrialRecord(

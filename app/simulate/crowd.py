@@ -28,7 +28,6 @@ class CrowdReport:
     requests: int
     status_5xx: int
     no_response: int
-    submissions: int
     submit_p50_ms: float
     submit_p99_ms: float
     state_p50_ms: float
@@ -65,7 +64,6 @@ def summarise(runs: list[ParticipantRun], seconds: float) -> CrowdReport:
         requests=len(records),
         status_5xx=sum(1 for r in records if r.status >= 500),
         no_response=sum(1 for r in records if r.status == 0),
-        submissions=len(submits),
         submit_p50_ms=_percentile_ms(submits, 50),
         submit_p99_ms=_percentile_ms(submits, 99),
         state_p50_ms=_percentile_ms(states, 50),

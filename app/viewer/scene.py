@@ -171,7 +171,6 @@ def label_spots(layout: Layout, camera: CameraSpec) -> dict[int, LabelSpot]:
 
 
 TileShape = Literal["tile", "square", "disc"]
-TILE_SHAPES: tuple[TileShape, ...] = ("tile", "square", "disc")
 
 
 def tile_shape(spot: LabelSpot, obj: SceneObject) -> TileShape:

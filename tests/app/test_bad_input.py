@@ -6,8 +6,8 @@ from __future__ import annotations
 import re
 import sqlite3
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
+from typing import NoReturn
 
 import httpx
 import pytest
@@ -196,10 +196,8 @@ def test_healthz_checks_the_database(client: TestClient) -> None:
         "study_hash": study_hash,
     }
 
-    @contextmanager
-    def broken() -> Iterator[None]:
+    def broken() -> NoReturn:  # what the read() context raises when the disk fails
         raise OperationalError("SELECT 1", {}, Exception("disk I/O error"))
-        yield
 
     client.app.state.db.read = broken  # type: ignore[attr-defined]
     response = client.get("/healthz")
