@@ -79,7 +79,8 @@ def _package_folders() -> dict[str, Path]:
 
 
 def test_the_build_lists_every_package_and_data_folder() -> None:
-    assert sorted(BUILD_CONFIG["packages"]) == sorted(_package_folders())
+    listed, found = set(BUILD_CONFIG["packages"]), set(_package_folders())
+    assert listed == found, f"pyproject.toml packages: add {found - listed}, drop {listed - found}"
 
 
 def test_every_data_file_matches_a_package_data_pattern() -> None:
