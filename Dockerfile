@@ -15,8 +15,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
     STUDY_HOST=0.0.0.0 STUDY_PORT=8000 STUDY_CACHE_DIR=/app/data/cache
 WORKDIR /app
 # Not editable: the package and its data (templates, static files, migrations) come from the wheel.
-RUN --mount=type=bind,from=build,source=/wheels,target=/wheels \
-    pip install --no-cache-dir "$(echo /wheels/*.whl)[postgres]"
+COPY --from=build /wheels /wheels
+RUN pip install --no-cache-dir "$(echo /wheels/*.whl)[postgres]" && rm -r /wheels
 # Decimate the robot meshes at build time (into STUDY_CACHE_DIR) so the first start is fast.
 RUN python -c "from planners.meshes import robot_visuals; robot_visuals()"
 EXPOSE 8000
