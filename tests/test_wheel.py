@@ -84,14 +84,17 @@ def test_the_build_lists_every_package_and_data_folder() -> None:
 
 
 def test_every_data_file_matches_a_package_data_pattern() -> None:
-    patterns = BUILD_CONFIG["package-data"]["*"]
+    patterns = BUILD_CONFIG["package-data"]
     missed = [
         str(path.relative_to(ROOT))
-        for folder in _package_folders().values()
+        for package, folder in _package_folders().items()
         for path in folder.iterdir()
         if path.is_file()
         and path.suffix not in (".py", ".pyc")
-        and not any(fnmatch.fnmatch(path.name, pattern) for pattern in patterns)
+        and not any(
+            fnmatch.fnmatch(path.name, pattern)
+            for pattern in (*patterns["*"], *patterns.get(package, ()))
+        )
     ]
     assert not missed, "add their pattern to [tool.setuptools.package-data] in pyproject.toml"
 
