@@ -65,7 +65,9 @@ def module_name(root: Path, path: Path) -> str:
 def import_arrows(root: Path, packages: Sequence[str]) -> list[Arrow]:
     """Every import (module level or inside a function) of one module of ``packages`` by
     another, relative imports resolved; ``from a import b`` names a.b when b is a module."""
-    files = {module_name(root, p): p for pkg in packages for p in sorted((root / pkg).rglob("*.py"))}
+    files = {
+        module_name(root, p): p for pkg in packages for p in sorted((root / pkg).rglob("*.py"))
+    }
     arrows = []
     for source, path in files.items():
         package = source if path.name == "__init__.py" else source.rpartition(".")[0]

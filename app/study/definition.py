@@ -17,6 +17,8 @@ from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
 
+from app.viewer.antialias import DEFAULT_ANTIALIAS
+
 DEFAULT_DEFINITION_PATH = Path(__file__).resolve().parent / "default.toml"
 PREFER_NOT_TO_SAY = "Prefer not to say"
 QUESTION_KINDS: tuple[str, ...] = ("text", "number", "choice")
@@ -41,11 +43,6 @@ DEFAULT_SECTION_PLAYBACK = "continue"
 # Seconds: no section of any motion may be shorter (the validity check at start-up). Every
 # section of the default study lasts at least 0.8 s at its peak speed.
 DEFAULT_MIN_SECTION_DURATION = 0.75
-# The 3D view's multisampling. "auto": on, except where the browser draws WebGL in software
-# (SwiftShader, llvmpipe), where a multisampled frame of the robot takes about three times as long
-# (0.28 s instead of 0.09 s in headless Chromium) and the motion would play at a few frames/s.
-ANTIALIAS_CHOICES: tuple[str, ...] = ("auto", "always", "never")
-DEFAULT_ANTIALIAS = "auto"
 
 
 Vec3 = tuple[float, float, float]

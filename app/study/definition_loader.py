@@ -17,9 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from app.study.definition import (
-    ANTIALIAS_CHOICES,
     DECLINED_SUFFIX,
-    DEFAULT_ANTIALIAS,
     DEFAULT_DEFINITION_PATH,
     DEFAULT_MAX_LENGTH,
     DEFAULT_MIN_SECTION_DURATION,
@@ -43,6 +41,7 @@ from app.study.definition import (
     StudyDefinition,
     ViewerDef,
 )
+from app.viewer.antialias import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
 from app.vocabulary import BlockOrderPolicy
 from planners import PLANNERS, load_layout
 from planners.trajectory import SECTION_CUTS, SECTION_TIMINGS

@@ -19,7 +19,7 @@ import websockets
 from fastapi import WebSocket, WebSocketDisconnect
 from websockets.exceptions import ConnectionClosed
 
-from app.study.definition import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
+from app.viewer.antialias import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
 from app.viewer.client_bundle import VISER_CLIENT_HTML, viser_client
 from app.viewer.stream import STREAM_QUERY, ArmStream, ArmStreams
 

@@ -22,7 +22,7 @@ import websockets
 from PIL import Image
 
 from app.simulate import viewer_client
-from app.study.definition import ANTIALIAS_CHOICES
+from app.viewer.antialias import ANTIALIAS_CHOICES
 from app.viewer.client_bundle import LOADER_ID
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import (
