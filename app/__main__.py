@@ -312,7 +312,8 @@ def power(args: argparse.Namespace) -> int:
     """Simulate the study many times per sample size and print each test's power."""
     from app.core.db import Database
     from app.core.migrate import is_at_head
-    from app.simulate.power import format_power, power_curves, power_rows
+    from app.experimenter.power.text import format_power, power_rows
+    from app.simulate.power import power_curves
     from app.study.definition_loader import load_definition
     from app.study.runtime import build_runtime
 
@@ -347,7 +348,7 @@ def power(args: argparse.Namespace) -> int:
         import csv
         import json
 
-        from app.experimenter.pilot import power_png
+        from app.experimenter.power.figure import power_png
 
         args.out.mkdir(parents=True, exist_ok=True)
         rows = power_rows(result)
@@ -372,7 +373,7 @@ def power(args: argparse.Namespace) -> int:
 
 
 def _add_power(sub: Any) -> None:
-    from app.simulate.power import DEFAULT_NS, DEFAULT_OBSERVER, DEFAULT_RUNS, OBSERVERS
+    from app.experimenter.power.options import DEFAULT_NS, DEFAULT_OBSERVER, DEFAULT_RUNS, OBSERVERS
 
     p_power = sub.add_parser(
         "power", help="power of the analysis' tests against sample size, from simulated observers"

@@ -49,7 +49,7 @@ from app.core.ratelimit import RateLimiter
 from app.core.security import BodyLimitMiddleware, SecurityHeadersMiddleware
 from app.experimenter.analysis_cache import AnalysisCache
 from app.experimenter.exposure import exposure_warnings
-from app.experimenter.pilot import PowerJobs
+from app.experimenter.power.jobs import PowerJobs
 from app.study.definition import StudyDefinition
 from app.study.definition_loader import load_definition
 from app.study.enrolment import new_link_key

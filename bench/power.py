@@ -23,7 +23,8 @@ import os  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as `python -m app`
 
-from app.simulate.power import DEFAULT_NS, DEFAULT_OBSERVER, OBSERVERS, power_curves  # noqa: E402
+from app.experimenter.power.options import DEFAULT_NS, DEFAULT_OBSERVER, OBSERVERS  # noqa: E402
+from app.simulate.power import power_curves  # noqa: E402
 from app.study.definition_loader import load_definition  # noqa: E402
 from app.study.runtime import build_runtime  # noqa: E402
 

@@ -1,12 +1,13 @@
 """How a simulated participant ranks the objects: the observers of `python -m app simulate`.
 
 The observers are the ones `python -m app power` simulates, by the same names and with the same
-parameters (`OBSERVER_PARAMS`, models and defaults in `planners.observers`): Dragan et al.'s goal
-inference and the point-position heuristic, each in 3-D or through the participant's camera
-(`block_camera`), and `random` (every ranking a uniform guess). Where `power` draws whole studies at
-once, here each participant walking the HTTP API is one person of the model: their own beta and
-lapse rate, drawn once from their seed, and at every ranking a Plackett-Luce draw from their
-belief after what they have seen (`ModelParticipant`).
+parameters (`OBSERVER_PARAMS` of app/experimenter/power/options.py, models and defaults in
+`planners.observers`): Dragan et al.'s goal inference and the point-position heuristic, each
+in 3-D or through the participant's camera (`block_camera`), and `random` (every ranking a
+uniform guess). Where `power` draws whole studies at once, here each participant walking the
+HTTP API is one person of the model: their own beta and lapse rate, drawn once from their seed,
+and at every ranking a Plackett-Luce draw from their belief after what they have seen
+(`ModelParticipant`).
 
 An observer gets what the participant has seen when a ranking is due (`Seen`) and returns
 object ids, rank 1 first, `ranking_size` of them (the server refuses anything else). One that
@@ -30,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.experimenter.power.options import OBSERVER_PARAMS
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     ObserverCamera,
@@ -42,18 +44,6 @@ from planners import (
 if TYPE_CHECKING:
     from app.study.definition import StudyDefinition
     from app.study.runtime import StudyRuntime
-
-# The observers by name, as `python -m app power` and the dashboard's Pilot page offer them.
-OBSERVER_PARAMS: dict[str, ObserverParams] = {
-    "goal_inference": ObserverParams(),
-    "goal_inference_camera": ObserverParams(view="camera"),
-    "point_position": ObserverParams(model="point_position"),
-    "point_position_camera": ObserverParams(model="point_position", view="camera"),
-    "random": ObserverParams(lapse_rate=1.0),  # every ranking a uniform guess: no effect
-}
-# goal_inference is power's default: the point-position heuristic is what Bodden's planner
-# optimises, so it would favour that planner by construction.
-DEFAULT_MODEL_OBSERVER = "goal_inference"
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,13 @@ from hypothesis import strategies as st
 from app.core.config import Settings
 from app.core.db import Database
 from app.experimenter import analysis
+from app.experimenter.power import result as power_result
+from app.experimenter.power.result import PowerResult
+from app.experimenter.power.text import effect_sign, format_power
 from app.experimenter.scores import score_with_table
 from app.main import create_app
 from app.models import PowerRun
-from app.simulate import power
+from app.simulate import batched_tests, power, power_study
 from app.study.definition import DEFAULT_DEFINITION_PATH
 from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime, build_runtime
@@ -47,8 +50,8 @@ def runtime(cache: Path) -> StudyRuntime:
 
 
 @pytest.fixture(scope="module")
-def motions(runtime: StudyRuntime) -> power.StudyMotions:
-    return power.study_motions(runtime)
+def motions(runtime: StudyRuntime) -> power_study.StudyMotions:
+    return power_study.study_motions(runtime)
 
 
 def _same_tests(got: list[Any], expected: list[Any]) -> None:
@@ -65,7 +68,7 @@ def _same_tests(got: list[Any], expected: list[Any]) -> None:
 
 
 def test_the_simulated_motions_are_the_studys_analysed_ones(
-    runtime: StudyRuntime, motions: power.StudyMotions
+    runtime: StudyRuntime, motions: power_study.StudyMotions
 ) -> None:
     definition = runtime.definition
     expected = {
@@ -80,10 +83,12 @@ def test_the_simulated_motions_are_the_studys_analysed_ones(
             np.testing.assert_array_equal(path[-1], trajectory.p_base_gripper[cut.index])
 
 
-def test_scores_are_the_exports_scores(runtime: StudyRuntime, motions: power.StudyMotions) -> None:
+def test_scores_are_the_exports_scores(
+    runtime: StudyRuntime, motions: power_study.StudyMotions
+) -> None:
     rankings = simulate_rankings(motions.seen, ObserverParams(), 8, np.random.default_rng(3))
-    scores, correct = power.score_rankings(rankings, motions)
-    first = power.first_rank_distances(rankings, motions)
+    scores, correct = power_study.score_rankings(rankings, motions)
+    first = power_study.first_rank_distances(rankings, motions)
     for m, key in enumerate(motions.keys):
         layout = runtime.layouts[key[0]]
         table = {i: float(d) for i, d in zip(layout.ids, motions.distances[m], strict=True)}
@@ -112,7 +117,7 @@ def test_wilcoxon_rows_are_the_analysis_wilcoxon(n, rows, seed, values) -> None:
     if seed % 3 == 0:
         b = b + rng.normal(0, 1e-3, size=b.shape)  # no ties: scipy's exact branch
     where = analysis.Where("H2", "block", "p vs q", "1")
-    got = power.wilcoxon_rows(a, b, where, "Wilcoxon signed-rank (test)")
+    got = batched_tests.wilcoxon_rows(a, b, where, "Wilcoxon signed-rank (test)")
     expected = [
         analysis.wilcoxon(a[r], b[r], where, "Wilcoxon signed-rank (test)") for r in range(rows)
     ]
@@ -138,7 +143,7 @@ def test_mann_whitney_rows_are_the_analysis_mann_whitney(sizes, rows, seed, valu
     if seed % 4 == 0:
         a[0], b[0] = 1.0, 1.0  # a row without variation: a note
     where = analysis.Where("H1", "u vs c", "p", "1")
-    got = power.mann_whitney_rows(a, b, where, "Mann-Whitney U (test)")
+    got = batched_tests.mann_whitney_rows(a, b, where, "Mann-Whitney U (test)")
     expected = [
         analysis.mann_whitney(a[r], b[r], where, "Mann-Whitney U (test)") for r in range(rows)
     ]
@@ -147,23 +152,23 @@ def test_mann_whitney_rows_are_the_analysis_mann_whitney(sizes, rows, seed, valu
 
 @pytest.mark.parametrize("n", [4, 12, 30, 60])
 def test_batch_tests_are_the_analysis_tests_of_the_rows(
-    motions: power.StudyMotions, n: int
+    motions: power_study.StudyMotions, n: int
 ) -> None:
     runs = 2
     rankings = simulate_rankings(motions.seen, ObserverParams(), runs * n, np.random.default_rng(n))
-    scores, correct = power.score_rankings(rankings, motions)
-    first = power.first_rank_distances(rankings, motions)
+    scores, correct = power_study.score_rankings(rankings, motions)
+    first = power_study.first_rank_distances(rankings, motions)
     shape = (runs, n, *scores.shape[1:])
-    batched = power.batch_tests(
+    batched = batched_tests.batch_tests(
         scores.reshape(shape), correct.reshape(shape), motions, first=first.reshape(shape)
     )
     for r in range(runs):
         people = slice(r * n, (r + 1) * n)
-        rows = power.response_frame(scores[people], correct[people], motions,
+        rows = power_study.response_frame(scores[people], correct[people], motions,
                                     first=first[people])  # fmt: skip
         reference = {
             (t.hypothesis, t.block, t.planner, t.section, t.test): t
-            for t in power.study_tests(rows, motions)
+            for t in batched_tests.study_tests(rows, motions)
         }
         got = {(t.hypothesis, t.block, t.planner, t.section, t.test): t for t in batched[r]}
         assert got.keys() == reference.keys()
@@ -180,7 +185,7 @@ def test_batch_tests_are_the_analysis_tests_of_the_rows(
                 ), (key, field)
 
 
-def _power(result: power.PowerResult, hypothesis: str) -> np.ndarray:
+def _power(result: PowerResult, hypothesis: str) -> np.ndarray:
     return result.power[[i for i, t in enumerate(result.tests) if t.hypothesis == hypothesis]]
 
 
@@ -210,14 +215,14 @@ def test_power_is_reproducible_and_round_trips(runtime: StudyRuntime) -> None:
     other = power.power_curves(runtime, ns=(6,), runs=10, seed=10)
     np.testing.assert_array_equal(first.power, again.power)
     assert not np.array_equal(first.effect, other.effect)
-    back = power.PowerResult.from_dict(json.loads(json.dumps(first.to_dict())))
+    back = PowerResult.from_dict(json.loads(json.dumps(first.to_dict())))
     np.testing.assert_array_equal(back.power, first.power)
     np.testing.assert_array_equal(np.isnan(back.power_holm), np.isnan(first.power_holm))
     assert back.tests == first.tests and back.params == first.params
     # Normality tests are not corrected: no Holm power for them.
     normality = [i for i, t in enumerate(first.tests) if t.hypothesis == "normality"]
     assert np.all(np.isnan(first.power_holm[normality]))
-    assert "H2 cluttered" in power.format_power(first)
+    assert "H2 cluttered" in format_power(first)
 
 
 @pytest.mark.parametrize(
@@ -367,7 +372,7 @@ def test_the_power_figure_explains_its_lines_and_says_it_is_simulated(
 ) -> None:
     from matplotlib.text import Text
 
-    from app.experimenter.pilot import TARGET_POWER, power_figure
+    from app.experimenter.power.figure import TARGET_POWER, power_figure
 
     result = power.power_curves(runtime, ns=(4, 6), runs=3, seed=1)
     fig = power_figure(result)
@@ -389,16 +394,16 @@ def test_the_power_figure_explains_its_lines_and_says_it_is_simulated(
     assert not any("potential_field" in t or "bodden" in t for t in texts)  # display names
 
 
-def test_h2_follows_the_definitions_planner_order(motions: power.StudyMotions) -> None:
+def test_h2_follows_the_definitions_planner_order(motions: power_study.StudyMotions) -> None:
     # The same motions with the planners listed the other way round: the label and the sign flip.
     backwards = replace(motions, planner_order=tuple(reversed(motions.planner_order)))
     rankings = simulate_rankings(motions.seen, ObserverParams(), 2 * 12, np.random.default_rng(4))
-    scores, correct = power.score_rankings(rankings, motions)
+    scores, correct = power_study.score_rankings(rankings, motions)
     shape = (2, 12, *scores.shape[1:])
     args = (scores.reshape(shape), correct.reshape(shape))
 
-    def h2(study: power.StudyMotions) -> dict[tuple[str, str, str], analysis.TestResult]:
-        tests = power.batch_tests(*args, study)[0]
+    def h2(study: power_study.StudyMotions) -> dict[tuple[str, str, str], analysis.TestResult]:
+        tests = batched_tests.batch_tests(*args, study)[0]
         return {(t.block, t.section, t.test): t for t in tests if t.hypothesis == "H2"}
 
     forward, backward = h2(motions), h2(backwards)
@@ -408,11 +413,11 @@ def test_h2_follows_the_definitions_planner_order(motions: power.StudyMotions) -
     for key, f in forward.items():
         assert f.p_value == pytest.approx(backward[key].p_value)
         assert f.effect_size == pytest.approx(-backward[key].effect_size)
-    reversed_result = power.PowerResult(
+    reversed_result = PowerResult(
         ns=(4,), runs=1, seed=0, observer="random", params={}, study_hash="",
-        tests=(power.TestKey("H2", "cluttered", "bodden vs potential_field", "1", "t"),),
+        tests=(power_result.TestKey("H2", "cluttered", "bodden vs potential_field", "1", "t"),),
         power=np.zeros((1, 1)), power_holm=np.zeros((1, 1)), effect=np.zeros((1, 1)),
         seconds=1.0, simulated=4,
     )  # fmt: skip
-    text = power.effect_sign(reversed_result)
+    text = effect_sign(reversed_result)
     assert "Bodden et al., the study's first-listed planner, in H2" in text

@@ -16,18 +16,22 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep
 from app.api.flash import flash_text, redirect_done
 from app.api.templating import NO_STORE, render
-from app.experimenter import actions, pilot
-from app.experimenter.pilot import PowerJobs
-from app.simulate.power import (
+from app.experimenter import actions
+from app.experimenter.power.compare import compare_power
+from app.experimenter.power.figure import power_png
+from app.experimenter.power.jobs import PowerJobs
+from app.experimenter.power.options import (
     DEFAULT_NS,
     DEFAULT_OBSERVER,
     DEFAULT_RUNS,
     MAX_N,
     MAX_RUNS,
     OBSERVERS,
-    PowerResult,
-    effect_sign,
 )
+from app.experimenter.power.result import PowerResult
+from app.experimenter.power.runs import StoredPower, load_power, stored_power
+from app.experimenter.power.studies import SERVED_STUDY, study_files, study_label
+from app.experimenter.power.text import effect_sign
 from app.study.definition_loader import load_definition
 
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
@@ -73,12 +77,12 @@ async def pilot_page(
     ``compare``: another stored simulation beside the chosen one (e.g. another study file)."""
     study_hash = runtime.definition.hash
 
-    def read() -> tuple[list[pilot.StoredPower], PowerResult | None, PowerResult | None, int]:
+    def read() -> tuple[list[StoredPower], PowerResult | None, PowerResult | None, int]:
         with db.read() as s:
-            stored = pilot.stored_power(s, study_hash=study_hash)
+            stored = stored_power(s, study_hash=study_hash)
             chosen = run if run is not None else (stored[0].id if stored else None)
-            result = pilot.load_power(s, run_id=chosen) if chosen is not None else None
-            other = pilot.load_power(s, run_id=compare) if compare is not None else None
+            result = load_power(s, run_id=chosen) if chosen is not None else None
+            other = load_power(s, run_id=compare) if compare is not None else None
             return stored, result, other, actions.count_simulated(s)
 
     stored, result, other, simulated = await db.run(read)
@@ -92,12 +96,12 @@ async def pilot_page(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             "choose two different stored simulations to compare",
         )
-    comparison = pilot.compare_power(result, other) if result and other else None
-    files = pilot.study_files(runtime.definition.source)
+    comparison = compare_power(result, other) if result and other else None
+    files = study_files(runtime.definition.source)
     shown_file = result.extra.get("study_file") if result else None
     shown = next(
         (key for key, path in files.items() if shown_file and path == Path(shown_file).resolve()),
-        pilot.SERVED_STUDY,
+        SERVED_STUDY,
     )
     job = _jobs(request).status()
     flash = flash_text(request)
@@ -126,9 +130,9 @@ async def pilot_page(
         form=form,
         max_runs=MAX_RUNS,
         study_hash=study_hash,
-        study_files=[(key, pilot.study_label(path)) for key, path in files.items()],
-        study_label=pilot.study_label,
-        served_study=pilot.SERVED_STUDY,
+        study_files=[(key, study_label(path)) for key, path in files.items()],
+        study_label=study_label,
+        served_study=SERVED_STUDY,
         compare_id=compare,
         comparison=comparison,
         effect_sign=effect_sign(result) if result is not None else "",
@@ -144,7 +148,7 @@ async def start_power(
     runs: Annotated[int, Form(ge=1, le=MAX_RUNS)] = DEFAULT_RUNS,
     seed: Annotated[int, Form(ge=0, le=2**31 - 1)] = 0,
     observer: Annotated[str, Form(max_length=64)] = DEFAULT_OBSERVER,
-    study: Annotated[str, Form(max_length=200)] = pilot.SERVED_STUDY,
+    study: Annotated[str, Form(max_length=200)] = SERVED_STUDY,
 ) -> RedirectResponse:
     """Start a power simulation (one at a time) of the served study or of one of
     ``studies/*.toml``; the page shows its progress, then its result."""
@@ -157,7 +161,7 @@ async def start_power(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             f"unknown observer; the observers: {', '.join(OBSERVERS)}",
         )
-    files = pilot.study_files(runtime.definition.source)
+    files = study_files(runtime.definition.source)
     if study not in files:
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
@@ -170,7 +174,7 @@ async def start_power(
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT, f"the study file does not load: {exc}"
         ) from None
-    definition = None if study == pilot.SERVED_STUDY else files[study]
+    definition = None if study == SERVED_STUDY else files[study]
     started = await asyncio.to_thread(
         _jobs(request).start,
         ns=ns,
@@ -190,10 +194,10 @@ async def power_figure(run_id: int, session: AdminPageDep, db: DatabaseDep) -> R
 
     def read() -> PowerResult | None:
         with db.read() as s:
-            return pilot.load_power(s, run_id=run_id)
+            return load_power(s, run_id=run_id)
 
     result = await db.run(read)
     if result is None:
         raise HTTPException(404, f"there is no power simulation {run_id}")
-    png = await asyncio.to_thread(pilot.power_png, result)
+    png = await asyncio.to_thread(power_png, result)
     return Response(png, media_type="image/png", headers=NO_STORE)
