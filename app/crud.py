@@ -17,6 +17,7 @@ from sqlalchemy import (
     CursorResult,
     Row,
     String,
+    and_,
     bindparam,
     cast,
     delete,
@@ -72,6 +73,23 @@ _PLAY = select(
     SectionPlay.ended_at,
     SectionPlay.process,
 ).where(SectionPlay.trial_id == bindparam("trial_id"), SectionPlay.section == bindparam("section"))
+# The participant page's poll (the hottest path): its step, then its trial with the play of the
+# section at hand (columns for the payload only).
+_STEP_OF = select(Participant.step_index, Participant.status, Participant.id).where(
+    Participant.token == bindparam("token")
+)
+_TRIAL_AND_PLAY = (
+    select(
+        Trial.block, Trial.is_practice, SectionPlay.id, SectionPlay.started_at, SectionPlay.process
+    )
+    .outerjoin(
+        SectionPlay,
+        and_(SectionPlay.trial_id == Trial.id, SectionPlay.section == bindparam("section")),
+    )
+    .where(
+        Trial.participant_id == bindparam("participant_id"), Trial.position == bindparam("position")
+    )
+)
 _PLAY_BY_ID = select(
     SectionPlay.id,
     SectionPlay.section,
@@ -268,6 +286,26 @@ def get_trial(session: Session, *, participant_id: int, position: int) -> Row | 
         session.connection()
         .execute(_TRIAL, {"participant_id": participant_id, "position": position})
         .one_or_none()
+    )
+
+
+def get_participant_step(session: Session, *, token: str) -> Row | None:
+    """The step index, status and id of the participant with this token, or None."""
+    return session.connection().execute(_STEP_OF, {"token": token}).one_or_none()
+
+
+def get_trial_and_play(
+    session: Session, *, participant_id: int, position: int, section: int
+) -> Row:
+    """The block and practice flag of the participant's trial at this position, and the play
+    of this section (id, started_at, process; None when it has not been played)."""
+    return (
+        session.connection()
+        .execute(
+            _TRIAL_AND_PLAY,
+            {"section": section, "participant_id": participant_id, "position": position},
+        )
+        .one()
     )
 
 

@@ -20,8 +20,8 @@ from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial
 from app.study.assignment import assign_schedule
 from app.study.enrolment import new_token
 from app.study.flow import Step
-from app.study.page import questions_of
 from app.study.runtime import StudyRuntime
+from app.study.step_pages import questions_of
 from app.vocabulary import ParticipantKind, ParticipantStatus
 
 BATCH = 500  # participants per transaction

@@ -18,7 +18,7 @@ from app.study.definition import (
 )
 from app.study.errors import InvalidAnswer
 from app.study.flow import Step
-from app.study.page import questions_of
+from app.study.step_pages import questions_of
 
 # The step kinds answered through POST /answers (play and rank have their own endpoints).
 ANSWER_STEPS = frozenset({"consent", "check", "instructions", "question", "demographics"})

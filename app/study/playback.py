@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from app import crud
 from app.core.db import Database, DatabaseBusy
 from app.study.flow import Step
-from app.study.page import played_elsewhere
+from app.study.ownership import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.study.steps import advance, current_step, trial_at
 from app.viewer.hub import Milestone, MilestoneKind, ViewState

@@ -15,7 +15,7 @@ import numpy as np
 from app.study.assignment import assign_schedule
 from app.study.definition import StudyDefinition
 from app.study.flow import Step, build_steps
-from app.study.page import StepPages, build_step_pages
+from app.study.step_pages import StepPages, build_step_pages
 from planners import (
     Baxter,
     Layout,

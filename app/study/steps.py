@@ -25,7 +25,7 @@ from app.models import utcnow
 from app.study.answers import ANSWER_STEPS, normalise_answer
 from app.study.errors import InvalidAnswer, StepConflict, SubmissionConflict
 from app.study.flow import Step
-from app.study.page import played_elsewhere
+from app.study.ownership import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub, ViewState
 from app.vocabulary import ParticipantStatus

@@ -113,7 +113,7 @@ def test_a_section_below_the_minimum_stops_the_study(tmp_path: Path) -> None:
 
 def test_the_page_says_when_a_section_replays_from_the_start(tmp_path: Path) -> None:
     from app.study.flow import build_steps
-    from app.study.page import step_page
+    from app.study.step_pages import step_page
 
     for playback, expected in (("from_start", {1: True, 2: True, 3: False}),
                                ("continue", {1: False, 2: False, 3: False})):  # fmt: skip
