@@ -31,7 +31,6 @@ import argparse  # noqa: E402
 import contextlib  # noqa: E402
 import dataclasses  # noqa: E402
 import io  # noqa: E402
-import re  # noqa: E402
 import tempfile  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
@@ -41,7 +40,6 @@ import zstandard  # noqa: E402
 
 from app.core.config import Settings  # noqa: E402
 from app.viewer.assets import mesh_asset  # noqa: E402
-from app.viewer.relay import HEAD_PATCH  # noqa: E402
 from app.viewer.scene import CameraSpec, RobotAssets, ViserClientView, robot_assets  # noqa: E402
 from planners import Q_HOME_RIGHT, glb, load_baxter, load_layout, meshes  # noqa: E402
 from planners.baxter import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS  # noqa: E402
@@ -178,7 +176,7 @@ def render(assets: RobotAssets, layout, views: dict, out: dict[str, bytes], brow
     with scene_server(assets, layout, CameraSpec(*first, allow_control=True)) as (url, state):
         page = browser.new_page(viewport=VIEWPORT)
         page.goto(f"{url}/")  # viser's own page; the study's hides viser's panel, as here:
-        page.add_style_tag(content=re.search(r"<style>(.*?)</style>", HEAD_PATCH, re.S)[1])  # type: ignore[index]
+        page.add_style_tag(path=ROOT / "static" / "viewer" / "frame.css")
         if not state["built"].wait(60):
             raise RuntimeError("the viewer did not connect")
         for name, (position, look_at) in views.items():

@@ -20,7 +20,7 @@ let shownAt = performance.now();
 let pollTimer = null;
 let renderedKey = null;
 let appliedPick = 0; // highest 3D click sequence number already applied
-let viewerDrawn = false; // the 3D view drew its scene (it says so: app/viewer/relay.py)
+let viewerDrawn = false; // the 3D view drew its scene (it says so: static/viewer/frame.js)
 let clickedAt = 0; // when the participant last clicked in the 3D view (ms), 0: answered
 
 function newKey() {
@@ -237,7 +237,7 @@ function renderConsent(s) {
 }
 
 // WebGL renderers that draw on the CPU; the viewer page tells them apart the same way
-// (app/viewer/relay.py ANTIALIAS_PATCH) and then draws without multisampling.
+// (static/viewer/antialias.js) and then draws without multisampling.
 const SOFTWARE_GL = /swiftshader|llvmpipe|softpipe|software|basic render/i;
 
 function webglSupport() {

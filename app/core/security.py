@@ -15,8 +15,8 @@ PAGE_CSP = (
     "connect-src 'self'; frame-src 'self'; frame-ancestors 'none'; form-action 'self'; "
     "base-uri 'none'; object-src 'none'"
 )
-# viser's client: the page's inline scripts (the patches of app/viewer/relay.py and the loader
-# of app/viewer/client_bundle.py, or viser's own page, which unpacks itself into an inline
+# viser's client: the page's inline script (the loader of app/viewer/client_bundle.py, or
+# viser's own page, which unpacks itself into an inline
 # module) compile a WebAssembly zstd decoder, the app compiles some code from strings at start-up
 # (without 'unsafe-eval' it throws there), and three.js loads meshes from blob: and data: URLs.
 # Only this frame gets these allowances, and only the study pages of this server may embed it.

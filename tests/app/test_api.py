@@ -7,7 +7,7 @@ import time
 
 from fastapi.testclient import TestClient
 
-from app.viewer.relay import camera_query
+from app.viewer.client_page import camera_query
 from tests.conftest import ADMIN_PASSWORD
 
 ADMIN = ("admin", ADMIN_PASSWORD)

@@ -17,7 +17,7 @@ from app.core.config import Settings
 from app.simulate import viewer_client
 from app.simulate.bot import advance_to_first_play
 from app.viewer.client_bundle import LOADER_ID, viser_client
-from app.viewer.relay import LOCK_CAMERA_PATCH
+from app.viewer.client_page import LOCK_CAMERA_PATCH
 from app.viewer.server import client_request_path, token_from_path
 from planners import RIGHT_ARM_JOINTS, glb
 from tests.conftest import serve_in_thread, with_viewer
@@ -62,7 +62,7 @@ def test_a_viewer_attaches_downloads_the_robot_and_watches_a_section(viewer_serv
         token = http.post("/api/participants", json={}).json()["token"]
         page = http.get(f"/viewer/{token}")
         assert page.status_code == 200
-        assert page.text.index("hasFocus") < page.text.index(f'<script id="{LOADER_ID}"')
+        assert page.text.index("frame.js") < page.text.index(f'<script id="{LOADER_ID}"')
         assert LOCK_CAMERA_PATCH in page.text  # the test study does not allow camera control
         preload = re.search(r'<link rel="preload" href="(/viewer/assets/[^"]+)"', page.text)
         assert preload, "the viewer page does not preload the robot's mesh data"

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from app.viewer import assets, client_bundle
 from app.viewer.client_bundle import VISER_CLIENT_HTML
-from app.viewer.relay import viewer_html
+from app.viewer.client_page import viewer_html
 from planners import glb
 from planners.meshes import VisualMesh
 
@@ -202,17 +202,34 @@ def test_the_installed_viser_unpacks_and_its_page_is_served_small():
     assert len(viewer_html()) < 10_000
 
 
-def test_without_an_unpackable_client_viser_s_own_page_is_served(monkeypatch):
-    from app.viewer import relay
+def test_the_viewer_page_s_scripts_and_styles_are_served_like_the_other_static_files(client):
+    page = viewer_html(lock_camera=True, antialias="auto").decode()
+    urls = re.findall(r'(?:src|href)="(/static/viewer/[^"]+)"', page)
+    names = ("antialias.js", "frame.css", "frame.js", "lock-camera.js")
+    assert sorted(urls) == [f"/static/viewer/{name}" for name in names]
+    study_js = client.get("/static/study.js")
+    for url in urls:
+        served = client.get(url)
+        assert served.status_code == 200, url
+        assert served.headers["content-type"].split(";")[0] in ("text/javascript", "text/css")
+        # The same caching as static/study.js: validators, and a 304 when unchanged.
+        assert served.headers.get("cache-control") == study_js.headers.get("cache-control")
+        assert "etag" in served.headers and "last-modified" in served.headers
+        again = client.get(url, headers={"If-None-Match": served.headers["etag"]})
+        assert again.status_code == 304 and not again.content
 
-    monkeypatch.setattr(relay, "viser_client", lambda: None)
-    relay._patched_client.cache_clear()
+
+def test_without_an_unpackable_client_viser_s_own_page_is_served(monkeypatch):
+    from app.viewer import client_page
+
+    monkeypatch.setattr(client_page, "viser_client", lambda: None)
+    client_page._patched_client.cache_clear()
     try:
         page = viewer_html(lock_camera=True).decode()
         assert "<script data-p" in page and client_bundle.LOADER_ID not in page
-        assert page.index(relay.LOCK_CAMERA_PATCH) < page.index("<script data-p")
+        assert page.index(client_page.LOCK_CAMERA_PATCH) < page.index("<script data-p")
     finally:
-        relay._patched_client.cache_clear()
+        client_page._patched_client.cache_clear()
 
 
 def _viser_bundle() -> str:
@@ -240,7 +257,7 @@ def test_viser_recomputes_glb_normals_and_shades_meshes_without_normals_flat():
 
 
 def test_the_viewer_opens_at_a_camera_named_in_its_url() -> None:
-    from app.viewer.relay import camera_query
+    from app.viewer.client_page import camera_query
 
     assert camera_query((0.95, -0.44, 1.25), (0.5, -0.44, 0.8)) == (
         "?initialCameraPosition=0.9500,-0.4400,1.2500"

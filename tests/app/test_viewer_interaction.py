@@ -24,13 +24,8 @@ from PIL import Image
 from app.simulate import viewer_client
 from app.viewer.antialias import ANTIALIAS_CHOICES
 from app.viewer.client_bundle import LOADER_ID
+from app.viewer.client_page import HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
 from app.viewer.hub import PlaybackHub, ViewState
-from app.viewer.relay import (
-    ANTIALIAS_PATCH,
-    HEAD_PATCH,
-    LOCK_CAMERA_PATCH,
-    viewer_html,
-)
 from app.viewer.scene import (
     RANK_COLOR,
     CameraSpec,
@@ -463,7 +458,7 @@ def test_badges_are_numbered_as_the_lists(free_rig: Rig) -> None:
 def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
     locked, free = viewer_html(lock_camera=True).decode(), viewer_html(lock_camera=False).decode()
     assert LOCK_CAMERA_PATCH in locked and LOCK_CAMERA_PATCH not in free
-    assert "stopImmediatePropagation" not in free
+    assert "lock-camera.js" not in free
     loader = f'<script id="{LOADER_ID}"'
     for page in (locked, free):
         assert page.index(HEAD_PATCH) < page.index(loader)
@@ -474,19 +469,22 @@ def test_the_lock_script_is_served_only_when_the_camera_is_locked() -> None:
 
 def test_the_check_page_and_the_viewer_tell_software_webgl_alike() -> None:
     # The check records what the viewer acts on: the same renderer names, the same test.
-    study_js = (Path(__file__).resolve().parents[2] / "static" / "study.js").read_text()
+    static = Path(__file__).resolve().parents[2] / "static"
+    study_js = (static / "study.js").read_text()
+    antialias_js = (static / "viewer" / "antialias.js").read_text()
     (in_check,) = re.findall(r"const SOFTWARE_GL = (/[^/]+/i);", study_js)
-    (in_viewer,) = re.findall(r"const SOFTWARE = (/[^/]+/i);", ANTIALIAS_PATCH)
+    (in_viewer,) = re.findall(r"const SOFTWARE = (/[^/]+/i);", antialias_js)
     assert in_check == in_viewer and "swiftshader" in in_check and "llvmpipe" in in_check
 
 
 def test_the_antialias_script_runs_before_viser_unless_multisampling_is_kept() -> None:
     assert ANTIALIAS_CHOICES == ("auto", "always", "never")
     auto, never, always = (viewer_html(antialias=m).decode() for m in ("auto", "never", "always"))
-    assert 'const mode = "auto"' in auto and 'const mode = "never"' in never
-    assert "__viewerSoftwareGL" not in always and "antialias: false" not in always
+    script = '<script src="/static/viewer/antialias.js" data-mode="{}"></script>'
+    assert script.format("auto") in auto and script.format("never") in never
+    assert "antialias.js" not in always
     for page in (auto, never):
-        assert page.index("antialias: false") < page.index(f'<script id="{LOADER_ID}"')
+        assert page.index("antialias.js") < page.index(f'<script id="{LOADER_ID}"')
     assert viewer_html() == viewer_html(antialias="auto")  # the default
     with pytest.raises(ValueError, match="antialias must be one of auto, always, never"):
         viewer_html(antialias="sometimes")

@@ -26,9 +26,10 @@ from app.experimenter.preview import (
     preview_playback,
     replay_playback,
 )
+from app.viewer.client_page import camera_query, viewer_html
 from app.viewer.hub import is_preview_token
 from app.viewer.previews import PreviewRegistry
-from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, camera_query, relay, viewer_html
+from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay
 
 router = APIRouter(prefix="/admin", include_in_schema=False)
 viewer_router = APIRouter(prefix="/viewer/admin", include_in_schema=False)

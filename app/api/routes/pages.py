@@ -25,7 +25,7 @@ from app.schemas import check_url_params
 from app.study import enrolment
 from app.study.errors import AlreadyStarted, EnrolmentRefused, NotEnrolling, ResumeLinkInvalid
 from app.study.steps import current_step
-from app.viewer.relay import camera_query
+from app.viewer.client_page import camera_query
 from app.vocabulary import ParticipantKind
 
 router = APIRouter(tags=["pages"], include_in_schema=False)

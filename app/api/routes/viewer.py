@@ -7,8 +7,9 @@ from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, stat
 from app import crud
 from app.viewer import assets
 from app.viewer.client_bundle import viser_client
+from app.viewer.client_page import viewer_html
 from app.viewer.hub import is_preview_token
-from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
+from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay
 
 router = APIRouter(prefix="/viewer", tags=["viewer"], include_in_schema=False)
 
