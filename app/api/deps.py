@@ -1,4 +1,4 @@
-"""Dependency aliases shared by the routes."""
+"""Dependency aliases shared by the routes, and the plumbing every route uses the same way."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ import secrets
 from collections.abc import Callable
 from typing import Annotated, TypeVar
 
-from fastapi import Depends, HTTPException, Request, WebSocket, status
+from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPBasic, HTTPBasicCredentials
 from sqlalchemy import Row
 from sqlalchemy.orm import Session
+from starlette.requests import HTTPConnection
 
 from app import crud
 from app.core.auth import (
@@ -25,49 +26,95 @@ from app.core.auth import (
 )
 from app.core.config import Settings
 from app.core.db import Database
-from app.core.ratelimit import RateLimiter
+from app.experimenter import overview
+from app.experimenter.analysis_cache import AnalysisCache
+from app.experimenter.overview import Overview
+from app.experimenter.pilot import PowerJobs
 from app.models import utcnow
+from app.services import StudyServices
 from app.study.heartbeat import Heartbeats
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub
 from app.viewer.picks import PickBoard
+from app.viewer.previews import PreviewRegistry
+from app.viewer.server import ViewerServer
 
 log = logging.getLogger(__name__)
 
 ADMIN_USER = "admin"
+UNKNOWN_TOKEN = "unknown participant token"
 T = TypeVar("T")
 
 
-# The app's shared objects. `async` so FastAPI resolves them on the event loop: a plain `def`
-# dependency costs a hop to the thread pool on every request.
-async def get_database(request: Request) -> Database:
-    return request.app.state.db
+def services_of(connection: HTTPConnection) -> StudyServices:
+    """The app's services (app/services.py): the one object app/main.py keeps on app.state."""
+    services: StudyServices = connection.app.state.services
+    return services
 
 
-async def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
+def running_services(connection: HTTPConnection) -> StudyServices | None:
+    """The app's services, or None before the app has started (or after it stopped)."""
+    return getattr(connection.app.state, "services", None)
 
 
-async def get_runtime(request: Request) -> StudyRuntime:
-    return request.app.state.runtime
+# Each service as a dependency. `async` so FastAPI resolves them on the event loop: a plain
+# `def` dependency costs a hop to the thread pool on every request. The routes that read or
+# write the database are `async` too and hand the work to `Database.run`; the few plain `def`
+# routes compute on their worker thread (e.g. a 3D preview's motion) and must not hold up the
+# event loop.
+async def get_services(connection: HTTPConnection) -> StudyServices:
+    return services_of(connection)
 
 
-async def get_hub(request: Request) -> PlaybackHub:
-    return request.app.state.hub
+async def get_database(connection: HTTPConnection) -> Database:
+    return services_of(connection).db
 
 
-async def get_picks(request: Request) -> PickBoard:
-    return request.app.state.picks
+async def get_settings(connection: HTTPConnection) -> Settings:
+    return services_of(connection).settings
 
 
-async def get_heartbeats(request: Request) -> Heartbeats:
-    return request.app.state.heartbeats
+async def get_runtime(connection: HTTPConnection) -> StudyRuntime:
+    return services_of(connection).runtime
 
 
-async def get_link_key(request: Request) -> str:
-    return request.app.state.link_key
+async def get_hub(connection: HTTPConnection) -> PlaybackHub:
+    return services_of(connection).hub
 
 
+async def get_picks(connection: HTTPConnection) -> PickBoard:
+    return services_of(connection).picks
+
+
+async def get_heartbeats(connection: HTTPConnection) -> Heartbeats:
+    return services_of(connection).heartbeats
+
+
+async def get_link_key(connection: HTTPConnection) -> str:
+    return services_of(connection).link_key
+
+
+async def get_viewer(connection: HTTPConnection) -> ViewerServer | None:
+    return services_of(connection).viewer
+
+
+async def get_previews(connection: HTTPConnection) -> PreviewRegistry:
+    return services_of(connection).previews
+
+
+async def get_analysis_cache(connection: HTTPConnection) -> AnalysisCache:
+    return services_of(connection).analysis_cache
+
+
+async def get_power_jobs(connection: HTTPConnection) -> PowerJobs:
+    return services_of(connection).power_jobs
+
+
+async def get_signer(connection: HTTPConnection) -> SessionSigner:
+    return services_of(connection).signer
+
+
+ServicesDep = Annotated[StudyServices, Depends(get_services)]
 DatabaseDep = Annotated[Database, Depends(get_database)]
 LinkKeyDep = Annotated[str, Depends(get_link_key)]  # signs pilot and simulated links
 SettingsDep = Annotated[Settings, Depends(get_settings)]
@@ -75,6 +122,11 @@ RuntimeDep = Annotated[StudyRuntime, Depends(get_runtime)]
 HubDep = Annotated[PlaybackHub, Depends(get_hub)]
 PicksDep = Annotated[PickBoard, Depends(get_picks)]
 HeartbeatsDep = Annotated[Heartbeats, Depends(get_heartbeats)]
+ViewerDep = Annotated[ViewerServer | None, Depends(get_viewer)]  # None: the 3D server is off
+PreviewsDep = Annotated[PreviewRegistry, Depends(get_previews)]
+AnalysisCacheDep = Annotated[AnalysisCache, Depends(get_analysis_cache)]
+PowerJobsDep = Annotated[PowerJobs, Depends(get_power_jobs)]
+SignerDep = Annotated[SessionSigner, Depends(get_signer)]
 
 
 def client_address(request: Request) -> str:
@@ -85,7 +137,7 @@ def client_address(request: Request) -> str:
 
 def enrol_wait_s(request: Request) -> float:
     """0 if this client may enrol someone now, else the seconds to wait (rate limit)."""
-    limiter = request.app.state.enrol_limiter
+    limiter = services_of(request).enrol_limiter
     if limiter is None:
         return 0.0
     return limiter.acquire(client_address(request))
@@ -97,14 +149,12 @@ def sign_in_wait_s(request: Request) -> float:
     One limit for every way a password is tried (the sign-in form and HTTP Basic): wrong
     passwords from an address are counted together, and while it waits both refuse it.
     """
-    limiter: RateLimiter = request.app.state.login_limiter
-    return limiter.wait_s(client_address(request))
+    return services_of(request).login_limiter.wait_s(client_address(request))
 
 
 def sign_in_failed(request: Request) -> None:
     """Count a wrong password of this client."""
-    limiter: RateLimiter = request.app.state.login_limiter
-    limiter.acquire(client_address(request))
+    services_of(request).login_limiter.acquire(client_address(request))
 
 
 def retry_after(wait_s: float) -> int:
@@ -159,8 +209,27 @@ def participant_or_404(session: Session, token: str, *, for_update: bool = False
     """
     participant = crud.get_participant_row(session, token=token, for_update=for_update)
     if participant is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
+        raise unknown_token()
     return participant
+
+
+def unknown_token() -> HTTPException:
+    """The 404 for a participant token that names nobody (the API, the 3D view)."""
+    return HTTPException(status.HTTP_404_NOT_FOUND, UNKNOWN_TOKEN)
+
+
+def overview_now(session: Session, *, runtime: StudyRuntime, settings: Settings) -> Overview:
+    """The study's overview now, as the API and the dashboard show it."""
+    return overview.study_overview(
+        session,
+        definition=runtime.definition,
+        steps=runtime.steps,
+        n_practice=runtime.pages.n_practice,
+        n_trials=runtime.pages.n_trials,
+        now=utcnow(),
+        online_s=settings.online_minutes * 60,
+        stalled_s=settings.stalled_minutes * 60,
+    )
 
 
 _basic = HTTPBasic(realm="study admin", auto_error=False)
@@ -175,13 +244,6 @@ class SignInRequired(Exception):
         self.next_path = next_path
 
 
-async def get_signer(request: Request) -> SessionSigner:
-    return request.app.state.signer
-
-
-SignerDep = Annotated[SessionSigner, Depends(get_signer)]
-
-
 def admin_password(settings: Settings) -> str:
     """The dashboard password; 503 when none is configured."""
     if settings.admin_password is None:
@@ -193,7 +255,7 @@ def admin_password(settings: Settings) -> str:
 
 
 async def signed_in(
-    request: Request | WebSocket, signer: SessionSigner, db: Database
+    request: HTTPConnection, signer: SessionSigner, db: Database
 ) -> AdminSession | None:
     """The dashboard session of the request's cookie, if any (looked up in the database)."""
     cookie = request.cookies.get(COOKIE_NAME)

@@ -11,6 +11,7 @@ from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
+from app.api.deps import running_services
 from app.core.auth import CSRF_FIELD, AdminSession
 from app.experimenter.numbers import FILTERS as ANALYSIS_FILTERS
 from app.vocabulary import duration_words, status_words
@@ -51,9 +52,9 @@ def render(
 ) -> HTMLResponse:
     """A template as an uncacheable page; `session` gives forms their CSRF token. Every page
     carries the study's title (the top bar and the window's title)."""
-    runtime = getattr(request.app.state, "runtime", None)
-    if runtime is not None:
-        context.setdefault("study_title", runtime.definition.title)
+    services = running_services(request)
+    if services is not None:
+        context.setdefault("study_title", services.runtime.definition.title)
     return templates.TemplateResponse(
         request,
         name,

@@ -201,7 +201,7 @@ def submit_ranking(
             what=f"ranking of trial {trial}, section {section}",
         )
     _require_step(runtime, participant, Step("rank", trial, section))
-    _validate_ranking(runtime, row.block, ranking)
+    check_ranking(runtime, row.block, ranking, complete=True)
     now = utcnow()
     response_ms = _ms_since(participant.step_started_at, now)
     fields = {
@@ -249,14 +249,24 @@ def _ranking_fields(trial: int, row: Row) -> dict[str, Any]:
     }
 
 
-def _validate_ranking(runtime: StudyRuntime, block: str, ranking: list[int]) -> None:
+def check_ranking(
+    runtime: StudyRuntime, block: str, ranking: Sequence[int | None], *, complete: bool
+) -> None:
+    """InvalidAnswer unless `ranking` ranks objects of this block's table, each once.
+
+    `complete`: exactly `ranking_size` ids (a submission); else at most that many, with None
+    for a rank left empty (a draft shown while the participant ranks).
+    """
     size = runtime.definition.ranking_size
-    if len(ranking) != size:
+    ids = [object_id for object_id in ranking if object_id is not None]
+    if complete and (len(ranking) != size or len(ids) != size):
         raise InvalidAnswer(f"a ranking lists exactly {size} object ids, got {len(ranking)}")
-    if len(set(ranking)) != len(ranking):
+    if len(ranking) > size:
+        raise InvalidAnswer(f"a ranking lists at most {size} object ids, got {len(ranking)}")
+    if len(set(ids)) != len(ids):
         raise InvalidAnswer("each object may be ranked only once; the ranks must be distinct")
     known = {obj.id for obj in runtime.layouts[block].objects}
-    unknown = sorted(set(ranking) - known)
+    unknown = sorted(set(ids) - known)
     if unknown:
         raise InvalidAnswer(f"unknown object ids {unknown}; this table has objects {sorted(known)}")
 
@@ -272,13 +282,8 @@ def validate_draft(
     step = current_step(runtime, participant.step_index)
     if step.kind != "rank" or step.trial is None:
         raise StepConflict(f"this participant is at step {describe(step)}, not ranking")
-    ids = [object_id for object_id in ranking if object_id is not None]
-    if len(ranking) > runtime.definition.ranking_size or len(set(ids)) != len(ids):
-        raise InvalidAnswer("a draft lists distinct object ids, at most one per rank")
     trial = trial_at(session, participant.id, step.trial)
-    known = {obj.id for obj in runtime.layouts[trial.block].objects}
-    if set(ids) - known:
-        raise InvalidAnswer(f"unknown object ids {sorted(set(ids) - known)}")
+    check_ranking(runtime, trial.block, ranking, complete=False)
 
 
 def submit_answer(

@@ -295,7 +295,7 @@ def test_the_analysis_is_kept_until_the_data_change() -> None:
 def test_the_data_version_changes_with_rankings_and_exclusions(client: TestClient) -> None:
     from app.experimenter.analysis_cache import data_version
 
-    db = client.app.state.db  # type: ignore[attr-defined]
+    db = client.app.state.services.db  # type: ignore[attr-defined]
     with db.read() as s:
         empty = data_version(s)
     token = client.post("/api/participants", json={}).json()["token"]

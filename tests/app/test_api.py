@@ -76,7 +76,7 @@ def test_start_creates_a_participant_with_their_whole_schedule(client: TestClien
     assert location == f"/study/{token}" and len(token) >= 32
     page = client.get(location)
     # The 3D view opens at the camera of the first table (the practice's block).
-    camera = camera_query(*client.app.state.runtime.definition.camera_of("uncluttered"))  # type: ignore[attr-defined]
+    camera = camera_query(*client.app.state.services.runtime.definition.camera_of("uncluttered"))  # type: ignore[attr-defined]
     assert page.status_code == 200
     assert f'src="/viewer/{token}{html.escape(camera)}"' in page.text
     (participant,) = _admin_record(client)["participants"]
@@ -306,7 +306,7 @@ def test_a_draft_keeps_its_empty_ranks(client: TestClient) -> None:
     _play_until_rank(client, token)
     draft = {"ranking": [None, 2, 4, 1, None]}
     assert client.post(f"/api/participants/{token}/draft", json=draft).status_code == 204
-    assert client.app.state.hub.ranking(token) == (None, 2, 4, 1, None)  # type: ignore[attr-defined]
+    assert client.app.state.services.hub.ranking(token) == (None, 2, 4, 1, None)  # type: ignore[attr-defined]
     twice = {"ranking": [None, 2, 2]}
     assert client.post(f"/api/participants/{token}/draft", json=twice).status_code == 422
     too_long = {"ranking": [None] * 6}

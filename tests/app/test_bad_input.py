@@ -188,7 +188,7 @@ def test_a_busy_database_is_503_and_stores_nothing(
 
 
 def test_healthz_checks_the_database(client: TestClient) -> None:
-    study_hash = client.app.state.runtime.definition.hash  # type: ignore[attr-defined]
+    study_hash = client.app.state.services.runtime.definition.hash  # type: ignore[attr-defined]
     assert len(study_hash) >= 16
     assert client.get("/healthz").json() == {
         "status": "ok",
@@ -201,7 +201,7 @@ def test_healthz_checks_the_database(client: TestClient) -> None:
         raise OperationalError("SELECT 1", {}, Exception("disk I/O error"))
         yield
 
-    client.app.state.db.read = broken  # type: ignore[attr-defined]
+    client.app.state.services.db.read = broken  # type: ignore[attr-defined]
     response = client.get("/healthz")
     assert response.status_code == 503
     assert response.json() == {

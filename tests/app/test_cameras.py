@@ -149,7 +149,7 @@ def test_a_participants_view_carries_the_camera_of_the_block_shown(settings: Set
     definition = load_definition(CLUTTERED_STUDY)
     with TestClient(create_app(study)) as client:
         token = client.post("/api/participants", json={"url_params": {}}).json()["token"]
-        snapshot = client.app.state.hub.snapshot(token)  # type: ignore[attr-defined]
+        snapshot = client.app.state.services.hub.snapshot(token)  # type: ignore[attr-defined]
         assert snapshot is not None
         view, _pose = snapshot
         assert view.camera == definition.camera_of("cluttered")  # the practice's block

@@ -37,11 +37,11 @@ ALL_TABLES = (Participant, Trial, SectionPlay, Ranking, Answer, Event)
 
 
 def _db(client: TestClient) -> Database:
-    return client.app.state.db  # type: ignore[attr-defined,no-any-return]
+    return client.app.state.services.db  # type: ignore[attr-defined,no-any-return]
 
 
 def _runtime(client: TestClient) -> StudyRuntime:
-    return client.app.state.runtime  # type: ignore[attr-defined,no-any-return]
+    return client.app.state.services.runtime  # type: ignore[attr-defined,no-any-return]
 
 
 def _add(
@@ -319,10 +319,29 @@ def test_erasure_by_an_unknown_id_or_unconfirmed_changes_nothing(client: TestCli
     unknown = client.post(
         "/admin/erase", data={"csrf_token": csrf, "who": "nobody", "confirm": "yes"}
     )
-    assert unknown.status_code == 422 and "no participant has this" in unknown.text
+    assert unknown.status_code == 404 and "no participant has this" in unknown.text
     unconfirmed = client.post("/admin/erase", data={"csrf_token": csrf, "who": "a"})
     assert unconfirmed.status_code == 422 and "confirmation" in unconfirmed.text
     assert _counts(_db(client)) == before
+
+
+def test_a_refused_action_has_the_same_status_in_the_api_and_the_dashboard(
+    client: TestClient,
+) -> None:
+    token = client.post("/api/participants", json={}).json()["token"]
+    body = {"reason": "ranked everything in 1 s"}
+    path = f"/participants/{token}/exclude"
+    assert client.post(f"/api/admin{path}", json=body, auth=ADMIN).status_code == 204
+    again = client.post(f"/api/admin{path}", json=body, auth=ADMIN)
+    assert again.status_code == 409 and "already excluded" in again.json()["detail"]
+    nobody = client.post("/api/admin/participants/nobody/exclude", json=body, auth=ADMIN)
+    assert nobody.status_code == 404
+    sign_in(client)
+    form = {"csrf_token": csrf_token(client), "confirm": "yes", **body}
+    page = client.post(f"/admin{path}", data=form)
+    assert page.status_code == 409 and "already excluded" in page.text
+    assert page.headers["content-type"].startswith("text/html")  # the dashboard's problem page
+    assert client.post("/admin/participants/nobody/exclude", data=form).status_code == 404
 
 
 def test_pause_and_close_refuse_new_live_participants_only(client: TestClient) -> None:

@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _db_and_runtime(client: TestClient) -> tuple[Database, StudyRuntime]:
-    return client.app.state.db, client.app.state.runtime  # type: ignore[attr-defined]
+    return client.app.state.services.db, client.app.state.services.runtime  # type: ignore[attr-defined]
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:

@@ -36,7 +36,7 @@ TRAPS = ("None", "NA", "null", "N/A", "nan", "NULL", "#N/A", "-NaN", "<NA>")
 
 
 def _db_and_runtime(client: TestClient) -> tuple[Database, StudyRuntime]:
-    return client.app.state.db, client.app.state.runtime  # type: ignore[attr-defined]
+    return client.app.state.services.db, client.app.state.services.runtime  # type: ignore[attr-defined]
 
 
 def _raw(path: Path) -> list[dict[str, str]]:

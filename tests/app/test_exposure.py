@@ -157,7 +157,7 @@ def _cells(html: str) -> list[list[str]]:
 def test_the_study_page_shows_the_table_and_warns(
     settings: Settings, cache: Path, default_runtime: StudyRuntime, caplog: pytest.LogCaptureFixture
 ) -> None:
-    with caplog.at_level(logging.WARNING, logger="app.main"):
+    with caplog.at_level(logging.WARNING, logger="app.services"):
         with TestClient(create_app(_settings(settings, cache, DEFAULT_DEFINITION_PATH))) as client:
             sign_in(client)
             page = client.get("/admin/study").text
@@ -179,14 +179,14 @@ def test_the_study_page_shows_the_table_and_warns(
     assert rows[-1][5] == "3.5 (2.2–4.5)"  # the figure: 2.2-4.5 cm at the second pause
     # xi with its unit: the published formula's in m², the others without one.
     assert "xi (paper)<div" in page and "m²" in page and "xi (scale_free)" in page
-    logged = [r.getMessage() for r in caplog.records if r.name == "app.main"]
+    logged = [r.getMessage() for r in caplog.records if r.name == "app.services"]
     assert sum("unequal exposure" in m for m in logged) == 4
 
 
 def test_equal_exposure_has_the_table_and_no_warning(
     settings: Settings, cache: Path, equal_runtime: StudyRuntime, caplog: pytest.LogCaptureFixture
 ) -> None:
-    with caplog.at_level(logging.WARNING, logger="app.main"):
+    with caplog.at_level(logging.WARNING, logger="app.services"):
         with TestClient(create_app(_settings(settings, cache, EQUAL_EXPOSURE))) as client:
             sign_in(client)
             page = client.get("/admin/study").text
@@ -304,7 +304,7 @@ def test_the_pilot_page_compares_two_study_files(
             follow_redirects=False,
         )
         assert started.status_code == 303
-        assert client.app.state.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
+        assert client.app.state.services.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
         shown = client.get("/admin/pilot").text  # the newest: the equal-exposure study's
         assert "Study file: <code>studies/equal-exposure.toml</code>" in shown
         assert "STUDY_DEFINITION=studies/equal-exposure.toml python -m app power" in shown

@@ -38,7 +38,7 @@ def test_the_interval_must_be_positive() -> None:
 
 def test_polling_the_state_records_when_the_participant_was_seen(client: TestClient) -> None:
     token = client.post("/api/participants", json={}).json()["token"]
-    db = client.app.state.db  # type: ignore[attr-defined]
+    db = client.app.state.services.db  # type: ignore[attr-defined]
 
     def seen() -> object:
         with db.read() as session:
@@ -47,7 +47,7 @@ def test_polling_the_state_records_when_the_participant_was_seen(client: TestCli
             )
 
     enrolled_at = seen()
-    client.app.state.heartbeats.forget(token)  # type: ignore[attr-defined]
+    client.app.state.services.heartbeats.forget(token)  # type: ignore[attr-defined]
     assert client.get(f"/api/participants/{token}").status_code == 200
     first = seen()
     assert first is not None and enrolled_at is not None and first > enrolled_at  # type: ignore[operator]

@@ -44,8 +44,8 @@ def test_the_dashboard_and_the_export_know_a_person_by_the_same_id(
 ) -> None:
     run = walk(client, url_params={"PROLIFIC_PID": "pp-77"})
     walk(client)
-    db = client.app.state.db  # type: ignore[attr-defined]
-    write_export(db, client.app.state.runtime, tmp_path / "out")  # type: ignore[attr-defined]
+    db = client.app.state.services.db  # type: ignore[attr-defined]
+    write_export(db, client.app.state.services.runtime, tmp_path / "out")  # type: ignore[attr-defined]
     with (tmp_path / "out" / "participants.csv").open(encoding="utf-8") as f:
         exported = {row["participant_id"] for row in csv.DictReader(f)}
     ids = _ids(db)
@@ -71,7 +71,7 @@ def test_the_dashboard_and_the_export_know_a_person_by_the_same_id(
 
 def test_the_erasure_form_takes_the_participant_id(client: TestClient) -> None:
     run = walk(client)
-    db = client.app.state.db  # type: ignore[attr-defined]
+    db = client.app.state.services.db  # type: ignore[attr-defined]
     mine = _ids(db)[run.token]
     with db.read() as session:
         assert actions.find_token(session, token_or_external_id=mine) == run.token

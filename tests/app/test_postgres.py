@@ -86,7 +86,7 @@ def test_the_dashboard_and_the_exports_on_postgresql(tmp_path) -> None:  # type:
             "/admin/participants?search=P00001",
         ):
             assert client.get(path).status_code == 200, path
-        state = client.app.state  # type: ignore[attr-defined]
+        state = client.app.state.services  # type: ignore[attr-defined]
         report = write_export(state.db, state.runtime, tmp_path / "out")
         assert report.participants == 4 and report.rows["responses.csv"] == 4
         client.cookies.clear()  # a script: HTTP Basic, no session (which would need CSRF)

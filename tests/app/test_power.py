@@ -335,7 +335,7 @@ def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, c
         assert started.status_code == 303
         running = client.get("/admin/pilot")
         assert 'data-refresh-s="2"' in running.text or "Simulation 1" in running.text
-        assert client.app.state.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
+        assert client.app.state.services.power_jobs.wait(240) == 0  # type: ignore[attr-defined]
         page = client.get(started.headers["location"])  # the address the form went back to
         assert "Simulation 1: 5 studies per sample size" in page.text
         assert "n = 4" in page.text and "n = 8" in page.text and "data-refresh-s" not in page.text

@@ -185,7 +185,7 @@ def sign_in(client: TestClient | httpx.Client) -> str:
 
 def row_counts(client: TestClient) -> dict[str, int]:
     """Rows in every table of the database."""
-    engine = client.app.state.db.engine  # type: ignore[attr-defined]
+    engine = client.app.state.services.db.engine  # type: ignore[attr-defined]
     with engine.connect() as connection:
         return {
             table: connection.execute(text(f'SELECT count(*) FROM "{table}"')).scalar_one()
@@ -212,7 +212,7 @@ def test_the_pages_need_a_sign_in(client: TestClient) -> None:
         "/admin/preview/preview.abc/play", data={"section": "1"}, follow_redirects=False
     )
     assert played.status_code == 303 and played.headers["location"].startswith("/admin/login")
-    assert client.app.state.hub.is_playing("preview.abc") is False  # type: ignore[attr-defined]
+    assert client.app.state.services.hub.is_playing("preview.abc") is False  # type: ignore[attr-defined]
 
 
 def test_a_preview_plays_without_storing_anything(client: TestClient) -> None:
@@ -227,7 +227,7 @@ def test_a_preview_plays_without_storing_anything(client: TestClient) -> None:
     assert page.text.count(f'name="csrf_token" value="{csrf}"') == 1 + 3  # sign-out + 3 plays
     assert client.get(PREVIEW_URL).text.count(preview_id) >= 1  # a reload reuses it
     assert preview_id_of(client.get(PREVIEW_URL).text) == preview_id
-    hub = client.app.state.hub  # type: ignore[attr-defined]
+    hub = client.app.state.services.hub  # type: ignore[attr-defined]
     refused = client.post(f"/admin/preview/{preview_id}/play", data={"section": "1"})
     assert refused.status_code == 403  # no CSRF token
     played = client.post(
@@ -262,7 +262,7 @@ def test_a_preview_plays_without_storing_anything(client: TestClient) -> None:
 def enrol_with_history(client: TestClient) -> tuple[str, int]:
     """A participant whose trial 1 has two sections watched, a ranking and camera moves."""
     token = client.post("/api/participants", json={}).json()["token"]
-    db = client.app.state.db  # type: ignore[attr-defined]
+    db = client.app.state.services.db  # type: ignore[attr-defined]
     with db.write() as session:
         participant_id = session.execute(
             text("SELECT id FROM participants WHERE token = :t"), {"t": token}
@@ -310,8 +310,8 @@ def enrol_with_history(client: TestClient) -> tuple[str, int]:
 
 def test_a_replay_shows_the_participants_sections_and_rankings(client: TestClient) -> None:
     token, position = enrol_with_history(client)
-    runtime = client.app.state.runtime  # type: ignore[attr-defined]
-    with client.app.state.db.read() as session:  # type: ignore[attr-defined]
+    runtime = client.app.state.services.runtime  # type: ignore[attr-defined]
+    with client.app.state.services.db.read() as session:  # type: ignore[attr-defined]
         replay = load_replay(session, runtime, token, position)
         with pytest.raises(PreviewNotFound):
             load_replay(session, runtime, "nobody", 0)
@@ -340,7 +340,7 @@ def test_a_replay_shows_the_participants_sections_and_rankings(client: TestClien
         headers={"Accept": "application/json"},
     )
     assert played.status_code == 202
-    hub = client.app.state.hub  # type: ignore[attr-defined]
+    hub = client.app.state.services.hub  # type: ignore[attr-defined]
     deadline = time.monotonic() + 30
     while hub.is_playing(preview_id):
         assert time.monotonic() < deadline

@@ -125,7 +125,7 @@ def test_a_resume_link_expires(settings: Settings) -> None:
             data={"csrf_token": csrf_token(client, f"/admin/participants/{token}")},
         )
         resume_url = re.search(r'value="http://[^/]+(/resume/[^"]+)"', made.text).group(1)  # type: ignore[union-attr]
-        db = client.app.state.db  # type: ignore[attr-defined]
+        db = client.app.state.services.db  # type: ignore[attr-defined]
         with db.write() as session:
             session.execute(
                 update(Participant).values(resume_code_expires_at=utcnow() - timedelta(seconds=1))

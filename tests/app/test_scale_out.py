@@ -114,7 +114,7 @@ def test_every_response_names_the_process_where_several_serve(settings: Settings
 def test_a_restart_clears_only_its_own_unfinished_plays(settings: Settings) -> None:
     """Another process's unfinished section is playing right now: a restart leaves it alone."""
     with TestClient(create_app(settings.model_copy(update={"process_name": "app-a"}))) as client:
-        db = client.app.state.db  # type: ignore[attr-defined]
+        db = client.app.state.services.db  # type: ignore[attr-defined]
         mine, theirs, old = (_to_first_play(client) for _ in range(3))
         _play_elsewhere(db, mine, "app-a")
         _play_elsewhere(db, theirs, "app-b")
@@ -131,7 +131,7 @@ def test_a_section_another_process_was_playing_is_taken_over(settings: Settings)
     """The participant's requests come here now: the page may play the section again here,
     and what the other process still stores of its old play is ignored."""
     with TestClient(create_app(settings.model_copy(update={"process_name": "app-a"}))) as client:
-        db = client.app.state.db  # type: ignore[attr-defined]
+        db = client.app.state.services.db  # type: ignore[attr-defined]
         token = _to_first_play(client)
         old_play = _play_elsewhere(db, token, "app-b")
         state = _state(client, token)
@@ -155,7 +155,7 @@ def test_a_section_another_process_was_playing_is_taken_over(settings: Settings)
             "item": None,
         }
         # The other process's player stores its old play's milestones late: nothing changes.
-        runtime = client.app.state.runtime  # type: ignore[attr-defined]
+        runtime = client.app.state.services.runtime  # type: ignore[attr-defined]
         before = _plays(db, token)
         late = PlaybackRecorder(db=db, runtime=runtime, process="app-b")
         for kind in ("started", "aborted", "ended"):
@@ -167,7 +167,7 @@ def test_a_section_another_process_was_playing_is_taken_over(settings: Settings)
 
 def test_a_section_this_process_plays_is_not_taken_over(settings: Settings) -> None:
     with TestClient(create_app(settings.model_copy(update={"process_name": "app-a"}))) as client:
-        db = client.app.state.db  # type: ignore[attr-defined]
+        db = client.app.state.services.db  # type: ignore[attr-defined]
         token = _to_first_play(client)
         own = _play_elsewhere(db, token, "app-a")  # queued here (the player holds it)
         assert _state(client, token)["playback"] == "waiting_for_viewer"

@@ -33,7 +33,7 @@ def _study(tmp_path: Path, **study: str | float) -> Path:
 
 
 def _responses(client: TestClient, out: Path) -> list[dict[str, str]]:
-    write_export(client.app.state.db, client.app.state.runtime, out)  # type: ignore[attr-defined]
+    write_export(client.app.state.services.db, client.app.state.services.runtime, out)  # type: ignore[attr-defined]
     with (out / "responses.csv").open(encoding="utf-8", newline="") as f:
         return list(csv.DictReader(f))
 
@@ -47,7 +47,7 @@ def test_plays_store_what_they_showed_and_the_export_has_it(
     client: TestClient, tmp_path: Path
 ) -> None:
     walk(client)
-    runtime = client.app.state.runtime  # type: ignore[attr-defined]
+    runtime = client.app.state.services.runtime  # type: ignore[attr-defined]
     rows = _responses(client, tmp_path / "out")
     assert rows
     for row in rows:
@@ -60,7 +60,7 @@ def test_plays_store_what_they_showed_and_the_export_has_it(
         assert (start_t, end_t) == pytest.approx(expected[0])
         assert (start_p, end_p) == pytest.approx(expected[1])
         assert 0 <= start_t < end_t < 1 and 0 <= start_p < end_p < 1
-    with client.app.state.db.read() as session:  # type: ignore[attr-defined]
+    with client.app.state.services.db.read() as session:  # type: ignore[attr-defined]
         plays = list(session.scalars(select(SectionPlay)))
     assert plays and all(p.end_time_fraction is not None for p in plays)
     assert {p.end_time_fraction for p in plays if p.section == 3} == {1.0}
@@ -72,7 +72,7 @@ def test_from_start_replays_from_the_home_pose_before_each_ranking(
     study = _study(tmp_path, section_playback="from_start")
     with TestClient(create_app(settings.model_copy(update={"definition": study}))) as client:
         walk(client)
-        runtime = client.app.state.runtime  # type: ignore[attr-defined]
+        runtime = client.app.state.services.runtime  # type: ignore[attr-defined]
         rows = _responses(client, tmp_path / "out")
     assert {int(r["section"]) for r in rows} == {1, 2}
     for row in rows:

@@ -59,7 +59,7 @@ def test_the_playback_call_gives_the_speed_and_the_motion_a_participant_watches(
 ) -> None:
     assert client.get("/api/admin/study/playback").status_code == 401
     playback = client.get("/api/admin/study/playback", auth=ADMIN).json()
-    runtime = client.app.state.runtime  # type: ignore[attr-defined]
+    runtime = client.app.state.services.runtime  # type: ignore[attr-defined]
     # The same seconds another way: each play step's share of its motion's duration
     trials = assign_schedule(runtime.definition, 12345).trials
     expected = 0.0
@@ -69,7 +69,7 @@ def test_the_playback_call_gives_the_speed_and_the_motion_a_participant_watches(
             motion = runtime.motion(trial.block, trial.target_id, trial.planner)
             start, end, _, _ = motion.play_fractions(step.section)
             expected += (end - start) * float(motion.trajectory.t[-1])
-    speed = client.app.state.settings.playback_speed  # type: ignore[attr-defined]
+    speed = client.app.state.services.settings.playback_speed  # type: ignore[attr-defined]
     assert expected > 0
     assert playback == {
         "playback_speed": speed,

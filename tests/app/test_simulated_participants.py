@@ -17,7 +17,7 @@ ADMIN = ("admin", ADMIN_PASSWORD)
 
 
 def _db(client: TestClient) -> Database:
-    return client.app.state.db  # type: ignore[attr-defined,no-any-return]
+    return client.app.state.services.db  # type: ignore[attr-defined,no-any-return]
 
 
 def _rows_by_kind(db: Database) -> dict[str, dict[str, int]]:

@@ -10,7 +10,7 @@ from tests.app.admin_session import sign_in
 
 def test_a_click_is_logged_with_the_label_of_the_object(client: TestClient) -> None:
     token = client.post("/api/participants", json={}).json()["token"]
-    state = client.app.state  # type: ignore[attr-defined]
+    state = client.app.state.services  # type: ignore[attr-defined]
     log = ViewerEventLog(
         db=state.db, picks=state.picks, label_of=lambda t, i: "H" if (t, i) == (token, 8) else None
     )
@@ -25,7 +25,7 @@ def test_a_click_is_logged_with_the_label_of_the_object(client: TestClient) -> N
 
 def test_the_app_looks_labels_up_in_the_table_shown(client: TestClient) -> None:
     token = client.post("/api/participants", json={}).json()["token"]
-    state = client.app.state  # type: ignore[attr-defined]
+    state = client.app.state.services  # type: ignore[attr-defined]
     layout = state.runtime.layouts["uncluttered"]
     first = layout.objects[0]
     log = state.viewer_log

@@ -21,12 +21,12 @@ from app.api.deps import (
     LinkKeyDep,
     RuntimeDep,
     SettingsDep,
+    overview_now,
     run_erasure,
     run_write,
 )
-from app.core.db import Database
-from app.experimenter import actions, overview
-from app.models import Answer, Participant, utcnow
+from app.experimenter import actions
+from app.models import Answer, Participant
 from app.schemas import (
     AdminParticipantList,
     AdminParticipantOut,
@@ -169,28 +169,9 @@ async def study_overview(db: DatabaseDep, runtime: RuntimeDep, settings: Setting
 
     def read() -> dict[str, Any]:
         with db.read() as session:
-            summary = overview.study_overview(
-                session,
-                definition=runtime.definition,
-                steps=runtime.steps,
-                n_practice=runtime.pages.n_practice,
-                n_trials=runtime.pages.n_trials,
-                now=utcnow(),
-                online_s=settings.online_minutes * 60,
-                stalled_s=settings.stalled_minutes * 60,
-            )
-            return asdict(summary)
+            return asdict(overview_now(session, runtime=runtime, settings=settings))
 
     return await db.run(read)
-
-
-async def _act(db: Database, fn: Any, *, erases: bool = False) -> Any:
-    try:
-        return await (run_erasure if erases else run_write)(db, fn)
-    except actions.ParticipantNotFound as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
-    except actions.ActionRefused as exc:
-        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
 
 
 ACTION_ERRORS = error_responses(400, 403, 404, 409, 422)
@@ -204,7 +185,7 @@ ACTION_ERRORS = error_responses(400, 403, 404, 409, 422)
 )
 async def exclude(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
     """Exclude a participant: kept in the data, flagged, out of analysis and balance counts."""
-    await _act(db, lambda s: actions.exclude(s, token=token, reason=body.reason))
+    await run_write(db, lambda s: actions.exclude(s, token=token, reason=body.reason))
 
 
 @router.post(
@@ -215,7 +196,7 @@ async def exclude(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
 )
 async def include(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
     """Include an excluded participant again."""
-    await _act(db, lambda s: actions.include(s, token=token, reason=body.reason))
+    await run_write(db, lambda s: actions.include(s, token=token, reason=body.reason))
 
 
 @router.delete(
@@ -226,7 +207,7 @@ async def include(token: str, body: ReasonRequest, db: DatabaseDep) -> None:
 )
 async def erase(token: str, db: DatabaseDep) -> ErasureOut:
     """Erase every row of a participant (GDPR); the audit log keeps row counts only."""
-    erasure = await _act(db, lambda s: actions.erase(s, token=token), erases=True)
+    erasure = await run_erasure(db, lambda s: actions.erase(s, token=token))
     return ErasureOut(rows=erasure.rows)
 
 
@@ -247,7 +228,7 @@ async def erase_kind(
             "only simulated participants are deleted all at once (kind=simulated); erase "
             "a live or pilot participant one by one, by token",
         )
-    erasure = await _act(db, lambda s: actions.erase_simulated(s), erases=True)
+    erasure = await run_erasure(db, actions.erase_simulated)
     return KindErasureOut(kind=kind, deleted=erasure.rows["participants"], rows=erasure.rows)
 
 
@@ -270,7 +251,9 @@ async def get_control(db: DatabaseDep) -> Any:
 )
 async def put_control(body: ControlRequest, db: DatabaseDep) -> Any:
     """Open, pause or close the study and set (or clear, with null) the live quota."""
-    control = await _act(db, lambda s: actions.set_control(s, state=body.state, quota=body.quota))
+    control = await run_write(
+        db, lambda s: actions.set_control(s, state=body.state, quota=body.quota)
+    )
     return asdict(control)
 
 

@@ -21,6 +21,7 @@ from app.api.deps import (
     PageCsrfDep,
     RuntimeDep,
     SettingsDep,
+    overview_now,
     run_erasure,
     run_write,
 )
@@ -50,16 +51,7 @@ async def overview_page(
 
     def read() -> tuple[overview.Overview, actions.Control]:
         with db.read() as s:
-            summary = overview.study_overview(
-                s,
-                definition=runtime.definition,
-                steps=runtime.steps,
-                n_practice=runtime.pages.n_practice,
-                n_trials=runtime.pages.n_trials,
-                now=utcnow(),
-                online_s=settings.online_minutes * 60,
-                stalled_s=settings.stalled_minutes * 60,
-            )
+            summary = overview_now(s, runtime=runtime, settings=settings)
             return summary, actions.get_control(s)
 
     summary, control = await db.run(read)
@@ -232,13 +224,6 @@ def _confirmed(confirm: str | None) -> None:
         raise HTTPException(422, "tick the confirmation box to do this")
 
 
-async def _act(db: Database, fn: Any, *, erases: bool = False) -> Any:
-    try:
-        return await (run_erasure if erases else run_write)(db, fn)
-    except actions.ActionRefused as exc:
-        raise HTTPException(422, str(exc)) from exc
-
-
 @router.post("/participants/{token}/exclude", dependencies=[PageCsrfDep])
 async def exclude_participant(
     token: str,
@@ -249,7 +234,7 @@ async def exclude_participant(
 ) -> RedirectResponse:
     """Exclude a participant (kept in the data, flagged; out of analysis and balance)."""
     _confirmed(confirm)
-    await _act(db, lambda s: actions.exclude(s, token=token, reason=reason))
+    await run_write(db, lambda s: actions.exclude(s, token=token, reason=reason))
     return redirect_done(f"/admin/participants/{token}", "excluded")
 
 
@@ -264,7 +249,7 @@ async def resume_link(
 ) -> HTMLResponse:
     """A one-time link for a participant who changed device (shown once: only its hash is
     kept)."""
-    code = await _act(db, lambda s: actions.make_resume_link(s, token=token))
+    code = await run_write(db, lambda s: actions.make_resume_link(s, token=token))
     return render(
         request,
         "resume_link.html",
@@ -286,7 +271,7 @@ async def include_participant(
 ) -> RedirectResponse:
     """Include an excluded participant again."""
     _confirmed(confirm)
-    await _act(db, lambda s: actions.include(s, token=token, reason=reason))
+    await run_write(db, lambda s: actions.include(s, token=token, reason=reason))
     return redirect_done(f"/admin/participants/{token}", "included")
 
 
@@ -303,7 +288,7 @@ async def erase_participant(
     def erase(s: Any) -> actions.Erasure:
         return actions.erase(s, token=actions.find_token(s, token_or_external_id=who))
 
-    erasure = await _act(db, erase, erases=True)
+    erasure = await run_erasure(db, erase)
     rows = sum(erasure.rows.values())
     return redirect_done("/admin/study", "erased", rows=rows)
 
@@ -316,7 +301,7 @@ async def erase_simulated(
 ) -> RedirectResponse:
     """Delete every simulated participant with all their rows, in one transaction."""
     _confirmed(confirm)
-    erasure = await _act(db, lambda s: actions.erase_simulated(s), erases=True)
+    erasure = await run_erasure(db, actions.erase_simulated)
     rows = sum(erasure.rows.values())
     return redirect_done(
         "/admin/study", "erased_simulated", participants=erasure.rows["participants"], rows=rows
@@ -376,7 +361,7 @@ async def set_study_control(
         if not quota.strip().isdigit():
             raise HTTPException(422, "the quota must be a whole number, or empty for none")
         quota_value = int(quota)
-    control = await _act(db, lambda s: actions.set_control(s, state=state, quota=quota_value))
+    control = await run_write(db, lambda s: actions.set_control(s, state=state, quota=quota_value))
     if control.quota:
         return redirect_done(
             "/admin/study", "study_control_quota", state=control.state, quota=control.quota

@@ -14,7 +14,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
 
-from app.api.deps import AdminPageDep, DatabaseDep, RuntimeDep
+from app.api.deps import AdminPageDep, AnalysisCacheDep, DatabaseDep, RuntimeDep
 from app.api.templating import NO_STORE, render
 from app.experimenter import figures
 from app.experimenter.analysis import AnalysisResult, Selection
@@ -56,13 +56,12 @@ class Analysed:
 
 
 async def _analysis(
-    request: Request, db: Any, runtime: StudyRuntime, selection: Selection, *, models: bool
+    cache: AnalysisCache, db: Any, runtime: StudyRuntime, selection: Selection, *, models: bool
 ) -> Analysed:
     """The analysis (with the number of participants, and who exists when nobody matched)
     for this state of the data, computed on a worker thread the first time and kept: reading
     thousands of participants and fitting models takes seconds, and must not hold up the
     participants' requests."""
-    cache: AnalysisCache = request.app.state.analysis_cache
 
     def version() -> tuple[Any, ...]:
         with db.read() as s:
@@ -88,11 +87,12 @@ async def analysis_page(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
+    cache: AnalysisCacheDep,
     selection: SelectionDep,
     models: Switch = False,
 ) -> HTMLResponse:
     """The analysis of the chosen participants' rankings (the mixed models when asked)."""
-    analysed = await _analysis(request, db, runtime, selection, models=models)
+    analysed = await _analysis(cache, db, runtime, selection, models=models)
     return render(
         request,
         "analysis.html",
@@ -118,6 +118,7 @@ async def analysis_figure(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
+    cache: AnalysisCacheDep,
     selection: SelectionDep,
 ) -> Response:
     """One figure of the analysis page as a PNG (the models are not fitted for it)."""
@@ -125,6 +126,6 @@ async def analysis_figure(
         raise HTTPException(
             404, f"there is no such figure; the figures: {', '.join(figures.FIGURES)}"
         )
-    analysed = await _analysis(request, db, runtime, selection, models=False)
+    analysed = await _analysis(cache, db, runtime, selection, models=False)
     png = await asyncio.to_thread(figures.figure_png, analysed.result, name)
     return Response(png, media_type="image/png", headers=NO_STORE)

@@ -22,6 +22,7 @@ from app.api.deps import (
 )
 from app.api.templating import NO_STORE, render
 from app.core.auth import COOKIE_NAME, COOKIE_PATH, password_matches
+from app.core.config import Settings
 from app.models import utcnow
 
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
@@ -39,7 +40,12 @@ def _safe_next(next_path: str | None) -> str:
 
 
 def _login_page(
-    request: Request, *, next_path: str, problem: str | None = None, status_code: int = 200
+    request: Request,
+    settings: Settings,
+    *,
+    next_path: str,
+    problem: str | None = None,
+    status_code: int = 200,
 ) -> HTMLResponse:
     token = secrets.token_urlsafe(24)
     response = render(
@@ -50,7 +56,6 @@ def _login_page(
         login_token=token,
         status_code=status_code,
     )
-    secure = request.app.state.settings.secure_cookies
     response.set_cookie(
         LOGIN_COOKIE,
         token,
@@ -58,7 +63,7 @@ def _login_page(
         path="/admin/login",
         httponly=True,
         samesite="strict",
-        secure=secure,
+        secure=settings.secure_cookies,
     )
     return response
 
@@ -75,7 +80,7 @@ async def login_form(
     admin_password(settings)
     if await signed_in(request, signer, db) is not None:
         return RedirectResponse(_safe_next(next), status_code=status.HTTP_303_SEE_OTHER)
-    return _login_page(request, next_path=next or "/admin")
+    return _login_page(request, settings, next_path=next or "/admin")
 
 
 @router.post("/login", response_model=None)
@@ -94,6 +99,7 @@ def login(
         seconds = retry_after(wait)
         response = _login_page(
             request,
+            settings,
             next_path=next,
             problem=f"Too many wrong passwords from this network. Try again in {seconds} s.",
             status_code=status.HTTP_429_TOO_MANY_REQUESTS,
@@ -104,6 +110,7 @@ def login(
     if not cookie_token or not secrets.compare_digest(cookie_token, login_token):
         return _login_page(
             request,
+            settings,
             next_path=next,
             problem="The sign-in form had expired. Please enter the password again.",
             status_code=status.HTTP_403_FORBIDDEN,
@@ -112,6 +119,7 @@ def login(
         sign_in_failed(request)
         return _login_page(
             request,
+            settings,
             next_path=next,
             problem="Wrong password.",
             status_code=status.HTTP_401_UNAUTHORIZED,

@@ -13,11 +13,10 @@ from typing import Annotated
 from fastapi import APIRouter, Form, HTTPException, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep
+from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, PowerJobsDep, RuntimeDep
 from app.api.flash import flash_text, redirect_done
 from app.api.templating import NO_STORE, render
 from app.experimenter import actions, pilot
-from app.experimenter.pilot import PowerJobs
 from app.simulate.power import (
     DEFAULT_NS,
     DEFAULT_OBSERVER,
@@ -33,10 +32,6 @@ from app.study.definition_loader import load_definition
 router = APIRouter(prefix="/admin", tags=["dashboard"], include_in_schema=False)
 
 MAX_SIZES = 12  # sample sizes per simulation
-
-
-def _jobs(request: Request) -> PowerJobs:
-    return request.app.state.power_jobs  # type: ignore[no-any-return]
 
 
 def parse_sizes(text: str) -> list[int]:
@@ -66,6 +61,7 @@ async def pilot_page(
     session: AdminPageDep,
     db: DatabaseDep,
     runtime: RuntimeDep,
+    jobs: PowerJobsDep,
     run: int | None = None,
     compare: int | None = None,
 ) -> HTMLResponse:
@@ -99,7 +95,7 @@ async def pilot_page(
         (key for key, path in files.items() if shown_file and path == Path(shown_file).resolve()),
         pilot.SERVED_STUDY,
     )
-    job = _jobs(request).status()
+    job = jobs.status()
     flash = flash_text(request)
     if flash is not None and not job.running:  # "started": not once it has finished
         flash = None
@@ -140,6 +136,7 @@ async def start_power(
     request: Request,
     session: AdminPageDep,
     runtime: RuntimeDep,
+    jobs: PowerJobsDep,
     sizes: Annotated[str, Form(max_length=200)] = "",
     runs: Annotated[int, Form(ge=1, le=MAX_RUNS)] = DEFAULT_RUNS,
     seed: Annotated[int, Form(ge=0, le=2**31 - 1)] = 0,
@@ -172,7 +169,7 @@ async def start_power(
         ) from None
     definition = None if study == pilot.SERVED_STUDY else files[study]
     started = await asyncio.to_thread(
-        _jobs(request).start,
+        jobs.start,
         ns=ns,
         runs=runs,
         seed=seed,

@@ -13,9 +13,19 @@ from urllib.parse import urlparse
 
 from fastapi import APIRouter, Form, HTTPException, Request, Response, WebSocket, status
 from fastapi.responses import JSONResponse, RedirectResponse
+from starlette.requests import HTTPConnection
 
-from app.api.deps import AdminPageDep, DatabaseDep, PageCsrfDep, RuntimeDep, signed_in
+from app.api.deps import (
+    AdminPageDep,
+    DatabaseDep,
+    PageCsrfDep,
+    PreviewsDep,
+    RuntimeDep,
+    ViewerDep,
+    signed_in,
+)
 from app.api.templating import render
+from app.api.viewer_views import add_view_routes
 from app.experimenter.preview import (
     XI_VARIANT_WORDS,
     PreviewNotFound,
@@ -26,22 +36,12 @@ from app.experimenter.preview import (
     preview_playback,
     replay_playback,
 )
+from app.services import StudyServices
 from app.viewer.hub import is_preview_token
-from app.viewer.previews import PreviewRegistry
-from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, camera_query, relay, viewer_html
+from app.viewer.relay import camera_query
 
 router = APIRouter(prefix="/admin", include_in_schema=False)
 viewer_router = APIRouter(prefix="/viewer/admin", include_in_schema=False)
-
-CLOSE_NOT_SIGNED_IN = 4401
-
-
-def _previews(request: Request) -> PreviewRegistry:
-    return request.app.state.previews
-
-
-def _viewer_on(request: Request) -> bool:
-    return request.app.state.viewer is not None
 
 
 @router.get("/preview")
@@ -49,6 +49,8 @@ def preview_page(
     request: Request,
     session: AdminPageDep,
     runtime: RuntimeDep,
+    previews: PreviewsDep,
+    viewer: ViewerDep,
     block: str | None = None,
     target: int | None = None,
     planner: str | None = None,
@@ -65,7 +67,7 @@ def preview_page(
         else:
             chosen = (block, target, planner)
             initial, sections = preview_playback(preview)
-            entry = _previews(request).open(
+            entry = previews.open(
                 owner=session.session_id,
                 key=("preview", *chosen),
                 initial=initial,
@@ -80,7 +82,7 @@ def preview_page(
         chosen=chosen,
         preview=preview,
         preview_id=entry.preview_id if entry else None,
-        viewer_on=_viewer_on(request),
+        viewer_on=viewer is not None,
         camera_query=camera_query(*preview.camera) if preview else "",
         labels_of=labels_of,
         xi_words=XI_VARIANT_WORDS,
@@ -95,6 +97,8 @@ def replay_page(
     session: AdminPageDep,
     runtime: RuntimeDep,
     db: DatabaseDep,
+    previews: PreviewsDep,
+    viewer: ViewerDep,
     token: str,
     trial: int,
 ) -> Response:
@@ -105,7 +109,7 @@ def replay_page(
     except PreviewNotFound as exc:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
     initial, sections = replay_playback(replay)
-    entry = _previews(request).open(
+    entry = previews.open(
         owner=session.session_id,
         key=("replay", token, trial),
         initial=initial,
@@ -119,7 +123,7 @@ def replay_page(
         replay=replay,
         preview=replay.preview,
         preview_id=entry.preview_id,
-        viewer_on=_viewer_on(request),
+        viewer_on=viewer is not None,
         camera_query=camera_query(*initial.camera) if initial.camera else "",
         labels_of=labels_of,
     )
@@ -129,13 +133,14 @@ def replay_page(
 def play_section(
     request: Request,
     _session: AdminPageDep,
+    previews: PreviewsDep,
     preview_id: str,
     section: Annotated[int, Form()],
     back: Annotated[str, Form(max_length=2000)] = "/admin/preview",
 ) -> Response:
     """Play one section of an open preview (nothing is stored). Scripts asking for JSON get
     202 {"playing": section}; a plain form goes back to its page."""
-    if not is_preview_token(preview_id) or not _previews(request).play(preview_id, section):
+    if not is_preview_token(preview_id) or not previews.play(preview_id, section):
         raise HTTPException(
             status.HTTP_404_NOT_FOUND,
             "this preview was closed after a while without use; reload the page",
@@ -167,44 +172,23 @@ def _same_origin(headers: Mapping[str, str], public_url: str | None) -> bool:
     )
 
 
-@viewer_router.get("/{preview_id}")
-async def preview_viewer_page(request: Request, preview_id: str) -> Response:
-    """viser's client for an open preview; it connects back to this path by websocket."""
-    state = request.app.state
-    if await signed_in(request, state.signer, state.db) is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "admin sign-in required")
-    if not _viewer_on(request):
-        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, "the 3D server is disabled")
-    if not is_preview_token(preview_id) or _previews(request).get(preview_id) is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such preview (it may have expired)")
-    asset = request.app.state.viewer.assets.mesh_asset
-    return Response(
-        viewer_html(
-            lock_camera=False,
-            preload=asset.url if asset is not None else None,
-            # Drawn as the participants' views are drawn.
-            antialias=request.app.state.runtime.definition.viewer.antialias,
-        ),
-        media_type="text/html; charset=utf-8",
-        headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
+async def _signed_in_here(connection: HTTPConnection, services: StudyServices) -> bool:
+    """A signed-in experimenter; a websocket also from a page of this server."""
+    if await signed_in(connection, services.signer, services.db) is None:
+        return False
+    return not isinstance(connection, WebSocket) or _same_origin(
+        connection.headers, services.settings.public_url
     )
 
 
-@viewer_router.websocket("/{preview_id}")
-async def preview_viewer_socket(websocket: WebSocket, preview_id: str) -> None:
-    """Relay to the internal viser server; refused without a sign-in or an open preview."""
-    state = websocket.app.state
-    if await signed_in(websocket, state.signer, state.db) is None or not _same_origin(
-        websocket.headers, state.settings.public_url
-    ):
-        await websocket.close(code=CLOSE_NOT_SIGNED_IN)
-        return
-    if (
-        state.viewer is None
-        or not is_preview_token(preview_id)
-        or state.previews.get(preview_id) is None
-    ):
-        await websocket.close(code=CLOSE_UNKNOWN_TOKEN)
-        return
-    upstream = f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{preview_id}"
-    await relay(websocket, upstream, streams=state.viewer.streams)
+async def _preview_open(services: StudyServices, preview_id: str) -> bool:
+    return is_preview_token(preview_id) and services.previews.get(preview_id) is not None
+
+
+add_view_routes(
+    viewer_router,
+    admits=_signed_in_here,
+    exists=_preview_open,
+    unknown="no such preview (it may have expired)",
+    lock_camera=lambda _services: False,  # experimenters look from anywhere
+)

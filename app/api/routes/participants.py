@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Request, Response, status
+from fastapi import APIRouter, Request, Response, status
 from sqlalchemy.orm import Session
 
 from app import crud
@@ -25,6 +25,8 @@ from app.api.deps import (
     RuntimeDep,
     SettingsDep,
     participant_or_404,
+    run_write,
+    unknown_token,
 )
 from app.api.resume import keep_resume_secret, resume_secret
 from app.core.db import Database, DatabaseBusy
@@ -99,20 +101,20 @@ async def enrol(
     else:
         secret, new_cookie = resume_secret(request)
 
-    def write() -> tuple[str, bool]:
-        with db.write() as session:
-            return enrolment.enrol(
-                session,
-                runtime=runtime,
-                url_params=body.url_params,
-                user_agent=request.headers.get("user-agent", "")[:USER_AGENT_MAX] or None,
-                resume_secret=secret,
-                link_key=link_key,
-                require_param=settings.require_external_id,
-                seen_after=settings.stalled_before(utcnow()),
-            )
-
-    token, created = await db.run(write)
+    user_agent = request.headers.get("user-agent", "")[:USER_AGENT_MAX] or None
+    token, created = await run_write(
+        db,
+        lambda session: enrolment.enrol(
+            session,
+            runtime=runtime,
+            url_params=body.url_params,
+            user_agent=user_agent,
+            resume_secret=secret,
+            link_key=link_key,
+            require_param=settings.require_external_id,
+            seen_after=settings.stalled_before(utcnow()),
+        ),
+    )
     if new_cookie:
         keep_resume_secret(response, secret, settings)
     if not created:
@@ -142,7 +144,7 @@ def _state_or_404(
         process=process,
     )
     if state is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
+        raise unknown_token()
     return state
 
 
@@ -172,12 +174,8 @@ async def read_state(
 async def _persist_heartbeat(db: Database, heartbeats: Heartbeats, token: str) -> None:
     """Write that the page was seen; a busy database only delays it to the next poll."""
 
-    def write() -> None:
-        with db.write() as session:
-            crud.set_last_seen(session, token=token, at=utcnow())
-
     try:
-        await db.run(write)
+        await run_write(db, lambda session: crud.set_last_seen(session, token=token, at=utcnow()))
     except DatabaseBusy:
         heartbeats.forget(token)
 
@@ -200,23 +198,22 @@ async def play_section(
     """Play the section due now in the participant's 3D view (once a view is attached)."""
     process = settings.process
 
-    def write() -> ParticipantState:
-        with db.write() as session:
-            participant = participant_or_404(session, token, for_update=True)
-            order = steps.request_play(
-                session,
-                runtime=runtime,
-                participant=participant,
-                trial=body.trial,
-                section=body.section,
-                process=process,
-            )
-            state = _state_or_404(session, runtime, hub, picks, token, process)
-        if order is not None:  # committed: the player may store its milestones now
-            steps.start_playback(hub, order)
-        return state
+    def write(session: Session) -> tuple[steps.PlayOrder | None, ParticipantState]:
+        participant = participant_or_404(session, token, for_update=True)
+        order = steps.request_play(
+            session,
+            runtime=runtime,
+            participant=participant,
+            trial=body.trial,
+            section=body.section,
+            process=process,
+        )
+        return order, _state_or_404(session, runtime, hub, picks, token, process)
 
-    return await db.run(write)
+    order, state = await run_write(db, write)
+    if order is not None:  # committed: the player may store its milestones now
+        await db.run(lambda: steps.start_playback(hub, order))
+    return state
 
 
 @router.post(
@@ -230,21 +227,19 @@ async def submit_ranking(
 ) -> RankingOut:
     """Store the ranking of the objects after the section just played."""
 
-    def write() -> steps.Stored:
-        with db.write() as session:
-            participant = participant_or_404(session, token, for_update=True)
-            return steps.submit_ranking(
-                session,
-                runtime=runtime,
-                participant=participant,
-                trial=body.trial,
-                section=body.section,
-                ranking=body.ranking,
-                client_response_time_ms=body.client_response_time_ms,
-                idempotency_key=body.idempotency_key,
-            )
+    def write(session: Session) -> steps.Stored:
+        return steps.submit_ranking(
+            session,
+            runtime=runtime,
+            participant=participant_or_404(session, token, for_update=True),
+            trial=body.trial,
+            section=body.section,
+            ranking=body.ranking,
+            client_response_time_ms=body.client_response_time_ms,
+            idempotency_key=body.idempotency_key,
+        )
 
-    stored = await db.run(write)
+    stored = await run_write(db, write)
     if not stored.created:
         response.status_code = status.HTTP_200_OK
     return RankingOut(**stored.fields)
@@ -279,20 +274,18 @@ async def submit_answer(
 ) -> AnswerOut:
     """Answer the current non-trial step: consent, check, instructions, a question, demographics."""
 
-    def write() -> steps.Stored:
-        with db.write() as session:
-            participant = participant_or_404(session, token, for_update=True)
-            return steps.submit_answer(
-                session,
-                runtime=runtime,
-                participant=participant,
-                step_index=body.step,
-                value=body.value,
-                idempotency_key=body.idempotency_key,
-                client_response_time_ms=body.client_response_time_ms,
-            )
+    def write(session: Session) -> steps.Stored:
+        return steps.submit_answer(
+            session,
+            runtime=runtime,
+            participant=participant_or_404(session, token, for_update=True),
+            step_index=body.step,
+            value=body.value,
+            idempotency_key=body.idempotency_key,
+            client_response_time_ms=body.client_response_time_ms,
+        )
 
-    stored = await db.run(write)
+    stored = await run_write(db, write)
     if not stored.created:
         response.status_code = status.HTTP_200_OK
     return AnswerOut(**stored.fields)

@@ -2,29 +2,23 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, status
+from fastapi import APIRouter, HTTPException, Request, Response, status
 
 from app import crud
+from app.api.deps import UNKNOWN_TOKEN, ViewerDep
+from app.api.viewer_views import add_view_routes
+from app.services import StudyServices
 from app.viewer import assets
 from app.viewer.client_bundle import viser_client
 from app.viewer.hub import is_preview_token
-from app.viewer.relay import CLOSE_UNKNOWN_TOKEN, relay, viewer_html
 
 router = APIRouter(prefix="/viewer", tags=["viewer"], include_in_schema=False)
 
 
-def _known(app_state, token: str) -> bool:  # type: ignore[no-untyped-def]
-    if is_preview_token(token):  # experimenters' previews: /viewer/admin/{id}, never here
-        return False
-    with app_state.db.read() as session:
-        return crud.get_participant_row(session, token=token) is not None
-
-
 @router.get("/assets/{name}")
-def viewer_asset(name: str, request: Request) -> Response:
+async def viewer_asset(name: str, request: Request, viewer: ViewerDep) -> Response:
     """What every viewer shares: the robot's mesh data that the GLBs reference, and viser's
     client (its script, styles and zstd decoder)."""
-    viewer = request.app.state.viewer
     if viewer is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such asset")
     client = viser_client()
@@ -39,32 +33,21 @@ def viewer_asset(name: str, request: Request) -> Response:
     return Response(answer.body, status_code=answer.status, headers=answer.headers)
 
 
-@router.get("/{token}")
-def viewer_page(token: str, request: Request) -> Response:
-    """viser's single-file client; it connects back to this same path by websocket."""
-    if request.app.state.viewer is None:
-        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, "the 3D server is disabled")
-    if not _known(request.app.state, token):
-        raise HTTPException(status.HTTP_404_NOT_FOUND, "unknown participant token")
-    asset = request.app.state.viewer.assets.mesh_asset
-    viewer = request.app.state.runtime.definition.viewer
-    return Response(
-        viewer_html(
-            lock_camera=not viewer.allow_camera_control,
-            preload=asset.url if asset is not None else None,
-            antialias=viewer.antialias,
-        ),
-        media_type="text/html; charset=utf-8",
-        headers={"Cache-Control": "no-store", "X-Robots-Tag": "noindex"},
-    )
+async def _enrolled(services: StudyServices, token: str) -> bool:
+    """Whether the token is a participant's (experimenters' previews are /viewer/admin/{id})."""
+    if is_preview_token(token):
+        return False
+
+    def read() -> bool:
+        with services.db.read() as session:
+            return crud.get_participant_row(session, token=token) is not None
+
+    return await services.db.run(read)
 
 
-@router.websocket("/{token}")
-async def viewer_socket(websocket: WebSocket, token: str) -> None:
-    """Relay to the internal viser server; unknown tokens are refused at the handshake."""
-    state = websocket.app.state
-    if state.viewer is None or not await state.db.run(lambda: _known(state, token)):
-        await websocket.close(code=CLOSE_UNKNOWN_TOKEN)
-        return
-    upstream = f"ws://{state.settings.viser_host}:{state.viewer.port}/p/{token}"
-    await relay(websocket, upstream, streams=state.viewer.streams)
+def _camera_locked(services: StudyServices) -> bool:
+    return not services.runtime.definition.viewer.allow_camera_control
+
+
+# Declared after /assets/{name}, which it would otherwise shadow.
+add_view_routes(router, exists=_enrolled, unknown=UNKNOWN_TOKEN, lock_camera=_camera_locked)
