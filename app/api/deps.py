@@ -58,10 +58,9 @@ def running_services(connection: HTTPConnection) -> StudyServices | None:
 
 
 # Each service as a dependency. `async` so FastAPI resolves them on the event loop: a plain
-# `def` dependency costs a hop to the thread pool on every request. The routes that read or
-# write the database are `async` too and hand the work to `Database.run`; the few plain `def`
-# routes compute on their worker thread (e.g. a 3D preview's motion) and must not hold up the
-# event loop.
+# `def` dependency costs a hop to the thread pool on every request. Routes are `async` too
+# where their work is short and goes through `Database.run`; a plain `def` route (signing in,
+# building a 3D preview) does slower work on a worker thread, off the event loop.
 async def get_services(connection: HTTPConnection) -> StudyServices:
     return services_of(connection)
 
