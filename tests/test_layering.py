@@ -25,7 +25,8 @@ UNIT_DEPTH = {"planners": 1, "app": 2}
 # builds the participant's payload, a schema), and neither may reach the database (below core
 # and models). The viewer draws and relays what the study tells it, so it sits below the study;
 # the experimenter's tools read the study; app.simulate drives the whole product (its power
-# simulation builds on the experimenter's analysis); the API serves all of them; app.main builds
+# simulation builds on the experimenter's analysis); app.services composes the running study's
+# services (no web framework), the API serves them; app.main builds
 # the server and app.__main__ is the command line over everything.
 LAYERS: tuple[str, ...] = (
     "planners",
@@ -39,6 +40,7 @@ LAYERS: tuple[str, ...] = (
     "app.study",
     "app.experimenter",
     "app.simulate",
+    "app.services",
     "app.api",
     "app.main",
     "app.__main__",

@@ -47,7 +47,7 @@ IGNORED = shutil.ignore_patterns("__pycache__")
 INSTALLED_FACTS = """
 import json, app, planners
 from app.core import resources
-from app.experimenter.pilot import study_files
+from app.experimenter.power.studies import study_files
 from app.study.definition_loader import load_definition
 from planners import available_layouts
 print(json.dumps({
