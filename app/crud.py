@@ -41,7 +41,7 @@ from app.models import (
     Trial,
     utcnow,
 )
-from app.vocabulary import ParticipantStatus
+from app.vocabulary import EventKind, ParticipantStatus
 
 # Participant columns the step machine works with (not the link parameters or the browser).
 _STEP_COLUMNS = (
@@ -509,13 +509,15 @@ def create_answer(
 
 
 def add_event(
-    session: Session, *, participant_id: int, kind: str, detail: dict[str, Any] | None = None
+    session: Session, *, participant_id: int, kind: EventKind, detail: dict[str, Any] | None = None
 ) -> None:
     """Append one event to the participant's log."""
     add_events(session, events=[(participant_id, kind, detail or {})])
 
 
-def add_events(session: Session, *, events: Sequence[tuple[int, str, dict[str, Any]]]) -> None:
+def add_events(
+    session: Session, *, events: Sequence[tuple[int, EventKind, dict[str, Any]]]
+) -> None:
     """Append several events at once: (participant id, kind, detail) each, all timed now."""
     if not events:
         return

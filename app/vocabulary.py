@@ -1,5 +1,6 @@
-"""The study's words, each defined once: participant statuses and kinds, block-order policies,
-the experimenter's study states. StrEnums, so they compare equal to (and store as) their text."""
+"""The study's words, each defined once: participant statuses, activities and kinds, step kinds,
+event kinds, playback states and milestones, block-order policies, the experimenter's study
+states. StrEnums, so they compare equal to (and store as) their text."""
 
 from __future__ import annotations
 
@@ -32,6 +33,73 @@ class ParticipantKind(StrEnum):
     LIVE = "live"
     PILOT = "pilot"
     SIMULATED = "simulated"
+
+
+class Activity(StrEnum):
+    """How recently a participant in progress was seen (by their page's last poll)."""
+
+    ONLINE = "online"
+    IDLE = "idle"
+    STALLED = "stalled"
+
+
+class StepKind(StrEnum):
+    """What a step of the participant's sequence is (stored as an answer's kind)."""
+
+    CONSENT = "consent"
+    CHECK = "check"  # WebGL and window size
+    INSTRUCTIONS = "instructions"
+    PLAY = "play"  # watch a section of a trial's motion
+    RANK = "rank"  # rank the objects after a section
+    QUESTION = "question"
+    DEMOGRAPHICS = "demographics"
+    DONE = "done"
+
+
+class EventKind(StrEnum):
+    """What happened to a participant, as their event log (and the events export) names it."""
+
+    ENROLLED = "enrolled"
+    RESUMED_BY_LINK = "resumed_by_link"
+    RESUMED_BY_EXPERIMENTER_LINK = "resumed_by_experimenter_link"
+    RESUME_LINK_MADE = "resume_link_made"
+    DECLINED = "declined"
+    COMPLETED = "completed"
+    EXCLUDED = "excluded"
+    INCLUDED = "included"
+    PLAYBACK_REQUESTED = "playback_requested"
+    PLAYBACK_STARTED = "playback_started"
+    PLAYBACK_ENDED = "playback_ended"
+    PLAYBACK_ABORTED = "playback_aborted"
+    PLAYBACK_INTERRUPTED = "playback_interrupted"
+    VIEWER_ATTACHED = "viewer_attached"
+    VIEWER_DETACHED = "viewer_detached"
+    OBJECT_CLICKED = "object_clicked"
+    CAMERA_CHANGED = "camera_changed"
+
+
+class MilestoneKind(StrEnum):
+    """What the player reports of a section it plays: started, ended, or aborted."""
+
+    STARTED = "started"
+    ENDED = "ended"
+    ABORTED = "aborted"
+
+
+# The event each milestone is logged as.
+MILESTONE_EVENTS = {
+    MilestoneKind.STARTED: EventKind.PLAYBACK_STARTED,
+    MilestoneKind.ENDED: EventKind.PLAYBACK_ENDED,
+    MilestoneKind.ABORTED: EventKind.PLAYBACK_ABORTED,
+}
+
+
+class PlaybackState(StrEnum):
+    """What the participant's 3D view is doing at a play step, as the page's state reports it."""
+
+    IDLE = "idle"  # not requested (or cleared by a restart): the page offers Play
+    WAITING_FOR_VIEWER = "waiting_for_viewer"
+    PLAYING = "playing"
 
 
 class BlockOrderPolicy(StrEnum):

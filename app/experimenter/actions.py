@@ -31,7 +31,7 @@ from app.models import (
     utcnow,
 )
 from app.study import enrolment
-from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
+from app.vocabulary import EventKind, ParticipantKind, ParticipantStatus, StudyState
 
 MAX_REASON_LENGTH = 500
 RESUME_CODE_BYTES = 24
@@ -90,7 +90,12 @@ def exclude(session: Session, *, token: str, reason: str, at: datetime | None = 
     participant.excluded_at = at
     participant.exclusion_reason = reason
     session.add(
-        Event(participant_id=participant.id, at=at, kind="excluded", detail={"reason": reason})
+        Event(
+            participant_id=participant.id,
+            at=at,
+            kind=EventKind.EXCLUDED,
+            detail={"reason": reason},
+        )
     )
 
 
@@ -110,7 +115,7 @@ def make_resume_link(session: Session, *, token: str, at: datetime | None = None
         Event(
             participant_id=participant.id,
             at=at,
-            kind="resume_link_made",
+            kind=EventKind.RESUME_LINK_MADE,
             detail={"expires_at": expires.isoformat()},
         )
     )
@@ -127,7 +132,12 @@ def include(session: Session, *, token: str, reason: str, at: datetime | None = 
     participant.excluded_at = None
     participant.exclusion_reason = None
     session.add(
-        Event(participant_id=participant.id, at=at, kind="included", detail={"reason": reason})
+        Event(
+            participant_id=participant.id,
+            at=at,
+            kind=EventKind.INCLUDED,
+            detail={"reason": reason},
+        )
     )
 
 

@@ -26,7 +26,7 @@ from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial
 from app.study.definition import DECLINED_SUFFIX, PREFER_NOT_TO_SAY
 from app.study.enrolment import EXTERNAL_ID_PARAMS
 from app.study.runtime import StudyRuntime
-from app.vocabulary import ParticipantKind
+from app.vocabulary import ParticipantKind, StepKind
 from planners import clutteredness
 
 BATCH = 200  # participants read at a time
@@ -338,12 +338,12 @@ def participant_row(
     }
     row.update(dict.fromkeys(facts.answer_header))
     for answer in answers:
-        if answer.kind == "check":
+        if answer.kind == StepKind.CHECK:
             row["check_webgl"] = answer.value.get("webgl")
             row["check_width"] = answer.value.get("width")
             row["check_height"] = answer.value.get("height")
             row["check_software_gl"] = answer.value.get("software_gl")
-        elif answer.kind in ("question", "demographics"):
+        elif answer.kind in (StepKind.QUESTION, StepKind.DEMOGRAPHICS):
             for item_id, value in answer.value.items():
                 column = facts.answer_columns.get(item_id)
                 if column is None:

@@ -45,6 +45,7 @@ from app.experimenter.tables import Tables, write_tables
 from app.models import StudyControl
 from app.study.definition import PREFER_NOT_TO_SAY
 from app.study.runtime import StudyRuntime
+from app.vocabulary import StepKind
 
 APP_VERSION = "0.1.0"
 EXPORT_KEY_BYTES = 32
@@ -253,7 +254,7 @@ def study_document(runtime: StudyRuntime, facts: StudyFacts) -> dict[str, Any]:
 
 def _answer_value(facts: StudyFacts, kind: str, value: Any) -> Any:
     """A stored answer as data.json holds it: numbers of number items as 18, not 18.0."""
-    if kind in ("question", "demographics") and isinstance(value, dict):
+    if kind in (StepKind.QUESTION, StepKind.DEMOGRAPHICS) and isinstance(value, dict):
         return {
             item: whole_number(v) if item in facts.number_items else v for item, v in value.items()
         }

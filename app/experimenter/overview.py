@@ -20,9 +20,7 @@ from app.models import Participant
 from app.study.assignment import block_orders
 from app.study.definition import StudyDefinition
 from app.study.flow import Step
-from app.vocabulary import BlockOrderPolicy, ParticipantKind, ParticipantStatus
-
-ONLINE, IDLE, STALLED = "online", "idle", "stalled"
+from app.vocabulary import Activity, BlockOrderPolicy, ParticipantKind, ParticipantStatus
 
 
 @dataclass(frozen=True)
@@ -95,9 +93,9 @@ def activity_bucket(now: datetime, *, online_s: float, stalled_s: float):  # typ
     """SQL: "online", "idle" or "stalled" from the participant's last activity."""
     last = func.coalesce(Participant.last_seen_at, Participant.step_started_at)
     return case(
-        (last >= now - timedelta(seconds=online_s), ONLINE),
-        (last >= now - timedelta(seconds=stalled_s), IDLE),
-        else_=STALLED,
+        (last >= now - timedelta(seconds=online_s), Activity.ONLINE),
+        (last >= now - timedelta(seconds=stalled_s), Activity.IDLE),
+        else_=Activity.STALLED,
     )
 
 

@@ -15,14 +15,14 @@ from app.experimenter.progress import progress_words
 from app.experimenter.pseudonym import participant_id, row_id
 from app.models import Participant
 from app.study.flow import Step
-from app.vocabulary import STATUS_ALIASES, ParticipantKind, ParticipantStatus
+from app.vocabulary import STATUS_ALIASES, Activity, ParticipantKind, ParticipantStatus
 
 PER_PAGE_CHOICES = (25, 50, 100, 250, 500)  # the page sizes the list offers
 PER_PAGE_DEFAULT = 50
 PER_PAGE_MAX = max(PER_PAGE_CHOICES)
 MAX_SEARCH_LENGTH = 128
 SORT_KEYS = ("started", "last_seen", "status", "kind", "step", "duration", "external_id")
-ACTIVITIES = ("online", "idle", "stalled")  # of participants in progress, by their last poll
+ACTIVITIES = tuple(Activity)  # of participants in progress, by their last poll
 
 
 @dataclass(frozen=True)

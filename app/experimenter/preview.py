@@ -23,7 +23,7 @@ from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
 from app.viewer.hub import ViewState
 from app.viewer.previews import PreviewSection
-from app.vocabulary import ordinal
+from app.vocabulary import EventKind, ordinal
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     CLUTTER_VARIANTS,
@@ -37,7 +37,6 @@ from planners.legibility import DEFAULT_BETA
 from planners.motions import PF_XI_VARIANT
 
 Vec3 = tuple[float, float, float]
-CAMERA_EVENT = "camera_changed"
 # The clutteredness the study's planners use (the potential field is scaled by it).
 STUDY_XI_VARIANT = PF_XI_VARIANT
 XI_VARIANT_WORDS = {
@@ -415,7 +414,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
         rankings[ranked.section] = ranked.ranking  # the newest one of a section wins
     events = session.execute(
         select(Event.at, Event.detail)
-        .where(Event.participant_id == participant_id, Event.kind == CAMERA_EVENT)
+        .where(Event.participant_id == participant_id, Event.kind == EventKind.CAMERA_CHANGED)
         .order_by(Event.at, Event.id)
     )
     poses = camera_poses((row.at, row.detail) for row in events)

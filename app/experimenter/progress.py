@@ -5,14 +5,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from app.study.flow import Step
-from app.vocabulary import ParticipantStatus
+from app.vocabulary import ParticipantStatus, StepKind
 
 FIXED_STEP_WORDS = {
-    "consent": "consent",
-    "check": "browser check",
-    "instructions": "instructions",
-    "demographics": "demographics",
-    "done": "completion page",
+    StepKind.CONSENT: "consent",
+    StepKind.CHECK: "browser check",
+    StepKind.INSTRUCTIONS: "instructions",
+    StepKind.DEMOGRAPHICS: "demographics",
+    StepKind.DONE: "completion page",
 }
 
 
@@ -20,10 +20,10 @@ def step_words(step: Step, *, n_practice: int, n_trials: int) -> str:
     """E.g. "motion 12 of 30 · section 2", "practice · ranking 1", "question 'open'"."""
     if step.kind in FIXED_STEP_WORDS:
         return FIXED_STEP_WORDS[step.kind]
-    if step.kind == "question":
+    if step.kind == StepKind.QUESTION:
         return f"question '{step.item}'"
     assert step.trial is not None and step.section is not None
-    action = "section" if step.kind == "play" else "ranking after section"
+    action = "section" if step.kind == StepKind.PLAY else "ranking after section"
     if step.trial < n_practice:
         return f"practice · {action} {step.section}"
     return f"motion {step.trial - n_practice + 1} of {n_trials} · {action} {step.section}"

@@ -16,10 +16,10 @@ from app.experimenter.pseudonym import participant_id
 from app.models import Answer, Event, Participant, Trial
 from app.study.definition import QuestionDef
 from app.study.runtime import StudyRuntime
+from app.vocabulary import EventKind, StepKind
 from planners import Layout
 
 EVENTS_SHOWN = 500  # the newest; the page says how many there are in all
-CAMERA_EVENT = "camera_changed"
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ def ranked_objects(layout: Layout, ranking: list[int], target_id: int) -> tuple[
 
 
 def _answer_items(runtime: StudyRuntime, answer: Answer) -> tuple[tuple[str, str, Any], ...]:
-    if answer.kind in ("question", "demographics"):
+    if answer.kind in (StepKind.QUESTION, StepKind.DEMOGRAPHICS):
         items = []
         for item_id, value in answer.value.items():
             try:
@@ -174,11 +174,14 @@ def participant_detail(
     )
     event_filter = [Event.participant_id == participant.id]
     camera_events = (
-        session.scalar(select(func.count()).where(*event_filter, Event.kind == CAMERA_EVENT)) or 0
+        session.scalar(
+            select(func.count()).where(*event_filter, Event.kind == EventKind.CAMERA_CHANGED)
+        )
+        or 0
     )
     events_total = session.scalar(select(func.count()).where(*event_filter)) or 0
     if not show_camera_events:
-        event_filter.append(Event.kind != CAMERA_EVENT)
+        event_filter.append(Event.kind != EventKind.CAMERA_CHANGED)
     events = session.scalars(
         select(Event)
         .where(*event_filter)
@@ -186,7 +189,7 @@ def participant_detail(
         .limit(EVENTS_SHOWN)
     )
     pages = runtime.pages
-    check = next((a.value for a in answers if a.kind == "check"), None)
+    check = next((a.value for a in answers if a.kind == StepKind.CHECK), None)
     return ParticipantDetail(
         id=participant.id,
         token=participant.token,
@@ -221,7 +224,7 @@ def participant_detail(
                 response_ms=a.response_time_ms,
             )
             for a in answers
-            if a.kind != "check"
+            if a.kind != StepKind.CHECK
         ),
         trials=tuple(_trial_record(runtime, trial) for trial in participant.trials),
         events=tuple(EventRecord(at=e.at, kind=e.kind, detail=e.detail) for e in events),

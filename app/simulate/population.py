@@ -22,7 +22,7 @@ from app.study.enrolment import new_token
 from app.study.flow import Step
 from app.study.page import questions_of
 from app.study.runtime import StudyRuntime
-from app.vocabulary import ParticipantKind, ParticipantStatus
+from app.vocabulary import EventKind, ParticipantKind, ParticipantStatus, StepKind
 
 BATCH = 500  # participants per transaction
 # Shares of the population by how far they got.
@@ -153,10 +153,14 @@ def _write(db: Database, runtime: StudyRuntime, batch: list[dict[str, Any]]) -> 
             )
         }
         plays = [
-            {**row, "trial_id": trial_ids[(pid, pos)]} for pid, pos, t, row in hung if t == "play"
+            {**row, "trial_id": trial_ids[(pid, pos)]}
+            for pid, pos, t, row in hung
+            if t == StepKind.PLAY
         ]
         rankings = [
-            {**row, "trial_id": trial_ids[(pid, pos)]} for pid, pos, t, row in hung if t == "rank"
+            {**row, "trial_id": trial_ids[(pid, pos)]}
+            for pid, pos, t, row in hung
+            if t == StepKind.RANK
         ]
         for table, values in (
             (SectionPlay, plays),
@@ -170,11 +174,11 @@ def _write(db: Database, runtime: StudyRuntime, batch: list[dict[str, Any]]) -> 
 
 
 def _answer_value(runtime: StudyRuntime, step: Step, rng: np.random.Generator) -> dict[str, Any]:
-    if step.kind == "consent":
+    if step.kind == StepKind.CONSENT:
         return {"agree": True}
-    if step.kind == "check":
+    if step.kind == StepKind.CHECK:
         return {"webgl": True, "width": int(rng.choice([1280, 1440, 1920])), "height": 900}
-    if step.kind == "instructions":
+    if step.kind == StepKind.INSTRUCTIONS:
         return {}
     questions = questions_of(runtime.definition, step)
     value: dict[str, Any] = {}
@@ -204,39 +208,39 @@ def _history(runtime: StudyRuntime, pid: int, person: dict[str, Any]) -> dict[st
              "is_practice": spec.is_practice}
         )  # fmt: skip
     out["events"].append(
-        {"participant_id": pid, "at": at, "kind": "enrolled", "detail": {"synthetic": True}}
+        {"participant_id": pid, "at": at, "kind": EventKind.ENROLLED, "detail": {"synthetic": True}}
     )
     declined = person["participant"]["status"] == ParticipantStatus.DECLINED
     for index, step in enumerate(runtime.steps[: max(person["step_index"], 1 if declined else 0)]):
         done = at + timedelta(seconds=step_s)
         ms = int(step_s * 1000 * rng.uniform(0.4, 1.0))  # the rest of the step is watching
-        if step.kind == "play":
+        if step.kind == StepKind.PLAY:
             assert step.trial is not None and step.section is not None
             spec = schedule.trials[step.trial]
             fractions = runtime.motion(spec.block, spec.target_id, spec.planner).play_fractions(
                 step.section
             )
             out["hung"].append(
-                (pid, step.trial, "play",
+                (pid, step.trial, StepKind.PLAY,
                  {"section": step.section, "requested_at": at, "started_at": at, "ended_at": done,
                   **dict(zip(PLAY_FRACTIONS, fractions, strict=True))})
             )  # fmt: skip
             out["events"].append(
-                {"participant_id": pid, "at": done, "kind": "playback_ended",
+                {"participant_id": pid, "at": done, "kind": EventKind.PLAYBACK_ENDED,
                  "detail": {"trial": step.trial, "section": step.section}}
             )  # fmt: skip
-        elif step.kind == "rank":
+        elif step.kind == StepKind.RANK:
             assert step.trial is not None
             spec = schedule.trials[step.trial]
             ids = [obj.id for obj in runtime.layouts[spec.block].objects]
             size = runtime.definition.ranking_size
             ranking = [int(i) for i in rng.permutation(ids)[:size]]
             out["hung"].append(
-                (pid, step.trial, "rank",
+                (pid, step.trial, StepKind.RANK,
                  {"section": step.section, "ranking": ranking, "submitted_at": done,
                   "response_time_ms": ms, "client_response_time_ms": ms - 40})
             )  # fmt: skip
-        elif step.kind != "done":
+        elif step.kind != StepKind.DONE:
             value = {"agree": False} if declined else _answer_value(runtime, step, rng)
             out["answers"].append(
                 {"participant_id": pid, "step_index": index, "kind": step.kind,

@@ -19,15 +19,24 @@ from app.study.definition import (
 from app.study.errors import InvalidAnswer
 from app.study.flow import Step
 from app.study.page import questions_of
+from app.vocabulary import StepKind
 
 # The step kinds answered through POST /answers (play and rank have their own endpoints).
-ANSWER_STEPS = frozenset({"consent", "check", "instructions", "question", "demographics"})
+ANSWER_STEPS = frozenset(
+    {
+        StepKind.CONSENT,
+        StepKind.CHECK,
+        StepKind.INSTRUCTIONS,
+        StepKind.QUESTION,
+        StepKind.DEMOGRAPHICS,
+    }
+)
 MAX_SCREEN_PX = 100_000  # a window size beyond any screen is not a measurement
 # The fields each fixed step sends; question pages send one field per question id.
 ANSWER_KEYS = {
-    "consent": {"agree"},
-    "check": {"webgl", "width", "height", "software_gl"},  # software_gl: optional
-    "instructions": set(),
+    StepKind.CONSENT: {"agree"},
+    StepKind.CHECK: {"webgl", "width", "height", "software_gl"},  # software_gl: optional
+    StepKind.INSTRUCTIONS: set(),
 }
 
 
@@ -103,12 +112,12 @@ def normalise_answer(
         raise InvalidAnswer(
             f"unexpected fields {sorted(set(value) - allowed)} for a '{step.kind}' step"
         )
-    if step.kind == "consent":
+    if step.kind == StepKind.CONSENT:
         agree = value.get("agree")
         if not isinstance(agree, bool):
             raise InvalidAnswer("consent needs {'agree': true} or {'agree': false}")
         return {"agree": agree}
-    if step.kind == "check":
+    if step.kind == StepKind.CHECK:
         webgl, width, height = value.get("webgl"), value.get("width"), value.get("height")
         if not isinstance(webgl, bool) or not all(
             isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_SCREEN_PX
@@ -134,7 +143,7 @@ def normalise_answer(
                 raise InvalidAnswer("the check's 'software_gl' must be true or false")
             checked["software_gl"] = value["software_gl"]
         return checked
-    if step.kind == "instructions":
+    if step.kind == StepKind.INSTRUCTIONS:
         return {}
     answers: dict[str, Any] = {}
     questions = questions_of(definition, step)
@@ -147,7 +156,7 @@ def normalise_answer(
             answers[question.id] = validate_answer(
                 question,
                 value.get(question.id),
-                allow_prefer_not_to_say=step.kind == "demographics",
+                allow_prefer_not_to_say=step.kind == StepKind.DEMOGRAPHICS,
             )
             if question.text_id is not None:
                 answers[question.text_id] = other_text(

@@ -16,7 +16,7 @@ from app import crud
 from app.study.assignment import assign_schedule
 from app.study.errors import AlreadyStarted, EnrolmentRefused, NotEnrolling, ResumeLinkInvalid
 from app.study.runtime import StudyRuntime
-from app.vocabulary import ParticipantKind, StudyState
+from app.vocabulary import EventKind, ParticipantKind, StudyState
 
 TOKEN_BYTES = 24  # 192 bits: unguessable participant links
 # Resuming by a link's external id: the enrolling browser keeps a secret (a cookie, or an API
@@ -206,7 +206,7 @@ def enrol(
     crud.add_event(
         session,
         participant_id=participant_id,
-        kind="enrolled",
+        kind=EventKind.ENROLLED,
         detail={"seed": seed, "block_order": list(schedule.block_order), "kind": kind},
     )
     return token, True
@@ -215,7 +215,7 @@ def enrol(
 def _resume(session: Session, participant: Row, secret: str | None) -> tuple[str, bool]:
     if not may_resume(participant, secret):
         raise AlreadyStarted(ALREADY_STARTED)
-    crud.add_event(session, participant_id=participant.id, kind="resumed_by_link")
+    crud.add_event(session, participant_id=participant.id, kind=EventKind.RESUMED_BY_LINK)
     return participant.token, False
 
 
@@ -231,7 +231,9 @@ def redeem_resume_link(session: Session, *, code: str, secret: str, now: datetim
             "researcher for a new one"
         )
     crud.move_resume(session, participant_id=participant.id, resume_hash=resume_hash(secret))
-    crud.add_event(session, participant_id=participant.id, kind="resumed_by_experimenter_link")
+    crud.add_event(
+        session, participant_id=participant.id, kind=EventKind.RESUMED_BY_EXPERIMENTER_LINK
+    )
     return str(participant.token)
 
 

@@ -8,14 +8,9 @@ page -> done. A participant's progress is an index into this sequence.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, get_args
 
 from app.study.definition import StudyDefinition
-
-StepKind = Literal[
-    "consent", "check", "instructions", "play", "rank", "question", "demographics", "done"
-]
-STEP_KINDS: tuple[str, ...] = get_args(StepKind)
+from app.vocabulary import StepKind
 
 
 @dataclass(frozen=True)
@@ -32,20 +27,22 @@ class Step:
     item: str | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in STEP_KINDS:
-            raise ValueError(f"unknown step kind {self.kind!r}; kinds: {', '.join(STEP_KINDS)}")
+        if self.kind not in tuple(StepKind):
+            kinds = ", ".join(StepKind)
+            raise ValueError(f"unknown step kind {self.kind!r}; kinds: {kinds}")
+        object.__setattr__(self, "kind", StepKind(self.kind))  # a bare string becomes the kind
 
 
 def build_steps(definition: StudyDefinition) -> tuple[Step, ...]:
     """The definition's whole step sequence, from consent to done."""
-    steps = [Step("consent"), Step("check"), Step("instructions")]
+    steps = [Step(StepKind.CONSENT), Step(StepKind.CHECK), Step(StepKind.INSTRUCTIONS)]
     for trial in range(definition.n_trials):
         for section in range(1, definition.n_sections + 1):
-            steps.append(Step("play", trial, section))
+            steps.append(Step(StepKind.PLAY, trial, section))
             if section in definition.rank_after_sections:
-                steps.append(Step("rank", trial, section))
-    steps.extend(Step("question", item=question.id) for question in definition.questions)
+                steps.append(Step(StepKind.RANK, trial, section))
+    steps.extend(Step(StepKind.QUESTION, item=question.id) for question in definition.questions)
     if definition.demographics:  # no empty page when a study asks nothing about the person
-        steps.append(Step("demographics"))
-    steps.append(Step("done"))
+        steps.append(Step(StepKind.DEMOGRAPHICS))
+    steps.append(Step(StepKind.DONE))
     return tuple(steps)

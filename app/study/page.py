@@ -18,7 +18,7 @@ from app.models import Participant, SectionPlay, Trial
 from app.schemas import ObjectOut, ParticipantState, ProgressOut, StepOut, TrialOut
 from app.study.definition import PREFER_NOT_TO_SAY, QuestionDef, StudyDefinition
 from app.study.flow import Step
-from app.vocabulary import ParticipantStatus
+from app.vocabulary import ParticipantStatus, PlaybackState, StepKind
 from planners import Layout
 
 
@@ -48,36 +48,36 @@ def _completion(template: str | None, code: str) -> dict[str, Any]:
 
 def questions_of(definition: StudyDefinition, step: Step) -> tuple[QuestionDef, ...]:
     """The questions one page asks: all demographics, or the one question of a question step."""
-    if step.kind == "demographics":
+    if step.kind == StepKind.DEMOGRAPHICS:
         return definition.demographics
     return tuple(q for q in definition.questions if q.id == step.item)
 
 
 def step_page(definition: StudyDefinition, step: Step) -> dict[str, Any] | None:
     """Texts and questions of a step (None for play and rank steps)."""
-    if step.kind == "consent":
+    if step.kind == StepKind.CONSENT:
         consent = definition.consent
         return {
             "text": consent.text,
             "agree_label": consent.agree_label,
             "decline_label": consent.decline_label,
         }
-    if step.kind == "check":
+    if step.kind == StepKind.CHECK:
         viewer = definition.viewer
         return {"min_width": viewer.min_screen_width, "min_height": viewer.min_screen_height}
-    if step.kind == "instructions":
+    if step.kind == StepKind.INSTRUCTIONS:
         return {"text": definition.instructions}
-    if step.kind in ("question", "demographics"):
-        demographics = step.kind == "demographics"
+    if step.kind in (StepKind.QUESTION, StepKind.DEMOGRAPHICS):
+        demographics = step.kind == StepKind.DEMOGRAPHICS
         return {
             "questions": [
                 _question_out(q, prefer_not_to_say=demographics)
                 for q in questions_of(definition, step)
             ]
         }
-    if step.kind == "done":
+    if step.kind == StepKind.DONE:
         return _completion(definition.completion.redirect_url, definition.completion.code)
-    if step.kind == "play" and step.section is not None:
+    if step.kind == StepKind.PLAY and step.section is not None:
         # The page says so when a section replays the motion from the home pose.
         return {"from_start": definition.plays_from_start(step.section)}
     return None
@@ -169,7 +169,7 @@ def participant_state(
     step = steps[index]
     declined = status == ParticipantStatus.DECLINED
     trial_info = None
-    playback = "idle"
+    playback = PlaybackState.IDLE
     if step.trial is not None and step.section is not None:
         trial = connection.execute(
             _TRIAL_AND_PLAY,
@@ -183,11 +183,15 @@ def participant_state(
             objects=list(pages.objects[block]),
         )
         if (
-            step.kind == "play"
+            step.kind == StepKind.PLAY
             and play_id is not None
             and not played_elsewhere(play_process, process)
         ):
-            playback = "playing" if started_at is not None else "waiting_for_viewer"
+            playback = (
+                PlaybackState.PLAYING
+                if started_at is not None
+                else PlaybackState.WAITING_FOR_VIEWER
+            )
     total = len(steps) - 1
     return ParticipantState(
         token=token,
@@ -208,6 +212,6 @@ def participant_state(
         page=pages.declined if declined else pages.pages[index],
         playback=playback,
         viewers=viewers,
-        picks=[list(p) for p in picks] if step.kind == "rank" else [],
+        picks=[list(p) for p in picks] if step.kind == StepKind.RANK else [],
         completed=status == ParticipantStatus.COMPLETED,
     )

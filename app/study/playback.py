@@ -6,7 +6,7 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, get_args
+from typing import Any
 
 from sqlalchemy import Row
 from sqlalchemy.orm import Session
@@ -17,9 +17,8 @@ from app.study.flow import Step
 from app.study.page import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.study.steps import advance, current_step, trial_at
-from app.viewer.hub import Milestone, MilestoneKind, ViewState
-
-MILESTONE_KINDS: tuple[MilestoneKind, ...] = get_args(MilestoneKind)
+from app.viewer.hub import Milestone, ViewState
+from app.vocabulary import MILESTONE_EVENTS, EventKind, MilestoneKind, StepKind
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +38,7 @@ def view_for(
         step = runtime.steps[index]
         if step.trial is not None and step.section is not None:
             position, section = step.trial, step.section
-            after = index < step_index or step.kind == "rank"
+            after = index < step_index or step.kind == StepKind.RANK
             break
     trial = trial_at(session, participant_id, position)
     motion = runtime.motion(trial.block, trial.target_id, trial.planner)
@@ -96,23 +95,27 @@ class PlaybackRecorder:
                 if m.play_id in plays
                 and not played_elsewhere(plays[m.play_id].process, self.process)
             ]
-            events: list[tuple[int, str, dict[str, Any]]] = []
+            events: list[tuple[int, EventKind, dict[str, Any]]] = []
             for milestone in known:
                 play = plays[milestone.play_id]
                 detail: dict[str, Any] = {"trial": play.position, "section": play.section}
-                if milestone.kind == "aborted":
+                if milestone.kind == MilestoneKind.ABORTED:
                     detail["reason"] = milestone.reason
-                events.append((play.participant_id, f"playback_{milestone.kind}", detail))
-            by_kind = {kind: [m for m in known if m.kind == kind] for kind in MILESTONE_KINDS}
-            crud.set_plays_started(session, started=[(m.play_id, m.at) for m in by_kind["started"]])
-            crud.set_plays_ended(session, ended=[(m.play_id, m.at) for m in by_kind["ended"]])
-            crud.delete_plays(session, play_ids=[m.play_id for m in by_kind["aborted"]])
+                events.append((play.participant_id, MILESTONE_EVENTS[milestone.kind], detail))
+            by_kind = {kind: [m for m in known if m.kind == kind] for kind in MilestoneKind}
+            crud.set_plays_started(
+                session, started=[(m.play_id, m.at) for m in by_kind[MilestoneKind.STARTED]]
+            )
+            crud.set_plays_ended(
+                session, ended=[(m.play_id, m.at) for m in by_kind[MilestoneKind.ENDED]]
+            )
+            crud.delete_plays(session, play_ids=[m.play_id for m in by_kind[MilestoneKind.ABORTED]])
             crud.add_events(session, events=events)  # the log in order: these, then completions
             participants = crud.get_participant_rows(
-                session, tokens=[m.token for m in by_kind["ended"]], for_update=True
+                session, tokens=[m.token for m in by_kind[MilestoneKind.ENDED]], for_update=True
             )
             shows: dict[str, ViewState] = {}
-            for milestone in by_kind["ended"]:
+            for milestone in by_kind[MilestoneKind.ENDED]:
                 participant = participants.get(milestone.token)
                 if participant is not None:
                     view = self._advance_past(
@@ -127,11 +130,11 @@ class PlaybackRecorder:
     ) -> ViewState | None:
         """The section was seen to its end: on to the next step (if still at this one)."""
         if current_step(self.runtime, participant.step_index) != Step(
-            "play", play.position, play.section
+            StepKind.PLAY, play.position, play.section
         ):
             return None
         upcoming = advance(session, runtime=self.runtime, participant=participant, at=milestone.at)
-        if upcoming.kind == "play" and upcoming.section == 1:
+        if upcoming.kind == StepKind.PLAY and upcoming.section == 1:
             # The reach is over: set the next table and the home pose now, not when the
             # participant presses Play (which would make the arm jump at the start).
             return view_for(
@@ -157,7 +160,7 @@ def recover_interrupted_plays(db: Database, *, process: str | None = None) -> in
             events=[
                 (
                     play.participant_id,
-                    "playback_interrupted",
+                    EventKind.PLAYBACK_INTERRUPTED,
                     {"trial": play.position, "section": play.section},
                 )
                 for play in plays

@@ -16,6 +16,7 @@ from app.study.assignment import assign_schedule
 from app.study.definition import StudyDefinition
 from app.study.flow import Step, build_steps
 from app.study.page import StepPages, build_step_pages
+from app.vocabulary import StepKind
 from planners import (
     Baxter,
     Layout,
@@ -88,7 +89,7 @@ class StudyRuntime:
         trials = assign_schedule(self.definition, 0).trials
         total = 0.0
         for step in self.steps:
-            if step.kind != "play":
+            if step.kind != StepKind.PLAY:
                 continue
             assert step.trial is not None and step.section is not None
             trial = trials[step.trial]

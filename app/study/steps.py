@@ -28,7 +28,7 @@ from app.study.flow import Step
 from app.study.page import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub, ViewState
-from app.vocabulary import ParticipantStatus
+from app.vocabulary import EventKind, ParticipantStatus, StepKind
 
 
 def current_step(runtime: StudyRuntime, step_index: int) -> Step:
@@ -38,9 +38,9 @@ def current_step(runtime: StudyRuntime, step_index: int) -> Step:
 
 def describe(step: Step) -> str:
     """The step in words, for messages."""
-    if step.kind == "done":
+    if step.kind == StepKind.DONE:
         return "'done' (the study is complete)"
-    if step.kind in ("play", "rank"):
+    if step.kind in (StepKind.PLAY, StepKind.RANK):
         return f"'{step.kind}' of trial {step.trial}, section {step.section}"
     return f"'{step.kind}'" + (f" ({step.item})" if step.item else "")
 
@@ -82,14 +82,14 @@ def advance(session: Session, *, runtime: StudyRuntime, participant: Row, at: da
         session, participant_id=participant.id, step_index=index, step_started_at=at
     )
     step = runtime.steps[index]
-    if step.kind == "done" and participant.completed_at is None:
+    if step.kind == StepKind.DONE and participant.completed_at is None:
         crud.set_participant_status(
             session,
             participant_id=participant.id,
             status=ParticipantStatus.COMPLETED,
             completed_at=at,
         )
-        crud.add_event(session, participant_id=participant.id, kind="completed")
+        crud.add_event(session, participant_id=participant.id, kind=EventKind.COMPLETED)
     return step
 
 
@@ -122,7 +122,7 @@ def request_play(
     interrupted, and played again here. Should the other process still be playing it, its
     milestones name a play that is gone and are ignored.
     """
-    _require_step(runtime, participant, Step("play", trial, section))
+    _require_step(runtime, participant, Step(StepKind.PLAY, trial, section))
     row = trial_at(session, participant.id, trial)
     existing = crud.get_play(session, trial_id=row.id, section=section)
     if existing is not None:
@@ -132,7 +132,7 @@ def request_play(
         crud.add_event(
             session,
             participant_id=participant.id,
-            kind="playback_interrupted",
+            kind=EventKind.PLAYBACK_INTERRUPTED,
             detail={"trial": trial, "section": section, "reason": "moved to another process"},
         )
     motion = runtime.motion(row.block, row.target_id, row.planner)
@@ -146,7 +146,7 @@ def request_play(
     crud.add_event(
         session,
         participant_id=participant.id,
-        kind="playback_requested",
+        kind=EventKind.PLAYBACK_REQUESTED,
         detail={"trial": trial, "section": section},
     )
     return PlayOrder(
@@ -200,7 +200,7 @@ def submit_ranking(
             same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
             what=f"ranking of trial {trial}, section {section}",
         )
-    _require_step(runtime, participant, Step("rank", trial, section))
+    _require_step(runtime, participant, Step(StepKind.RANK, trial, section))
     _validate_ranking(runtime, row.block, ranking)
     now = utcnow()
     response_ms = _ms_since(participant.step_started_at, now)
@@ -270,7 +270,7 @@ def validate_draft(
     """
     check_active(runtime, participant)
     step = current_step(runtime, participant.step_index)
-    if step.kind != "rank" or step.trial is None:
+    if step.kind != StepKind.RANK or step.trial is None:
         raise StepConflict(f"this participant is at step {describe(step)}, not ranking")
     ids = [object_id for object_id in ranking if object_id is not None]
     if len(ranking) > runtime.definition.ranking_size or len(set(ids)) != len(ids):
@@ -339,14 +339,14 @@ def submit_answer(
         client_response_time_ms=client_response_time_ms,
         idempotency_key=idempotency_key,
     )
-    if step.kind == "consent" and not normalised["agree"]:
+    if step.kind == StepKind.CONSENT and not normalised["agree"]:
         crud.set_participant_status(
             session,
             participant_id=participant.id,
             status=ParticipantStatus.DECLINED,
             completed_at=now,
         )
-        crud.add_event(session, participant_id=participant.id, kind="declined")
+        crud.add_event(session, participant_id=participant.id, kind=EventKind.DECLINED)
     else:
         advance(session, runtime=runtime, participant=participant, at=now)
     return Stored(fields, created=True)

@@ -10,6 +10,7 @@ from app import crud
 from app.core.db import Database
 from app.viewer.hub import is_preview_token
 from app.viewer.picks import PickBoard
+from app.vocabulary import EventKind
 
 Vec3 = tuple[float, float, float]
 
@@ -27,7 +28,7 @@ class ViewerEventLog:
     # The label of an object of the table the participant sees now (for the log's readers).
     label_of: Callable[[str, int], str | None] = lambda _token, _object_id: None
 
-    def _log(self, token: str, kind: str, detail: dict[str, Any]) -> None:
+    def _log(self, token: str, kind: EventKind, detail: dict[str, Any]) -> None:
         if is_preview_token(token):
             return
 
@@ -39,7 +40,7 @@ class ViewerEventLog:
 
         self.db.call(write)
 
-    def viewer(self, token: str, kind: str, client_id: int) -> None:
+    def viewer(self, token: str, kind: EventKind, client_id: int) -> None:
         """A viewer attached or detached."""
         self._log(token, kind, {"client": client_id})
 
@@ -52,12 +53,12 @@ class ViewerEventLog:
         label = self.label_of(token, object_id)
         if label is not None:
             detail["label"] = label
-        self._log(token, "object_clicked", detail)
+        self._log(token, EventKind.OBJECT_CLICKED, detail)
 
     def camera(self, token: str, client_id: int, position: Vec3, look_at: Vec3) -> None:
         """The camera moved (throttled by the viewer server)."""
         self._log(
             token,
-            "camera_changed",
+            EventKind.CAMERA_CHANGED,
             {"client": client_id, "position": list(position), "look_at": list(look_at)},
         )

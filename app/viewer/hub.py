@@ -21,9 +21,11 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
+
+from app.vocabulary import MilestoneKind
 
 log = logging.getLogger(__name__)
 
@@ -65,9 +67,6 @@ class ClientView(Protocol):
 
     def set_camera(self, position: Vec3, look_at: Vec3) -> None:
         """Move this view's camera (world frame)."""
-
-
-MilestoneKind = Literal["started", "ended", "aborted"]
 
 
 @dataclass(frozen=True)
@@ -338,7 +337,7 @@ class PlaybackHub:
             playback, entry.playback = entry.playback, None
             entry.view = replace(entry.view, arm_wxyz=self._pose_of(playback, entry.view))
             if playback.record and playback.t0 is not None:
-                self._notify("aborted", token, playback.play_id, reason)
+                self._notify(MilestoneKind.ABORTED, token, playback.play_id, reason)
         return True
 
     def forget(self, token: str) -> None:
@@ -391,7 +390,7 @@ class PlaybackHub:
 
     def _notify(
         self,
-        kind: Literal["started", "ended", "aborted"],
+        kind: MilestoneKind,
         token: str,
         play_id: int,
         reason: str = "",
@@ -459,14 +458,14 @@ class PlaybackHub:
                         playback.t0 = now if due is None else min(due, now) - GRID_SLACK_S
                         playback.last_index = 0
                         if playback.record:
-                            self._notify("started", token, playback.play_id)
+                            self._notify(MilestoneKind.STARTED, token, playback.play_id)
                     continue
                 if self._require_viewer and not attached:
                     # Nobody watches: the participant must see the whole section, so replay later.
                     entry.playback = None
                     if playback.record:
                         self._notify(
-                            "aborted",
+                            MilestoneKind.ABORTED,
                             token,
                             playback.play_id,
                             "viewer disconnected during playback",
@@ -484,7 +483,7 @@ class PlaybackHub:
                         entry.ranking = playback.ranking_after
                         self._push_ranking(list(entry.clients), entry.ranking)
                     if playback.record:
-                        self._notify("ended", token, playback.play_id)
+                        self._notify(MilestoneKind.ENDED, token, playback.play_id)
         for clients, pose in updates:
             self._push(clients, pose)
 

@@ -29,6 +29,7 @@ import viser
 from app.viewer.hub import PlaybackHub, is_preview_token
 from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
 from app.viewer.stream import STREAM_QUERY, ArmStreams
+from app.vocabulary import EventKind
 
 log = logging.getLogger(__name__)
 
@@ -214,7 +215,7 @@ class ViewerServer:
         port: int,
         hub: PlaybackHub,
         assets: RobotAssets,
-        on_viewer_event: Callable[[str, str, int], None] | None = None,
+        on_viewer_event: Callable[[str, EventKind, int], None] | None = None,
         camera: CameraSpec = DEFAULT_CAMERA,
         on_pick: PickCallback | None = None,
         on_camera: CameraCallback | None = None,
@@ -302,7 +303,7 @@ class ViewerServer:
             self._views[client.client_id] = (token, view, throttle)
         self._hub.attach(token, view)
         if self._on_viewer_event and not preview:
-            self._on_viewer_event(token, "viewer_attached", client.client_id)
+            self._on_viewer_event(token, EventKind.VIEWER_ATTACHED, client.client_id)
 
     def _pick_reporter(self, token: str) -> Callable[[int], None] | None:
         on_pick = self._on_pick
@@ -353,7 +354,7 @@ class ViewerServer:
         throttle.close()
         self._hub.detach(view)
         if self._on_viewer_event and not is_preview_token(token):
-            self._on_viewer_event(token, "viewer_detached", client.client_id)
+            self._on_viewer_event(token, EventKind.VIEWER_DETACHED, client.client_id)
 
     def stop(self) -> None:
         self.server.stop()

@@ -9,7 +9,8 @@ import pytest
 
 from app.study.definition import QuestionDef
 from app.study.definition_loader import load_definition
-from app.study.flow import STEP_KINDS, Step, build_steps
+from app.study.flow import Step, build_steps
+from app.vocabulary import StepKind
 
 DEFAULT = load_definition()
 
@@ -41,7 +42,7 @@ def test_default_step_counts() -> None:
         "demographics": 1,
         "done": 1,
     }
-    assert set(counts) == set(STEP_KINDS)
+    assert set(counts) == set(StepKind)
 
 
 def test_without_practice() -> None:
