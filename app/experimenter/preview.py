@@ -21,6 +21,7 @@ from app.experimenter.exposure import MotionCut, motion_cuts
 from app.experimenter.pseudonym import participant_id as participant_pseudonym
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
+from app.viewer.camera import Vec3
 from app.viewer.hub import ViewState
 from app.viewer.previews import PreviewSection
 from app.vocabulary import EventKind, ordinal
@@ -36,7 +37,6 @@ from planners import (
 from planners.legibility import DEFAULT_BETA
 from planners.motions import PF_XI_VARIANT
 
-Vec3 = tuple[float, float, float]
 # The clutteredness the study's planners use (the potential field is scaled by it).
 STUDY_XI_VARIANT = PF_XI_VARIANT
 XI_VARIANT_WORDS = {

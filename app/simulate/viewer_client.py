@@ -22,12 +22,13 @@ import zstandard
 from viser._messages import SceneNodeClickMessage, ViewerCameraMessage
 from websockets.typing import Subprotocol
 
+from app.viewer.camera import Vec3
+
 SUBPROTOCOL = Subprotocol(f"viser-v{viser.__version__}")
 DEFAULT_POSITION = (2.0, -0.4, 1.5)
 DEFAULT_LOOK_AT = (0.5, -0.4, 0.9)
 FRAME_HEADER_BYTES = 16  # decompressed size, compressed size (little-endian uint64 each)
 
-Vec3 = tuple[float, float, float]
 ServerMessage = dict[str, Any]
 
 

@@ -17,6 +17,8 @@ from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
 
+from app.viewer.camera import Vec3
+
 DEFAULT_DEFINITION_PATH = Path(__file__).resolve().parent / "default.toml"
 PREFER_NOT_TO_SAY = "Prefer not to say"
 QUESTION_KINDS: tuple[str, ...] = ("text", "number", "choice")
@@ -46,9 +48,6 @@ DEFAULT_MIN_SECTION_DURATION = 0.75
 # (0.28 s instead of 0.09 s in headless Chromium) and the motion would play at a few frames/s.
 ANTIALIAS_CHOICES: tuple[str, ...] = ("auto", "always", "never")
 DEFAULT_ANTIALIAS = "auto"
-
-
-Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,7 @@ from app.study.definition import (
     StudyDefinition,
     ViewerDef,
 )
+from app.viewer.camera import Vec3
 from app.vocabulary import BlockOrderPolicy
 from planners import PLANNERS, load_layout
 from planners.trajectory import SECTION_CUTS, SECTION_TIMINGS
@@ -515,7 +516,7 @@ class _Loader:
                 raise self.fail(where, f"{v} is repeated")
         return tuple(value)
 
-    def vector(self, where: str, value: Any) -> tuple[float, float, float]:
+    def vector(self, where: str, value: Any) -> Vec3:
         if (
             not isinstance(value, list)
             or len(value) != 3

@@ -8,11 +8,10 @@ from typing import Any
 
 from app import crud
 from app.core.db import Database
+from app.viewer.camera import Vec3
 from app.viewer.hub import is_preview_token
 from app.viewer.picks import PickBoard
 from app.vocabulary import EventKind
-
-Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)

@@ -25,11 +25,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from app.viewer.camera import Vec3
 from app.vocabulary import MilestoneKind
 
 log = logging.getLogger(__name__)
 
-Vec3 = tuple[float, float, float]
 # Experimenters' previews and replays are views of nobody: their ids start with this prefix,
 # whose "." never occurs in a participant token (URL-safe base64), so the two cannot collide.
 # The hub never asks `view_provider` (the database) about them and never emits their milestones.

@@ -27,10 +27,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from app.viewer.camera import Vec3
 from app.viewer.projection import project
 from planners import BASE_HEIGHT_IN_WORLD, OBJECT_SIZE, TABLE, Layout
-
-Vec3 = tuple[float, float, float]
 
 # Every tile's height on screen, as a share of the view's height (viser's vertical field of
 # view is fixed, so the share holds for any window): 0.028 is 24 px of the 850 px-high 3D pane

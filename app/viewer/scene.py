@@ -22,6 +22,7 @@ from viser.transforms import SO3
 
 from app.viewer import labels
 from app.viewer.assets import Asset, mesh_asset
+from app.viewer.camera import Vec3
 from app.viewer.labels import LABEL_LIFT, LabelSpot
 from app.viewer.stream import READY_NODE, ArmStream
 from app.vocabulary import ordinal
@@ -468,8 +469,8 @@ class ViserClientView:
     def _add_click_target(
         self,
         name: str,
-        dimensions: tuple[float, float, float],
-        position: tuple[float, float, float],
+        dimensions: Vec3,
+        position: Vec3,
         wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
     ) -> None:
         # Fully transparent, back faces only: it is hit by the ray (the click bubbles up to the

@@ -26,6 +26,7 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 import viser
 
+from app.viewer.camera import Vec3
 from app.viewer.hub import PlaybackHub, is_preview_token
 from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
 from app.viewer.stream import STREAM_QUERY, ArmStreams
@@ -51,7 +52,6 @@ CAMERA_SNAP_TOLERANCE_DEG = 0.5
 # Poses closer than this count as unchanged (the browser resends on resize, for instance).
 CAMERA_SAME_POSE_M = 1e-6
 
-Vec3 = tuple[float, float, float]
 PickCallback = Callable[[str, int], None]  # (token, object id)
 CameraCallback = Callable[[str, int, Vec3, Vec3], None]  # (token, client id, position, look_at)
 
