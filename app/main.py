@@ -143,7 +143,7 @@ def create_app(
             assets = robot_assets(settings.mesh_ratio, str(settings.cache_dir))
             prepare_tiles(runtime.layouts.values(), definition.ranking_size)
             prepare_labels(
-                (runtime.layouts[block.name], CameraSpec(*definition.camera_of(block.name)))
+                (runtime.layouts[block.name], definition.camera_of(block.name))
                 for block in definition.blocks
             )
             viser_client()  # unpacked now (0.1 s), not while the first viewer page waits
@@ -153,11 +153,7 @@ def create_app(
                 hub=hub,
                 assets=assets,
                 on_viewer_event=viewer_log.viewer,
-                camera=CameraSpec(
-                    position=viewer.camera_position,
-                    look_at=viewer.camera_look_at,
-                    allow_control=viewer.allow_camera_control,
-                ),
+                camera=CameraSpec(viewer.camera, allow_control=viewer.allow_camera_control),
                 on_pick=viewer_log.pick,
                 on_camera=viewer_log.camera,
             )

@@ -41,6 +41,7 @@ import zstandard  # noqa: E402
 
 from app.core.config import Settings  # noqa: E402
 from app.viewer.assets import mesh_asset  # noqa: E402
+from app.viewer.camera import Camera  # noqa: E402
 from app.viewer.relay import HEAD_PATCH  # noqa: E402
 from app.viewer.scene import CameraSpec, RobotAssets, ViserClientView, robot_assets  # noqa: E402
 from planners import Q_HOME_RIGHT, glb, load_baxter, load_layout, meshes  # noqa: E402
@@ -54,11 +55,11 @@ SHOT_INTERVAL_S = 0.3
 SHOT_TIMEOUT_S = 30.0
 WIRE_ZSTD_LEVEL = 1  # viser's scene messages
 # Extra viewpoints (world frame: position, look-at), besides the study's own cameras.
-EXTRA_VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "right-arm-close": ((1.15, -1.15, 1.45), (0.35, -0.45, 1.05)),
-    "torso-close": ((1.25, -0.25, 1.4), (0.15, -0.05, 1.1)),
-    "left-side": ((1.25, 1.35, 1.45), (0.15, 0.3, 0.95)),
-    "whole-robot": ((2.7, 0.9, 1.75), (0.15, 0.0, 0.85)),
+EXTRA_VIEWS: dict[str, Camera] = {
+    "right-arm-close": Camera((1.15, -1.15, 1.45), (0.35, -0.45, 1.05)),
+    "torso-close": Camera((1.25, -0.25, 1.4), (0.15, -0.05, 1.1)),
+    "left-side": Camera((1.25, 1.35, 1.45), (0.15, 0.3, 0.95)),
+    "whole-robot": Camera((2.7, 0.9, 1.75), (0.15, 0.0, 0.85)),
 }
 
 
@@ -175,14 +176,14 @@ def stable_screenshot(page) -> bytes:  # type: ignore[no-untyped-def]
 
 def render(assets: RobotAssets, layout, views: dict, out: dict[str, bytes], browser) -> None:  # type: ignore[no-untyped-def]
     first = next(iter(views.values()))
-    with scene_server(assets, layout, CameraSpec(*first, allow_control=True)) as (url, state):
+    with scene_server(assets, layout, CameraSpec(first, allow_control=True)) as (url, state):
         page = browser.new_page(viewport=VIEWPORT)
         page.goto(f"{url}/")  # viser's own page; the study's hides viser's panel, as here:
         page.add_style_tag(content=re.search(r"<style>(.*?)</style>", HEAD_PATCH, re.S)[1])  # type: ignore[index]
         if not state["built"].wait(60):
             raise RuntimeError("the viewer did not connect")
-        for name, (position, look_at) in views.items():
-            state["views"]["view"].set_camera(position, look_at)
+        for name, camera in views.items():
+            state["views"]["view"].set_camera(camera)
             out[name] = stable_screenshot(page)
         page.close()
 
@@ -212,7 +213,7 @@ def pictures(variants: list[Variant], folder: Path) -> list[Path]:
     definition = load_definition(None)
     block = definition.blocks[0]
     layout = load_layout(block.layout)
-    views = {"study-camera": (definition.viewer.camera_position, definition.viewer.camera_look_at)}
+    views = {"study-camera": definition.viewer.camera}
     for each in definition.blocks:
         views[f"block-{each.name}"] = definition.camera_of(each.name)
     views |= EXTRA_VIEWS

@@ -21,7 +21,7 @@ from app.experimenter.exposure import MotionCut, motion_cuts
 from app.experimenter.pseudonym import participant_id as participant_pseudonym
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera, Vec3
 from app.viewer.hub import ViewState
 from app.viewer.previews import PreviewSection
 from app.vocabulary import EventKind, ordinal
@@ -115,7 +115,7 @@ class MotionPreview:
     legibility: float  # toward the target, against every other object on the table
     goal_scores: tuple[GoalScore, ...]  # layout order
     beta: float
-    camera: tuple[Vec3, Vec3]  # (position, look_at) of the block's camera, where the view opens
+    camera: Camera  # the block's camera, where the view opens
     cuts: tuple[MotionCut, ...] = ()  # where it pauses (exposure), gripper to target there
 
     @property
@@ -247,19 +247,17 @@ def build_preview(runtime: StudyRuntime, block: str, target_id: int, planner: st
 
 @dataclass(frozen=True)
 class CameraPose:
-    """A logged camera pose (world frame) and when it was logged."""
+    """A logged camera and when it was logged."""
 
     at: datetime
-    position: Vec3
-    look_at: Vec3
+    camera: Camera
 
 
 @dataclass(frozen=True)
 class ReplayCamera:
     """The camera a section is replayed with; `source` "logged" or "study" (the fallback)."""
 
-    position: Vec3
-    look_at: Vec3
+    camera: Camera
     source: str
     logged_at: datetime | None = None
 
@@ -322,7 +320,7 @@ def camera_during(
     if not seen:
         return fallback
     last = max(seen, key=lambda pose: pose.at)
-    return ReplayCamera(last.position, last.look_at, source="logged", logged_at=last.at)
+    return ReplayCamera(last.camera, source="logged", logged_at=last.at)
 
 
 def replay_sections(
@@ -354,8 +352,7 @@ def replay_sections(
 
 def study_camera(runtime: StudyRuntime, block: str) -> ReplayCamera:
     """The study's viewpoint for this block, where participants' views of its table start."""
-    position, look_at = runtime.definition.camera_of(block)
-    return ReplayCamera(tuple(position), tuple(look_at), source="study")  # type: ignore[arg-type]
+    return ReplayCamera(runtime.definition.camera_of(block), source="study")
 
 
 def _vec3(value: object) -> Vec3 | None:
@@ -375,7 +372,7 @@ def camera_poses(events: Iterable[tuple[datetime, dict]]) -> list[CameraPose]:
         position = _vec3(detail.get("position")) if isinstance(detail, dict) else None
         look_at = _vec3(detail.get("look_at")) if isinstance(detail, dict) else None
         if position is not None and look_at is not None:
-            poses.append(CameraPose(at, position, look_at))
+            poses.append(CameraPose(at, Camera(position, look_at)))
     return poses
 
 
@@ -461,9 +458,7 @@ def replay_playback(replay: Replay) -> tuple[ViewState, dict[int, PreviewSection
         s.number: PreviewSection(
             number=s.number,
             arm_wxyz=motion.section_samples(s.number),
-            view=ViewState(
-                layout, motion.rest_before(s.number), camera=(s.camera.position, s.camera.look_at)
-            ),
+            view=ViewState(layout, motion.rest_before(s.number), camera=s.camera.camera),
             ranking_after=s.ranking,
         )
         for s in replay.sections

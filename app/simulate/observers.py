@@ -181,9 +181,9 @@ def observer_named(name: str) -> Observer:
 
 def block_camera(definition: StudyDefinition, block: str) -> ObserverCamera:
     """The block's camera (world frame in the definition) in the base frame of the motions."""
-    position, look_at = definition.camera_of(block)
+    camera = definition.camera_of(block)
     lift = np.array([0.0, 0.0, BASE_HEIGHT_IN_WORLD])
-    return ObserverCamera(np.array(position) - lift, np.array(look_at) - lift)
+    return ObserverCamera(np.array(camera.position) - lift, np.array(camera.look_at) - lift)
 
 
 def shown_motion(

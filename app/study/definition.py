@@ -16,8 +16,9 @@ import os
 from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera
 
 DEFAULT_DEFINITION_PATH = Path(__file__).resolve().parent / "default.toml"
 PREFER_NOT_TO_SAY = "Prefer not to say"
@@ -51,25 +52,18 @@ DEFAULT_ANTIALIAS = "auto"
 
 
 @dataclass(frozen=True)
-class BlockCameraDef:
-    """A block's own camera (``[blocks.viewer]``), world frame; it overrides ``[viewer]``'s."""
-
-    camera_position: Vec3
-    camera_look_at: Vec3
-
-
-@dataclass(frozen=True)
 class BlockDef:
     """A block of trials on one table layout; ``layout`` is what ``load_layout`` takes.
 
-    ``camera``: the block's own viewpoint while its layout is shown (None: ``[viewer]``'s);
+    ``camera``: the block's own viewpoint while its layout is shown (``[blocks.viewer]``;
+    None: ``[viewer]``'s);
     ``section_cut`` / ``section_timing``: the block's own (None: the study's).
     """
 
     name: str
     layout: str
     targets: tuple[int, ...]
-    camera: BlockCameraDef | None = None
+    camera: Camera | None = None
     section_cut: str | None = None
     section_timing: str | None = None
 
@@ -85,10 +79,9 @@ class PracticeDef:
 
 @dataclass(frozen=True)
 class ViewerDef:
-    """The 3D view: camera in the world frame (floor z = 0) and the smallest usable window."""
+    """The 3D view: the study's camera and the smallest usable window."""
 
-    camera_position: Vec3
-    camera_look_at: Vec3
+    camera: Camera
     allow_camera_control: bool
     min_screen_width: int
     min_screen_height: int
@@ -174,7 +167,11 @@ class StudyDefinition:
         content = asdict(self)
         del content["source"]
         folder = Path(self.source).parent if self.source else None
+        # Hashed under the study file's keys (camera_position, camera_look_at).
+        content["viewer"] |= _camera_keys(content["viewer"].pop("camera"))
         for block in content["blocks"]:
+            if block["camera"] is not None:
+                block["camera"] = _camera_keys(block["camera"])
             for optional in ("camera", "section_cut", "section_timing"):
                 if block[optional] is None:  # unset block options leave the hash as it was
                     del block[optional]
@@ -204,12 +201,9 @@ class StudyDefinition:
         known = ", ".join(block.name for block in self.blocks)
         raise KeyError(f"unknown block {name!r}; the study's blocks: {known}")
 
-    def camera_of(self, block_name: str) -> tuple[Vec3, Vec3]:
-        """(position, look_at) of the camera while this block's layout is shown."""
-        camera = self.block(block_name).camera
-        if camera is None:
-            return (self.viewer.camera_position, self.viewer.camera_look_at)
-        return (camera.camera_position, camera.camera_look_at)
+    def camera_of(self, block_name: str) -> Camera:
+        """The camera while this block's layout is shown: the block's own, else the study's."""
+        return self.block(block_name).camera or self.viewer.camera
 
     def sections_of(self, block_name: str) -> tuple[str, str]:
         """(section_cut, section_timing) of this block's motions: its own, else the study's."""
@@ -229,3 +223,8 @@ class StudyDefinition:
             if question.id == item_id:
                 return question
         raise KeyError(f"unknown question id {item_id!r}")
+
+
+def _camera_keys(camera: dict[str, Any]) -> dict[str, Any]:
+    """A camera (as `asdict` gives it) under the study file's keys."""
+    return {"camera_position": camera["position"], "camera_look_at": camera["look_at"]}

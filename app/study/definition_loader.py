@@ -34,7 +34,6 @@ from app.study.definition import (
     QUESTION_KINDS,
     REDIRECT_PREFIXES,
     SECTION_PLAYBACKS,
-    BlockCameraDef,
     BlockDef,
     CompletionDef,
     ConsentDef,
@@ -43,7 +42,7 @@ from app.study.definition import (
     StudyDefinition,
     ViewerDef,
 )
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera, Vec3
 from app.vocabulary import BlockOrderPolicy
 from planners import PLANNERS, load_layout
 from planners.trajectory import SECTION_CUTS, SECTION_TIMINGS
@@ -329,13 +328,13 @@ class _Loader:
             object_ids[name] = layout.ids
         return tuple(blocks), counts, object_ids
 
-    def block_camera(self, where: str, raw: Any) -> BlockCameraDef:
+    def block_camera(self, where: str, raw: Any) -> Camera:
         item = self.table(where, raw, _BLOCK_VIEWER_KEYS)
         position = self.vector(f"{where}.camera_position", item["camera_position"])
         look_at = self.vector(f"{where}.camera_look_at", item["camera_look_at"])
         if position == look_at:
             raise self.fail(f"{where}.camera_look_at", "must differ from camera_position")
-        return BlockCameraDef(camera_position=position, camera_look_at=look_at)
+        return Camera(position=position, look_at=look_at)
 
     def practice(self, raw: Any, block_ids: Mapping[str, tuple[int, ...]]) -> PracticeDef:
         item = self.table("practice", raw, _PRACTICE_KEYS)
@@ -361,8 +360,7 @@ class _Loader:
         if position == look_at:
             raise self.fail("viewer.camera_look_at", "must differ from camera_position")
         return ViewerDef(
-            camera_position=position,
-            camera_look_at=look_at,
+            camera=Camera(position=position, look_at=look_at),
             allow_camera_control=self.boolean(
                 "viewer.allow_camera_control", item["allow_camera_control"]
             ),

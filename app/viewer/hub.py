@@ -25,7 +25,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera
 from app.vocabulary import MilestoneKind
 
 log = logging.getLogger(__name__)
@@ -65,7 +65,7 @@ class ClientView(Protocol):
     def show_path(self, points: np.ndarray | None) -> None:
         """Draw a planned gripper path over the table (world frame, Shape: (N, 3)); None: none."""
 
-    def set_camera(self, position: Vec3, look_at: Vec3) -> None:
+    def set_camera(self, camera: Camera) -> None:
         """Move this view's camera (world frame)."""
 
 
@@ -101,7 +101,7 @@ class ViewState:
     layout: Any
     arm_wxyz: np.ndarray  # Shape: (7, 4)
     path: np.ndarray | None = None  # Shape: (N, 3), world frame
-    camera: tuple[Vec3, Vec3] | None = None  # (position, look_at), world frame
+    camera: Camera | None = None
 
 
 def _same_path(a: np.ndarray | None, b: np.ndarray | None) -> bool:
@@ -367,7 +367,7 @@ class PlaybackHub:
                 if path:
                     client.show_path(view.path)
                 if camera and view.camera is not None:
-                    client.set_camera(*view.camera)
+                    client.set_camera(view.camera)
             except Exception:  # a closing connection must not stop the others
                 log.exception("viewer path or camera update failed; detaching it")
                 self.detach(client)

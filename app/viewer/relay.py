@@ -20,6 +20,7 @@ from fastapi import WebSocket, WebSocketDisconnect
 from websockets.exceptions import ConnectionClosed
 
 from app.study.definition import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
+from app.viewer.camera import Camera
 from app.viewer.client_bundle import VISER_CLIENT_HTML, viser_client
 from app.viewer.stream import STREAM_QUERY, ArmStream, ArmStreams
 
@@ -160,13 +161,14 @@ SIGNALS_PATCH = """<script>(() => {
 })();</script>""".replace("__TRIANGLES__", str(SCENE_TRIANGLES))
 
 
-def camera_query(position: tuple[float, float, float], look_at: tuple[float, float, float]) -> str:
+def camera_query(camera: Camera) -> str:
     """The viewer page's query that opens viser's client at this camera (world frame).
 
     viser's client moves its camera to its initial pose once, when its controls are ready;
     that can come after the server has set the view's camera, which it then undoes. Naming the
     pose in the page's URL makes the initial pose the one wanted (URL parameters win).
     """
+    position, look_at = camera.position, camera.look_at
     numbers = [*position, *look_at]
     if len(numbers) != 6 or not all(isinstance(v, int | float) for v in numbers):
         raise ValueError("a camera is a position and a look-at point, 3 numbers each")

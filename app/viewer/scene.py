@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Coroutine, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import TYPE_CHECKING, Literal
 
@@ -22,7 +22,7 @@ from viser.transforms import SO3
 
 from app.viewer import labels
 from app.viewer.assets import Asset, mesh_asset
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera, Vec3
 from app.viewer.labels import LABEL_LIFT, LabelSpot
 from app.viewer.stream import READY_NODE, ArmStream
 from app.vocabulary import ordinal
@@ -77,8 +77,7 @@ PATH_THICKNESS_PX = 3.0
 class CameraSpec:
     """Where every new viewer starts, and whether the participant may move the camera."""
 
-    position: tuple[float, float, float] = CAMERA_POSITION
-    look_at: tuple[float, float, float] = CAMERA_LOOK_AT
+    camera: Camera = Camera(CAMERA_POSITION, CAMERA_LOOK_AT)
     allow_control: bool = True
 
 
@@ -153,12 +152,12 @@ def object_node_name(object_id: int) -> str:
     return f"/objects/o{object_id}"
 
 
-def view_axes(camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+def view_axes(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     """(right, away) on the table as this camera sees it: unit vectors in the xy plane."""
     return labels.view_axes(camera.position, camera.look_at)
 
 
-def tile_wxyz(camera: CameraSpec) -> tuple[float, float, float, float]:
+def tile_wxyz(camera: Camera) -> tuple[float, float, float, float]:
     """Rotation of a flat label tile: text along the view's horizontal, its top away from it."""
     right, away = view_axes(camera)
     matrix = np.column_stack([[*right, 0.0], [*away, 0.0], [0.0, 0.0, 1.0]])
@@ -166,7 +165,7 @@ def tile_wxyz(camera: CameraSpec) -> tuple[float, float, float, float]:
     return (w, x, y, z)
 
 
-def label_spots(layout: Layout, camera: CameraSpec) -> dict[int, LabelSpot]:
+def label_spots(layout: Layout, camera: Camera) -> dict[int, LabelSpot]:
     """Where each object's tile lies for this camera, and how large (app/viewer/labels.py)."""
     return labels.label_spots(layout, camera.position, camera.look_at)
 
@@ -272,7 +271,7 @@ def prepare_tiles(layouts: Iterable[Layout], ranks: int) -> int:
     return made
 
 
-def prepare_labels(views: Iterable[tuple[Layout, CameraSpec]]) -> int:
+def prepare_labels(views: Iterable[tuple[Layout, Camera]]) -> int:
     """Work out where the tiles of these tables lie for these cameras ahead (0.1-0.4 s each),
     so that no viewer's build waits for it; the number of tables."""
     made = 0
@@ -369,8 +368,8 @@ class ViserClientView:
         """Put this client's camera at the study viewpoint (quick: only queues messages)."""
         camera = self.client.camera
         # Setting the position shifts look_at along with it, so look_at is set afterwards.
-        camera.position = self._camera.position
-        camera.look_at = self._camera.look_at
+        camera.position = self._camera.camera.position
+        camera.look_at = self._camera.camera.look_at
         camera.up_direction = CAMERA_UP
 
     def _joint_names(self) -> list[str]:
@@ -406,7 +405,7 @@ class ViserClientView:
             for handle in self._objects.values():
                 handle.remove()  # children (label, click targets, badge) too
             self._shown = {obj.id: obj for obj in layout.objects}
-            self._label_spots = label_spots(layout, self._camera)
+            self._label_spots = label_spots(layout, self._camera.camera)
             self._objects = {obj.id: self._add_object(obj) for obj in layout.objects}
             self._badges = []
 
@@ -463,7 +462,7 @@ class ViserClientView:
         z = OBJECT_SIZE / 2 if spot.on_top else -OBJECT_SIZE / 2
         position = (dx, dy, z + lift)
         return viser.ImageHandle._make(
-            self.client.scene, message, name, tile_wxyz(self._camera), position, True
+            self.client.scene, message, name, tile_wxyz(self._camera.camera), position, True
         )
 
     def _add_click_target(
@@ -539,19 +538,17 @@ class ViserClientView:
                 color=PATH_COLOR,
             )
 
-    def set_camera(
-        self, position: tuple[float, float, float], look_at: tuple[float, float, float]
-    ) -> None:
+    def set_camera(self, camera: Camera) -> None:
         """Move this client's camera (world frame; quick: only queues messages).
 
         It becomes the view's viewpoint: a locked camera is kept here from now on.
         """
-        self._camera = CameraSpec(position, look_at, self._camera.allow_control)
-        camera = self.client.camera
+        self._camera = replace(self._camera, camera=camera)
+        handle = self.client.camera
         # As in reset_camera: the position first, since setting it shifts look_at along.
-        camera.position = position
-        camera.look_at = look_at
-        camera.up_direction = CAMERA_UP
+        handle.position = camera.position
+        handle.look_at = camera.look_at
+        handle.up_direction = CAMERA_UP
 
     def set_arm(self, arm_wxyz: np.ndarray) -> None:
         """Pose the 7 arm joint frames at once. Shape: (7, 4).

@@ -26,7 +26,7 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 import viser
 
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera, Vec3
 from app.viewer.hub import PlaybackHub, is_preview_token
 from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
 from app.viewer.stream import STREAM_QUERY, ArmStreams
@@ -114,15 +114,15 @@ def configure_lighting(scene: viser.SceneApi) -> None:
     )
 
 
-def camera_drifted(spec: CameraSpec, position: Vec3, look_at: Vec3) -> bool:
-    """True if the camera stands or looks noticeably away from the viewpoint of `spec`."""
-    position_error = np.linalg.norm(np.subtract(position, spec.position))
-    seen = np.subtract(look_at, position)
-    wanted = np.subtract(spec.look_at, spec.position)
-    norms = np.linalg.norm(seen) * np.linalg.norm(wanted)
+def camera_drifted(wanted: Camera, seen: Camera) -> bool:
+    """True if the camera `seen` stands or looks noticeably away from the viewpoint `wanted`."""
+    position_error = np.linalg.norm(np.subtract(seen.position, wanted.position))
+    seen_axis = np.subtract(seen.look_at, seen.position)
+    wanted_axis = np.subtract(wanted.look_at, wanted.position)
+    norms = np.linalg.norm(seen_axis) * np.linalg.norm(wanted_axis)
     if norms == 0.0:
         return True
-    cosine = np.clip(np.dot(seen, wanted) / norms, -1.0, 1.0)
+    cosine = np.clip(np.dot(seen_axis, wanted_axis) / norms, -1.0, 1.0)
     return bool(
         position_error > CAMERA_SNAP_TOLERANCE_M
         or np.degrees(np.arccos(cosine)) > CAMERA_SNAP_TOLERANCE_DEG
@@ -260,8 +260,8 @@ class ViewerServer:
     def _set_initial_camera(self) -> None:
         # Sent to every client before its first frame, so views open at the viewpoint.
         initial = self.server.initial_camera
-        initial.position = self._camera.position
-        initial.look_at = self._camera.look_at
+        initial.position = self._camera.camera.position
+        initial.look_at = self._camera.camera.look_at
         initial.up = CAMERA_UP
 
     def _connect(self, client: viser.ClientHandle) -> None:
@@ -280,7 +280,7 @@ class ViewerServer:
             return
         preview = is_preview_token(token)
         if preview:
-            camera = CameraSpec(self._camera.position, self._camera.look_at, allow_control=True)
+            camera = CameraSpec(self._camera.camera, allow_control=True)
             view = ViserClientView(client, self._assets, camera=camera, on_pick=None, stream=stream)
         else:
             view = ViserClientView(
@@ -292,7 +292,7 @@ class ViewerServer:
             )
         view_state, pose = snapshot
         if view_state.camera is not None:  # the block's (a replay's: the participant's) camera
-            view.set_camera(*view_state.camera)  # from the start, before the scene is laid out
+            view.set_camera(view_state.camera)  # from the start, before the scene is laid out
         view.build(view_state.layout, pose)
         throttle = CameraThrottle(
             _ignore_camera if preview else self._camera_reporter(token, client.client_id)
@@ -328,7 +328,7 @@ class ViewerServer:
             position = _vec3(camera.position)
             look_at = _vec3(camera.look_at)
             throttle.update(position, look_at)
-            if locked and camera_drifted(view.camera, position, look_at):
+            if locked and camera_drifted(view.camera.camera, Camera(position, look_at)):
                 view.reset_camera()
 
         return on_update

@@ -76,7 +76,7 @@ def test_start_creates_a_participant_with_their_whole_schedule(client: TestClien
     assert location == f"/study/{token}" and len(token) >= 32
     page = client.get(location)
     # The 3D view opens at the camera of the first table (the practice's block).
-    camera = camera_query(*client.app.state.runtime.definition.camera_of("uncluttered"))  # type: ignore[attr-defined]
+    camera = camera_query(client.app.state.runtime.definition.camera_of("uncluttered"))  # type: ignore[attr-defined]
     assert page.status_code == 200
     assert f'src="/viewer/{token}{html.escape(camera)}"' in page.text
     (participant,) = _admin_record(client)["participants"]

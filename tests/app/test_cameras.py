@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
+from dataclasses import astuple
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,7 @@ def _inside_every_view(
 def test_every_block_has_its_own_camera_looking_down(runtime: StudyRuntime) -> None:
     for block in runtime.definition.blocks:
         assert block.camera is not None, block.name
-        position, look_at = runtime.definition.camera_of(block.name)
+        position, look_at = astuple(runtime.definition.camera_of(block.name))
         low, high = PITCH_DOWN_DEG
         assert low <= pitch_down_deg(position, look_at) <= high, block.name
 
@@ -93,7 +94,7 @@ def test_the_whole_arm_and_the_head_stay_in_view_in_every_motion(runtime: StudyR
     head = head_corners()
     checked = 0
     for name in block_names(runtime):
-        position, look_at = runtime.definition.camera_of(name)
+        position, look_at = astuple(runtime.definition.camera_of(name))
         points = [head]
         for (block, _target, _planner), motion in runtime.motions.items():
             if block == name:
@@ -107,7 +108,7 @@ def test_the_whole_arm_and_the_head_stay_in_view_in_every_motion(runtime: StudyR
 def test_objects_and_the_gripper_stay_on_screen_in_every_motion(runtime: StudyRuntime) -> None:
     checked = 0
     for name in block_names(runtime):
-        position, look_at = runtime.definition.camera_of(name)
+        position, look_at = astuple(runtime.definition.camera_of(name))
         layout = runtime.layouts[name]
         centres = np.array([world_from_base(obj.position) for obj in layout.objects])
         points = [object_corners(centres)]
@@ -122,7 +123,7 @@ def test_objects_and_the_gripper_stay_on_screen_in_every_motion(runtime: StudyRu
 
 def test_objects_are_apart_on_screen_and_fill_the_view(runtime: StudyRuntime) -> None:
     for name in block_names(runtime):
-        position, look_at = runtime.definition.camera_of(name)
+        position, look_at = astuple(runtime.definition.camera_of(name))
         layout = runtime.layouts[name]
         centres = np.array([world_from_base(obj.position) for obj in layout.objects])
         pixels = project(centres, position, look_at, WIDTH, HEIGHT)
@@ -172,7 +173,7 @@ def test_a_light_shines_on_the_arms_side_that_each_camera_sees(runtime: StudyRun
     towards = np.array([d / np.linalg.norm(d) for d in directional])
     elbow = load_baxter().frame_positions(Q_HOME_RIGHT[None, :], ["right_lower_elbow"])[0, 0]
     for name in block_names(runtime):
-        position, _look_at = runtime.definition.camera_of(name)
+        position = runtime.definition.camera_of(name).position
         to_camera = np.asarray(position) - world_from_base(elbow)
         to_camera /= np.linalg.norm(to_camera)
         best = np.degrees(np.arccos(np.clip(towards @ to_camera, -1.0, 1.0))).min()

@@ -18,7 +18,6 @@ from app.study.answers import validate_answer
 from app.study.definition import (
     DEFAULT_DEFINITION_PATH,
     PREFER_NOT_TO_SAY,
-    BlockCameraDef,
     BlockDef,
     CompletionDef,
     PracticeDef,
@@ -27,6 +26,7 @@ from app.study.definition import (
     ViewerDef,
 )
 from app.study.definition_loader import load_definition
+from app.viewer.camera import Camera
 from planners import load_layout
 
 DELETE = object()  # marks a key to remove in a mutation
@@ -269,13 +269,12 @@ def test_default_study_is_the_papers() -> None:
     assert len(cluttered.targets) == 10
     assert study.layout_names == {"uncluttered": "uncluttered-row", "cluttered": "cluttered-tools"}
     assert study.practice == PracticeDef("uncluttered", 3, "straight_line")
-    assert study.viewer == ViewerDef((1.6, -0.45, 1.8), (0.45, -0.45, 0.95), False, 1000, 600)
+    assert study.viewer == ViewerDef(
+        Camera((1.6, -0.45, 1.8), (0.45, -0.45, 0.95)), False, 1000, 600
+    )
     for block in study.blocks:  # each block frames its own table (tests/app/test_cameras.py)
         assert block.camera is not None
-        assert study.camera_of(block.name) == (
-            block.camera.camera_position,
-            block.camera.camera_look_at,
-        )
+        assert study.camera_of(block.name) == block.camera
     assert [q.id for q in study.questions] == ["more_legible"]
     assert study.questions[0].prompt == "What would make the motion of the robot more legible?"
     assert study.questions[0].kind == "text" and study.questions[0].required
@@ -353,7 +352,7 @@ def test_custom_study_with_its_own_layout(study_dir: Path) -> None:
     assert load_layout(study.block("cubes").layout).name == "four-cubes"
     assert study.n_trials == 1 + (4 + 2) * 2
     assert (study.n_sections, study.rank_after_sections, study.ranking_size) == (2, (1,), 3)
-    assert study.viewer.camera_position == (2.0, 0.0, 1.5)
+    assert study.viewer.camera.position == (2.0, 0.0, 1.5)
     assert study.viewer.allow_camera_control is True
     assert study.viewer.antialias == "auto"  # left out: the default
     assert study.consent.text == "First paragraph.\n\nSecond paragraph."
@@ -382,10 +381,10 @@ def test_a_block_camera_overrides_the_viewers(study_dir: Path) -> None:
         "camera_look_at": [0.5, -0.4, 0.8],
     }
     study = load_definition(write(study_dir, doc))
-    assert study.block("row").camera == BlockCameraDef((1.0, -0.4, 1.2), (0.5, -0.4, 0.8))
-    assert study.camera_of("row") == ((1.0, -0.4, 1.2), (0.5, -0.4, 0.8))
+    assert study.block("row").camera == Camera((1.0, -0.4, 1.2), (0.5, -0.4, 0.8))
+    assert study.camera_of("row") == Camera((1.0, -0.4, 1.2), (0.5, -0.4, 0.8))
     assert study.block("cubes").camera is None
-    assert study.camera_of("cubes") == (study.viewer.camera_position, study.viewer.camera_look_at)
+    assert study.camera_of("cubes") == study.viewer.camera
     plain = load_definition(write(study_dir, CUSTOM, "plain.toml"))
     assert plain.hash != study.hash  # a block camera is content
 

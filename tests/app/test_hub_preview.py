@@ -5,23 +5,24 @@ from __future__ import annotations
 import numpy as np
 
 from app.study.enrolment import new_token
+from app.viewer.camera import Camera
 from app.viewer.hub import PREVIEW_PREFIX, PlaybackHub, ViewState, is_preview_token, new_preview_id
 from tests.app.test_hub import FakeClient, Recorder, rest, samples
 
-CAMERA = ((1.0, 2.0, 3.0), (0.5, 0.5, 0.9))
+CAMERA = Camera((1.0, 2.0, 3.0), (0.5, 0.5, 0.9))
 
 
 class PreviewClient(FakeClient):
     def __init__(self) -> None:
         super().__init__()
         self.paths: list[np.ndarray | None] = []
-        self.cameras: list[tuple] = []
+        self.cameras: list[Camera] = []
 
     def show_path(self, points: np.ndarray | None) -> None:
         self.paths.append(None if points is None else points.copy())
 
-    def set_camera(self, position: tuple, look_at: tuple) -> None:
-        self.cameras.append((tuple(position), tuple(look_at)))
+    def set_camera(self, camera: Camera) -> None:
+        self.cameras.append(camera)
 
 
 def make_hub(recorder: Recorder, asked: list[str], *, require_viewer: bool = True) -> PlaybackHub:
@@ -91,7 +92,7 @@ def test_path_and_camera_reach_new_and_attached_viewers() -> None:
     assert client.cameras == [CAMERA]
     hub.show(preview, ViewState(layout="row", arm_wxyz=np.ones((7, 4)), path=path, camera=CAMERA))
     assert len(client.paths) == 1 and client.cameras == [CAMERA]  # unchanged: not resent
-    other = ((2.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    other = Camera((2.0, 0.0, 1.0), (0.0, 0.0, 0.0))
     hub.play(
         preview,
         play_id=0,

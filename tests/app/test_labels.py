@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from app.study.definition_loader import load_definition
+from app.viewer.camera import Camera
 from app.viewer.labels import (
     LABEL_ASPECT,
     LABEL_LIFT,
@@ -48,7 +49,6 @@ STUDY_FILES = sorted(
 # The 3D pane of a 1400 x 850 window (the study page's panel takes 22rem); tile heights are
 # shares of the view's height, so they hold for any window (the vertical field of view is fixed).
 VIEW_PX = (1048, 850)
-Camera = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
 def shown_tables() -> list[tuple[str, str, Camera]]:
@@ -78,7 +78,7 @@ def checked_views() -> list[tuple[str, str, Camera]]:
 
 def tile_problems(layout: Layout, camera: Camera) -> list[str]:
     """What is wrong with each tile of this layout seen from this camera (empty: nothing)."""
-    position, look_at = camera
+    position, look_at = camera.position, camera.look_at
     width, height = VIEW_PX
     spots = label_spots(layout, position, look_at)
     right, away = view_axes(position, look_at)
@@ -172,7 +172,8 @@ def test_tiles_read_the_same_wherever_they_lie() -> None:
     width, height = VIEW_PX
     for block in definition.blocks:
         layout = load_layout(block.layout)
-        position, look_at = definition.camera_of(block.name)
+        camera = definition.camera_of(block.name)
+        position, look_at = camera.position, camera.look_at
         right, away = view_axes(position, look_at)
         spots: dict[int, LabelSpot] = label_spots(layout, position, look_at)
         on_table = {i: s for i, s in spots.items() if not s.on_top}
@@ -193,8 +194,8 @@ def test_tiles_read_the_same_wherever_they_lie() -> None:
 def test_a_hidden_tile_is_found() -> None:
     """The check itself: a tile put right behind an object (seen from its camera) is hidden."""
     layout = load_layout("uncluttered-row")
-    camera: Camera = ((1.2, -0.45, 1.6), (0.4, -0.45, 1.1))
-    position, look_at = camera
+    camera = Camera((1.2, -0.45, 1.6), (0.4, -0.45, 1.1))
+    position, look_at = camera.position, camera.look_at
     right, away = view_axes(position, look_at)
     obj = layout.objects[0]
     behind = world_centre(obj.position)[:2] + 0.04 * away

@@ -38,13 +38,14 @@ from app.models import Event, Ranking, SectionPlay, Trial
 from app.simulate import viewer_client
 from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime, build_runtime
+from app.viewer.camera import Camera
 from app.viewer.hub import is_preview_token
 from app.viewer.previews import PreviewRegistry
 from planners import BASE_HEIGHT_IN_WORLD, clutteredness, load_layout
 from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY, serve_in_thread, with_viewer
 
 T0 = datetime(2026, 1, 5, 12, 0, 0, tzinfo=UTC)
-FALLBACK = ReplayCamera((1.0, 0.0, 1.5), (0.0, 0.0, 1.0), source="study")
+FALLBACK = ReplayCamera(Camera((1.0, 0.0, 1.5), (0.0, 0.0, 1.0)), source="study")
 
 
 def at(seconds: float) -> datetime:
@@ -117,19 +118,19 @@ def test_the_preview_playback_draws_the_path_and_plays_each_section(
 
 def test_the_replay_camera_is_the_newest_logged_up_to_the_sections_end() -> None:
     poses = [
-        CameraPose(at(0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)),
-        CameraPose(at(20), (3.0, 3.0, 3.0), (0.0, 0.0, 0.0)),  # during section 2
-        CameraPose(at(8), (2.0, 2.0, 2.0), (0.0, 0.0, 0.0)),  # before section 1 (any order)
-        CameraPose(at(60), (9.0, 9.0, 9.0), (0.0, 0.0, 0.0)),  # after everything
+        CameraPose(at(0), Camera((1.0, 1.0, 1.0), (0.0, 0.0, 0.0))),
+        CameraPose(at(20), Camera((3.0, 3.0, 3.0), (0.0, 0.0, 0.0))),  # during section 2
+        CameraPose(at(8), Camera((2.0, 2.0, 2.0), (0.0, 0.0, 0.0))),  # before section 1
+        CameraPose(at(60), Camera((9.0, 9.0, 9.0), (0.0, 0.0, 0.0))),  # after everything
     ]
     first = PlayTimes(at(9), at(10), at(15))
     second = PlayTimes(at(16), at(17), at(22))
-    assert camera_during(poses, first, FALLBACK).position == (2.0, 2.0, 2.0)
-    assert camera_during(poses, second, FALLBACK).position == (3.0, 3.0, 3.0)
+    assert camera_during(poses, first, FALLBACK).camera.position == (2.0, 2.0, 2.0)
+    assert camera_during(poses, second, FALLBACK).camera.position == (3.0, 3.0, 3.0)
     chosen = camera_during(poses, second, FALLBACK)
     assert chosen.source == "logged" and chosen.logged_at == at(20)
     unfinished = PlayTimes(at(16), at(17), None)  # watched up to its start
-    assert camera_during(poses, unfinished, FALLBACK).position == (2.0, 2.0, 2.0)
+    assert camera_during(poses, unfinished, FALLBACK).camera.position == (2.0, 2.0, 2.0)
     assert camera_during(poses, None, FALLBACK) is FALLBACK  # never played
     early = PlayTimes(at(-5), at(-4), at(-1))
     assert camera_during(poses, early, FALLBACK) is FALLBACK  # nothing logged yet
@@ -140,7 +141,7 @@ def test_camera_details_are_read_defensively() -> None:
     poses = camera_poses(
         [(at(0), good), (at(1), {"position": [1, 2]}), (at(2), {"look_at": "x"}), (at(3), [])]
     )
-    assert poses == [CameraPose(at(0), (1.0, 2.0, 3.0), (0.0, 0.0, 1.0))]
+    assert poses == [CameraPose(at(0), Camera((1.0, 2.0, 3.0), (0.0, 0.0, 1.0)))]
 
 
 def test_rankings_become_labels_section_by_section() -> None:
@@ -315,14 +316,14 @@ def test_a_replay_shows_the_participants_sections_and_rankings(client: TestClien
         replay = load_replay(session, runtime, token, position)
         with pytest.raises(PreviewNotFound):
             load_replay(session, runtime, "nobody", 0)
-    assert [s.camera.position for s in replay.sections] == [
+    assert [s.camera.camera.position for s in replay.sections] == [
         (1.1, -0.4, 1.6),
         (1.2, -0.2, 1.7),
-        runtime.definition.viewer.camera_position,
+        runtime.definition.viewer.camera.position,
     ]
     assert replay.sections[0].ranking == (2, 1, 3) and replay.sections[1].ranking is None
     initial, sections = replay_playback(replay)
-    assert initial.camera == ((1.1, -0.4, 1.6), (0.4, -0.4, 0.9)) and initial.path is None
+    assert initial.camera == Camera((1.1, -0.4, 1.6), (0.4, -0.4, 0.9)) and initial.path is None
     assert sections[1].ranking_after == (2, 1, 3)
 
     csrf = sign_in(client)

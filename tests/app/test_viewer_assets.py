@@ -240,13 +240,14 @@ def test_viser_recomputes_glb_normals_and_shades_meshes_without_normals_flat():
 
 
 def test_the_viewer_opens_at_a_camera_named_in_its_url() -> None:
+    from app.viewer.camera import Camera
     from app.viewer.relay import camera_query
 
-    assert camera_query((0.95, -0.44, 1.25), (0.5, -0.44, 0.8)) == (
+    assert camera_query(Camera((0.95, -0.44, 1.25), (0.5, -0.44, 0.8))) == (
         "?initialCameraPosition=0.9500,-0.4400,1.2500"
         "&initialCameraLookAt=0.5000,-0.4400,0.8000&initialCameraUp=0,0,1"
     )
     with pytest.raises(ValueError, match="3 numbers each"):
-        camera_query((1.0, 2.0), (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+        camera_query(Camera((1.0, 2.0), (0.0, 0.0, 0.0)))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="3 numbers each"):
-        camera_query((1.0, 2.0, "3"), (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+        camera_query(Camera((1.0, 2.0, "3"), (0.0, 0.0, 0.0)))  # type: ignore[arg-type]

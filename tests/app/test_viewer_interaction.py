@@ -23,6 +23,7 @@ from PIL import Image
 
 from app.simulate import viewer_client
 from app.study.definition import ANTIALIAS_CHOICES
+from app.viewer.camera import Camera
 from app.viewer.client_bundle import LOADER_ID
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import (
@@ -248,7 +249,7 @@ def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) 
 
 
 def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
-    spec = locked_rig.server.camera
+    spec = locked_rig.server.camera.camera
     nudged = (spec.position[0] + 0.001, spec.position[1], spec.position[2])  # within tolerance
     moved = (spec.position[0] - 0.4, spec.position[1] + 0.3, spec.position[2])
 
@@ -280,27 +281,27 @@ def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Ri
     camera is put back there, not at the study's [viewer] camera."""
     layout = load_layout(LAYOUT)
     rest = locked_rig.hub.snapshot("known-a")[0].arm_wxyz  # type: ignore[index]
-    block_camera = ((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
+    block_camera = Camera((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
     moved = (1.5, 0.2, 1.0)
 
     async def scenario() -> tuple[list, list]:
         ws, _ = await attach(locked_rig, "known-a")
         locked_rig.hub.show("known-a", ViewState(layout, rest, camera=block_camera))
-        shown = await ws.receive_through(camera_moved_to(block_camera[0]), WAIT_S)
-        await ws.send(viewer_client.camera_message(*block_camera))
-        await ws.send(viewer_client.camera_message(moved, block_camera[1]))
-        after_move = await ws.receive_through(camera_moved_to(block_camera[0]), WAIT_S)
+        shown = await ws.receive_through(camera_moved_to(block_camera.position), WAIT_S)
+        await ws.send(viewer_client.camera_message(block_camera.position, block_camera.look_at))
+        await ws.send(viewer_client.camera_message(moved, block_camera.look_at))
+        after_move = await ws.receive_through(camera_moved_to(block_camera.position), WAIT_S)
         await ws.close()
         return camera_commands(shown), camera_commands(after_move)
 
     shown, after_move = asyncio.run(scenario())
     for commands in (shown, after_move):
         positions = [m["position"] for m in commands if m["type"] == "SetCameraPositionMessage"]
-        assert positions and np.allclose(positions[-1], block_camera[0])
+        assert positions and np.allclose(positions[-1], block_camera.position)
 
 
 def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
-    spec = locked_rig.server.camera
+    spec = locked_rig.server.camera.camera
 
     async def scenario() -> viewer_client.ServerMessage:
         ws = await viewer_client.open_viewer(locked_rig.url("known-a"))
@@ -317,20 +318,20 @@ def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
 
 
 def test_camera_drift_tolerance() -> None:
-    spec = LOCKED
+    spec = LOCKED.camera
     x, y, z = spec.position
     ax, ay, az = spec.look_at
     distance = float(np.linalg.norm(np.subtract(spec.look_at, spec.position)))
-    assert not camera_drifted(spec, spec.position, spec.look_at)
-    assert not camera_drifted(spec, (x + 0.002, y, z), spec.look_at)
-    assert camera_drifted(spec, (x + 0.01, y, z), spec.look_at)
+    assert not camera_drifted(spec, spec)
+    assert not camera_drifted(spec, Camera((x + 0.002, y, z), spec.look_at))
+    assert camera_drifted(spec, Camera((x + 0.01, y, z), spec.look_at))
     # Turning in place swings look_at sideways by distance * tan(angle).
     for degrees, drifted in ((1.0, True), (0.2, False)):
         turned = (ax, ay + distance * np.tan(np.radians(degrees)), az)
-        assert camera_drifted(spec, spec.position, turned) is drifted
+        assert camera_drifted(spec, Camera(spec.position, turned)) is drifted
     # Sliding the orbit point along the line of sight changes nothing on screen.
-    beyond = tuple(np.add(spec.look_at, np.subtract(spec.look_at, spec.position)))
-    assert not camera_drifted(spec, spec.position, beyond)
+    bx, by, bz = np.add(spec.look_at, np.subtract(spec.look_at, spec.position))
+    assert not camera_drifted(spec, Camera(spec.position, (bx, by, bz)))
 
 
 def test_the_camera_throttle_reports_first_and_last() -> None:
@@ -415,7 +416,7 @@ def test_label_tiles_cover_no_other_object() -> None:
 
     for name in (LAYOUT, "cluttered-tools"):
         layout = load_layout(name)
-        camera = CameraSpec((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
+        camera = Camera((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
         spots = {i: s for i, s in label_spots(layout, camera).items() if not s.on_top}
         right, away = view_axes(camera)
         xy = {o.id: o.position[:2] for o in layout.objects}
@@ -523,16 +524,16 @@ def test_a_preview_viewer_reports_nothing_and_keeps_a_free_camera(bare_assets: R
     hub.start()
     preview = new_preview_id()
     path = np.linspace((0.2, -0.6, 1.0), (0.5, -0.3, 0.8), 10)
-    camera = ((1.9, -0.2, 1.4), (0.5, -0.4, 0.9))
+    camera = Camera((1.9, -0.2, 1.4), (0.5, -0.4, 0.9))
     hub.show(preview, ViewState(layout, rest, path=path, camera=camera))
     rig = Rig(server, hub, picks, cameras)
     moved = ((1.0, 1.0, 2.0), (0.0, 0.0, 0.5))
 
     def at_preview_camera(m: viewer_client.ServerMessage) -> bool:
-        return m["type"] == "SetCameraPositionMessage" and tuple(m["position"]) == camera[0]
+        return m["type"] == "SetCameraPositionMessage" and tuple(m["position"]) == camera.position
 
     def at_preview_look_at(m: viewer_client.ServerMessage) -> bool:  # (sent after the position)
-        return m["type"] == "SetCameraLookAtMessage" and tuple(m["look_at"]) == camera[1]
+        return m["type"] == "SetCameraLookAtMessage" and tuple(m["look_at"]) == camera.look_at
 
     async def scenario() -> tuple[list, list]:
         ws = await viewer_client.open_viewer(rig.url(preview))

@@ -59,7 +59,8 @@ def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str
     definition = load_definition(CLUTTERED_STUDY)
     assert definition.practice is not None and definition.practice.block == "cluttered"
     layout = load_layout(definition.block("cluttered").layout)
-    position, look_at = definition.camera_of("cluttered")
+    camera = definition.camera_of("cluttered")
+    position, look_at = camera.position, camera.look_at
 
     favicon = httpx.get(f"{cluttered_server}/favicon.ico")
     assert favicon.status_code == 200 and favicon.headers["content-type"].startswith("image/")

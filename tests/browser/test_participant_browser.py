@@ -63,7 +63,7 @@ def test_a_participant_takes_the_study_in_chromium(
     from app.study.definition_loader import load_definition
 
     definition = load_definition(settings.definition)
-    camera = definition.viewer
+    camera = definition.viewer.camera
     layout = load_layout(definition.blocks[0].layout)
     for old in ARTIFACTS.glob("0*.png"):  # this test's screenshots (other tests keep theirs)
         old.unlink()
@@ -133,9 +133,7 @@ def test_a_participant_takes_the_study_in_chromium(
     order = [3, 1, 5, 2, 4]
     for rank, object_id in enumerate(order, start=1):
         p_world = layout.by_id(object_id).position + np.array([0, 0, BASE_HEIGHT_IN_WORLD])
-        x, y = screen_point(
-            p_world, camera.camera_position, camera.camera_look_at, box["width"], box["height"]
-        )
+        x, y = screen_point(p_world, camera.position, camera.look_at, box["width"], box["height"])
         page.mouse.click(box["x"] + x, box["y"] + y)
         page.wait_for_function(
             "(id) => [...document.querySelectorAll('#ranking select')].some(s => s.value == id)",

@@ -11,6 +11,7 @@ import pytest
 
 from app.simulate.chromium import CHROMIUM
 from app.study.definition_loader import load_definition
+from app.viewer.camera import Camera
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, Layout, load_layout
@@ -34,14 +35,14 @@ pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
 
 
-def objects_in_place(png: bytes, layout: Layout, camera: tuple) -> int:
+def objects_in_place(png: bytes, layout: Layout, camera: Camera) -> int:
     """How many objects show their colour where `camera` projects the middle of their side
     that faces it (in this screenshot's size)."""
     from PIL import Image
 
     rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
     height, width = rgb.shape[:2]
-    position, look_at = camera
+    position, look_at = camera.position, camera.look_at
     found = 0
     for obj in layout.objects:
         centre = world_from_base(obj.position)
@@ -73,8 +74,8 @@ def test_a_replay_plays_from_the_participants_camera(cluttered_server: str, brow
     definition = load_definition(CLUTTERED_STUDY)
     layout = load_layout(definition.block("cluttered").layout)
     theirs = definition.camera_of("cluttered")
-    overview = (definition.viewer.camera_position, definition.viewer.camera_look_at)
-    assert not np.allclose(theirs[0], overview[0])  # the test tells the two apart
+    overview = definition.viewer.camera
+    assert not np.allclose(theirs.position, overview.position)  # the test tells the two apart
 
     participant = browser.new_context(viewport=VIEWPORT)
     page = participant.new_page()

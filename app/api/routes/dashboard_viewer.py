@@ -81,7 +81,7 @@ def preview_page(
         preview=preview,
         preview_id=entry.preview_id if entry else None,
         viewer_on=_viewer_on(request),
-        camera_query=camera_query(*preview.camera) if preview else "",
+        camera_query=camera_query(preview.camera) if preview else "",
         labels_of=labels_of,
         xi_words=XI_VARIANT_WORDS,
         problem=problem,
@@ -120,7 +120,7 @@ def replay_page(
         preview=replay.preview,
         preview_id=entry.preview_id,
         viewer_on=_viewer_on(request),
-        camera_query=camera_query(*initial.camera) if initial.camera else "",
+        camera_query=camera_query(initial.camera) if initial.camera else "",
         labels_of=labels_of,
     )
 

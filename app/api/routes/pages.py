@@ -239,6 +239,6 @@ async def study_page(token: str, db: DatabaseDep, runtime: RuntimeDep) -> HTMLRe
         )
     camera = runtime.definition.camera_of(block) if block else None
     return HTMLResponse(
-        _page("study.html", TOKEN=token, CAMERA=camera_query(*camera) if camera else ""),
+        _page("study.html", TOKEN=token, CAMERA=camera_query(camera) if camera else ""),
         headers=NO_INDEX,
     )
