@@ -18,7 +18,7 @@ from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
 from app import crud
-from app.experimenter.pseudonym import row_id
+from app.experimenter.pseudonym import key_of_pseudonym
 from app.models import (
     Answer,
     AuditEntry,
@@ -149,14 +149,14 @@ def find_token(session: Session, *, token_or_external_id: str) -> str:
         raise ActionRefused("give the participant's token, participant id or external id")
     # External ids are stored as "PARAMETER:value" (e.g. "PROLIFIC_PID:5f3c..."); either works.
     escaped = key.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-    by_id = row_id(key)  # both an id and someone's external id: refused below, as ambiguous
+    by_key = key_of_pseudonym(key)  # also an external id: refused below, as ambiguous
     tokens = list(
         session.scalars(
             select(Participant.token).where(
                 (Participant.token == key)
                 | (Participant.external_id == key)
                 | Participant.external_id.like(f"%:{escaped}", escape="\\")
-                | (Participant.id == (by_id if by_id is not None else -1))
+                | (Participant.id == (by_key if by_key is not None else -1))
             )
         )
     )

@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 
 from app.experimenter.columns import PARTICIPANT_COLUMNS, response_columns
 from app.experimenter.preview import STUDY_XI_VARIANT
-from app.experimenter.pseudonym import participant_id
+from app.experimenter.pseudonym import pseudonym_of
 from app.experimenter.scores import balanced_distance_table, score_with_table
 from app.models import Answer, Event, Participant, Ranking, SectionPlay, Trial
 from app.study.definition import DECLINED_SUFFIX, PREFER_NOT_TO_SAY
@@ -259,7 +259,7 @@ def response_rows(facts: StudyFacts, data: ParticipantData) -> Iterator[dict[str
             scored = score_with_table(ids, trial.target_id, table) if table else None
             play = plays.get(ranking.section)
             row: dict[str, Any] = {
-                "participant_id": participant_id(participant.id),
+                "participant_id": pseudonym_of(participant.id),
                 "kind": kind,
                 "is_pilot": kind == ParticipantKind.PILOT,
                 "is_simulated": kind == ParticipantKind.SIMULATED,
@@ -318,7 +318,7 @@ def participant_row(
         else None
     )
     row: dict[str, Any] = {
-        "participant_id": participant_id(participant.id),
+        "participant_id": pseudonym_of(participant.id),
         "kind": participant.kind,
         "status": participant.status,
         "excluded": participant.excluded_at is not None,
@@ -359,15 +359,15 @@ def participant_row(
     return row
 
 
-def event_rows(session: Session, participant_ids: Sequence[int]) -> Iterator[dict[str, Any]]:
-    """events.csv rows of these participants, in time order per participant."""
+def event_rows(session: Session, participant_keys: Sequence[int]) -> Iterator[dict[str, Any]]:
+    """events.csv rows of the participants with these database keys, in time order each."""
     for event in session.scalars(
         select(Event)
-        .where(Event.participant_id.in_(participant_ids))
+        .where(Event.participant_id.in_(participant_keys))
         .order_by(Event.participant_id, Event.at, Event.id)
     ):
         yield {
-            "participant_id": participant_id(event.participant_id),
+            "participant_id": pseudonym_of(event.participant_id),
             "at": event.at,
             "kind": event.kind,
             "detail": event.detail,
@@ -400,7 +400,7 @@ def load_frames(session: Session, runtime: StudyRuntime) -> tuple[Any, Any]:
             responses.extend(response_rows(facts, data))
             participants.append(
                 {
-                    "participant_id": participant_id(participant.id),
+                    "participant_id": pseudonym_of(participant.id),
                     "kind": participant.kind,
                     "status": participant.status,
                     "excluded": participant.excluded_at is not None,

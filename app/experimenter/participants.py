@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from app.experimenter.overview import activity_bucket
 from app.experimenter.progress import progress_words
-from app.experimenter.pseudonym import participant_id, row_id
+from app.experimenter.pseudonym import key_of_pseudonym, pseudonym_of
 from app.models import Participant
 from app.study.flow import Step
 from app.vocabulary import STATUS_ALIASES, Activity, ParticipantKind, ParticipantStatus
@@ -86,7 +86,7 @@ class ParticipantRow:
     @property
     def pseudonym(self) -> str:
         """The id the exports know them by, e.g. "P00021"."""
-        return participant_id(self.id)
+        return pseudonym_of(self.id)
 
     @property
     def flags(self) -> tuple[str, ...]:
@@ -137,7 +137,7 @@ def _conditions(
     if query.search:
         text = query.search.strip()
         escaped = text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-        number = row_id(text)
+        number = key_of_pseudonym(text)
         conditions.append(
             or_(
                 Participant.external_id.ilike(f"%{escaped}%", escape="\\"),

@@ -18,7 +18,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.experimenter.exposure import MotionCut, motion_cuts
-from app.experimenter.pseudonym import participant_id as participant_pseudonym
+from app.experimenter.pseudonym import pseudonym_of
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
 from app.viewer.camera import Camera, Vec3
@@ -379,12 +379,12 @@ def camera_poses(events: Iterable[tuple[datetime, dict]]) -> list[CameraPose]:
 def load_replay(session: Session, runtime: StudyRuntime, token: str, position: int) -> Replay:
     """What participant `token` saw on trial `position` (reads only); PreviewNotFound if the
     participant or trial does not exist."""
-    participant_id = session.scalar(select(Participant.id).where(Participant.token == token))
-    if participant_id is None:
+    participant_key = session.scalar(select(Participant.id).where(Participant.token == token))
+    if participant_key is None:
         raise PreviewNotFound("unknown participant token")
     trial = session.execute(
         select(Trial.id, Trial.block, Trial.target_id, Trial.planner, Trial.is_practice).where(
-            Trial.participant_id == participant_id, Trial.position == position
+            Trial.participant_id == participant_key, Trial.position == position
         )
     ).one_or_none()
     if trial is None:
@@ -411,7 +411,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
         rankings[ranked.section] = ranked.ranking  # the newest one of a section wins
     events = session.execute(
         select(Event.at, Event.detail)
-        .where(Event.participant_id == participant_id, Event.kind == EventKind.CAMERA_CHANGED)
+        .where(Event.participant_id == participant_key, Event.kind == EventKind.CAMERA_CHANGED)
         .order_by(Event.at, Event.id)
     )
     poses = camera_poses((row.at, row.detail) for row in events)
@@ -428,7 +428,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
             poses=poses,
             fallback=study_camera(runtime, trial.block),
         ),
-        pseudonym=participant_pseudonym(participant_id),
+        pseudonym=pseudonym_of(participant_key),
     )
 
 

@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, selectinload
 
 from app.experimenter.progress import progress_words
-from app.experimenter.pseudonym import participant_id
+from app.experimenter.pseudonym import pseudonym_of
 from app.models import Answer, Event, Participant, Trial
 from app.study.definition import QuestionDef
 from app.study.runtime import StudyRuntime
@@ -113,7 +113,7 @@ class ParticipantDetail:
     @property
     def pseudonym(self) -> str:
         """The id the exports know them by, e.g. "P00021"."""
-        return participant_id(self.id)
+        return pseudonym_of(self.id)
 
 
 def ranked_objects(layout: Layout, ranking: list[int], target_id: int) -> tuple[RankedObject, ...]:

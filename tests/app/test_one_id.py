@@ -14,7 +14,7 @@ from sqlalchemy import select
 from app.core.db import Database
 from app.experimenter import actions
 from app.experimenter.export import write_export
-from app.experimenter.pseudonym import participant_id, row_id
+from app.experimenter.pseudonym import key_of_pseudonym, pseudonym_of
 from app.models import Participant
 from app.simulate.bot import walk
 from tests.app.admin_session import sign_in
@@ -24,7 +24,7 @@ def _ids(db: Database) -> dict[str, str]:
     """token -> pseudonym, from the stored row ids."""
     with db.read() as session:
         rows = session.execute(select(Participant.token, Participant.id)).all()
-    return {token: participant_id(number) for token, number in rows}
+    return {token: pseudonym_of(number) for token, number in rows}
 
 
 @pytest.mark.parametrize(
@@ -34,9 +34,9 @@ def _ids(db: Database) -> dict[str, str]:
      ("PROLIFIC_PID:5f3", None)],
 )  # fmt: skip
 def test_a_pseudonym_names_a_row_id(text: str, number: int | None) -> None:
-    assert row_id(text) == number
+    assert key_of_pseudonym(text) == number
     if number is not None:
-        assert row_id(participant_id(number)) == number
+        assert key_of_pseudonym(pseudonym_of(number)) == number
 
 
 def test_the_dashboard_and_the_export_know_a_person_by_the_same_id(
