@@ -108,11 +108,12 @@ def request_play(
     *,
     runtime: StudyRuntime,
     participant: Row,
-    trial: int,
+    position: int,
     section: int,
     process: str | None = None,
 ) -> PlayOrder | None:
-    """Record the request of the section the participant is due to watch, played by `process`.
+    """Record the request of the section (of the trial at schedule `position`) the participant
+    is due to watch, played by `process`.
 
     Returns the order to start with `start_playback` after the commit (the player's callbacks
     need the row), or None when the section is already queued or playing (a repeat).
@@ -122,9 +123,9 @@ def request_play(
     interrupted, and played again here. Should the other process still be playing it, its
     milestones name a play that is gone and are ignored.
     """
-    _require_step(runtime, participant, Step(StepKind.PLAY, trial, section))
-    row = trial_at(session, participant.id, trial)
-    existing = crud.get_play(session, trial_id=row.id, section=section)
+    _require_step(runtime, participant, Step(StepKind.PLAY, position, section))
+    trial = trial_at(session, participant.id, position)
+    existing = crud.get_play(session, trial_id=trial.id, section=section)
     if existing is not None:
         if existing.ended_at is not None or not played_elsewhere(existing.process, process):
             return None  # already queued or playing: the player holds it
@@ -133,12 +134,12 @@ def request_play(
             session,
             participant_id=participant.id,
             kind=EventKind.PLAYBACK_INTERRUPTED,
-            detail={"trial": trial, "section": section, "reason": "moved to another process"},
+            detail={"trial": position, "section": section, "reason": "moved to another process"},
         )
-    motion = runtime.motion(row.block, row.target_id, row.planner)
+    motion = runtime.motion(trial.block, trial.target_id, trial.planner)
     play_id = crud.create_play(
         session,
-        trial_id=row.id,
+        trial_id=trial.id,
         section=section,
         fractions=motion.play_fractions(section),
         process=process,
@@ -147,15 +148,15 @@ def request_play(
         session,
         participant_id=participant.id,
         kind=EventKind.PLAYBACK_REQUESTED,
-        detail={"trial": trial, "section": section},
+        detail={"trial": position, "section": section},
     )
     return PlayOrder(
         token=participant.token,
         play_id=play_id,
         view=ViewState(
-            layout=runtime.layouts[row.block],
+            layout=runtime.layouts[trial.block],
             arm_wxyz=motion.rest_before(section),
-            camera=runtime.definition.camera_of(row.block),
+            camera=runtime.definition.camera_of(trial.block),
         ),
         arm_wxyz=motion.section_samples(section),
     )
@@ -180,7 +181,7 @@ def submit_ranking(
     *,
     runtime: StudyRuntime,
     participant: Row,
-    trial: int,
+    position: int,
     section: int,
     ranking: list[int],
     client_response_time_ms: int | None,
@@ -191,21 +192,21 @@ def submit_ranking(
     Resending the stored ranking (or the same idempotency key) returns it again; anything else
     for a step that is not the current one is a StepConflict.
     """
-    row = trial_at(session, participant.id, trial)
-    stored = crud.get_ranking(session, trial_id=row.id, section=section)
+    trial = trial_at(session, participant.id, position)
+    stored = crud.get_ranking(session, trial_id=trial.id, section=section)
     if stored is not None:
         return _already_stored(
-            _ranking_fields(trial, stored),
+            _ranking_fields(position, stored),
             same_body=stored.ranking == ranking,
             same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
-            what=f"ranking of trial {trial}, section {section}",
+            what=f"ranking of trial {position}, section {section}",
         )
-    _require_step(runtime, participant, Step(StepKind.RANK, trial, section))
-    _validate_ranking(runtime, row.block, ranking)
+    _require_step(runtime, participant, Step(StepKind.RANK, position, section))
+    _validate_ranking(runtime, trial.block, ranking)
     now = utcnow()
     response_ms = _ms_since(participant.step_started_at, now)
     fields = {
-        "trial": trial,
+        "trial": position,
         "section": section,
         "ranking": ranking,
         "submitted_at": now,
@@ -213,7 +214,7 @@ def submit_ranking(
     }
     crud.create_ranking(
         session,
-        trial_id=row.id,
+        trial_id=trial.id,
         section=section,
         ranking=ranking,
         submitted_at=now,
@@ -239,13 +240,13 @@ def _already_stored(kept: dict[str, Any], *, same_body: bool, same_key: bool, wh
     raise SubmissionConflict(f"the {what} was given already; it is kept", stored=kept)
 
 
-def _ranking_fields(trial: int, row: Row) -> dict[str, Any]:
+def _ranking_fields(position: int, ranking: Row) -> dict[str, Any]:
     return {
-        "trial": trial,
-        "section": row.section,
-        "ranking": row.ranking,
-        "submitted_at": row.submitted_at,
-        "response_time_ms": row.response_time_ms,
+        "trial": position,
+        "section": ranking.section,
+        "ranking": ranking.ranking,
+        "submitted_at": ranking.submitted_at,
+        "response_time_ms": ranking.response_time_ms,
     }
 
 
@@ -352,11 +353,11 @@ def submit_answer(
     return Stored(fields, created=True)
 
 
-def _answer_fields(row: Row) -> dict[str, Any]:
+def _answer_fields(answer: Row) -> dict[str, Any]:
     return {
-        "step": row.step_index,
-        "kind": row.kind,
-        "value": row.value,
-        "submitted_at": row.submitted_at,
-        "response_time_ms": row.response_time_ms,
+        "step": answer.step_index,
+        "kind": answer.kind,
+        "value": answer.value,
+        "submitted_at": answer.submitted_at,
+        "response_time_ms": answer.response_time_ms,
     }

@@ -207,7 +207,7 @@ async def play_section(
                 session,
                 runtime=runtime,
                 participant=participant,
-                trial=body.trial,
+                position=body.trial,
                 section=body.section,
                 process=process,
             )
@@ -237,7 +237,7 @@ async def submit_ranking(
                 session,
                 runtime=runtime,
                 participant=participant,
-                trial=body.trial,
+                position=body.trial,
                 section=body.section,
                 ranking=body.ranking,
                 client_response_time_ms=body.client_response_time_ms,
