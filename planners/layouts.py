@@ -3,13 +3,13 @@
 File format (all positions in the Baxter base frame, metres)::
 
     {"name": "uncluttered-row", "description": "...", "frame": "base",
-     "objects": [{"id": 1, "label": "A", "name": "red block", "shape": "cube",
+     "objects": [{"id": 1, "label": "A", "name": "red cube", "shape": "cube",
                   "color": "#D55E00", "position": [0.52, -0.06, -0.15]}, ...],
      "targets": [1, 2, 3, 4, 5]}
 
 ``label`` is the short mark shown on the object in the 3D view (and in ranking lists): the
 shipped layouts use letters, since ranks are numbers; an optional ``name`` says what the object
-is ("red block"; default: the label). The optional ``targets`` lists the ids the robot may
+is ("red cube"; default: the label). The optional ``targets`` lists the ids the robot may
 reach for in a study (default: every object).
 
 A layout is looked up by name (``"uncluttered-row"`` -> ``uncluttered_row.json``) or loaded from

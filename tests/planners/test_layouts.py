@@ -21,7 +21,7 @@ def test_the_row_loads() -> None:
     assert layout.name == "uncluttered-row" and layout.description
     assert layout.ids == (1, 2, 3, 4, 5)
     assert [o.label for o in layout.objects] == ["A", "B", "C", "D", "E"]  # numbers are ranks
-    names = ["red block", "blue block", "green block", "orange block", "pink block"]
+    names = ["red cube", "blue cube", "green cube", "orange cube", "pink cube"]
     assert [o.name for o in layout.objects] == names
     assert {o.shape for o in layout.objects} == {"cube"}
     assert len({o.color.lower() for o in layout.objects}) == 5
@@ -65,9 +65,9 @@ def test_the_cluttered_tool_layout_loads() -> None:
 def test_cluttered_names_match_shapes_and_colours_differ() -> None:
     layout = load_layout("cluttered-tools")
     for o in layout.objects:
-        assert o.name.endswith({"cube": " block", "cylinder": " can"}[o.shape]), o.name
+        assert o.name.endswith({"cube": " cube", "cylinder": " can"}[o.shape]), o.name
     shapes = [o.shape for o in layout.objects]
-    assert shapes.count("cube") == shapes.count("cylinder") == 10  # "10 blocks and 10 cans"
+    assert shapes.count("cube") == shapes.count("cylinder") == 10  # "10 cubes and 10 cans"
     assert len({o.name for o in layout.objects}) == 20
     labs = np.array([_lab(o.color) for o in layout.objects])
     delta = np.linalg.norm(labs[:, None] - labs[None], axis=2) + 1e3 * np.eye(20)

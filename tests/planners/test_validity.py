@@ -25,7 +25,7 @@ Z = -0.15
 
 def scene() -> Layout:
     objects = (
-        SceneObject(1, "A", "cube", "#000000", [0.5, 0.0, Z], name="block"),
+        SceneObject(1, "A", "cube", "#000000", [0.5, 0.0, Z], name="cube"),
         SceneObject(2, "B", "cylinder", "#111111", [0.5, -0.2, Z], name="can"),
         SceneObject(3, "T", "cube", "#222222", [0.8, 0.0, Z], name="target"),
     )
@@ -52,7 +52,7 @@ def test_a_path_through_an_object_fails_naming_it() -> None:
     assert check.min_clearance == pytest.approx(-OBJECT_SIZE / 2 - GRIPPER_CLEARANCE_RADIUS)
     np.testing.assert_allclose(check.closest_point, [0.5, 0.0, Z], atol=1e-3)
     (reason,) = check.failures
-    assert "enters object A (block)" in reason and "4.5 cm" in reason
+    assert "enters object A (cube)" in reason and "4.5 cm" in reason
 
 
 def test_grazing_a_cylinder_within_the_radius_fails() -> None:
