@@ -296,7 +296,7 @@ def wilson(successes: int, n: int) -> tuple[float, float]:
     return float(low), float(high)
 
 
-def describe(rows: pd.DataFrame) -> tuple[CellSummary, ...]:
+def cell_summaries(rows: pd.DataFrame) -> tuple[CellSummary, ...]:
     """One summary per block x planner x section present in the rows."""
     positions = rank_positions(rows)
     cells = []
@@ -835,7 +835,7 @@ def analyse(
         n_rankings=len(rows),
         n_participants=int(rows["participant_id"].nunique()),
         rows=rows,
-        descriptives=tuple(sorted(describe(rows), key=order)),
+        descriptives=tuple(sorted(cell_summaries(rows), key=order)),
         normality=tuple(sorted(normality_tests(rows), key=order)) if not rows.empty else (),
         h1=clutter_tests(rows, h1_blocks, sections, h2_planners),
         h2=planner_tests(rows, h2_planners, sections, h1_blocks),

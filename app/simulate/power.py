@@ -177,7 +177,7 @@ class StudyMotions:
     planner_order: tuple[str, ...] = ()  # the definition's planners (H2: first vs second)
 
 
-def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
+def analysed_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
     """Every analysed (block, target, planner) motion, seen up to each ranked cut.
 
     ``view`` "camera": each block's camera (world frame in the definition) turned into the base
@@ -573,7 +573,7 @@ def power_curves(
     params = params if params is not None else OBSERVERS[observer]
     if not isinstance(params, ObserverParams):
         raise ValueError(f"params must be ObserverParams, got {type(params).__name__}")
-    motions = study_motions(runtime, view=params.view)
+    motions = analysed_motions(runtime, view=params.view)
     size = runtime.definition.ranking_size
     rng = np.random.default_rng(seed)
     started = time.perf_counter()

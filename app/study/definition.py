@@ -205,7 +205,7 @@ class StudyDefinition:
         """The camera while this block's layout is shown: the block's own, else the study's."""
         return self.block(block_name).camera or self.viewer.camera
 
-    def sections_of(self, block_name: str) -> tuple[str, str]:
+    def sectioning_of(self, block_name: str) -> tuple[str, str]:
         """(section_cut, section_timing) of this block's motions: its own, else the study's."""
         block = self.block(block_name)
         return (

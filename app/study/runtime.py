@@ -107,7 +107,7 @@ def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:
 
 def block_timing(definition: StudyDefinition, block: str, rate_hz: float) -> Timing:
     """How this block's motions are timed and cut (the block's settings, else the study's)."""
-    section_cut, section_timing = definition.sections_of(block)
+    section_cut, section_timing = definition.sectioning_of(block)
     return Timing(
         rate_hz=rate_hz,
         n_sections=definition.n_sections,

@@ -36,7 +36,7 @@ def current_step(runtime: StudyRuntime, step_index: int) -> Step:
     return runtime.steps[min(step_index, len(runtime.steps) - 1)]
 
 
-def describe(step: Step) -> str:
+def describe_step(step: Step) -> str:
     """The step in words, for messages."""
     if step.kind == StepKind.DONE:
         return "'done' (the study is complete)"
@@ -60,7 +60,9 @@ def _require_step(runtime: StudyRuntime, participant: Row, wanted: Step) -> None
     check_active(runtime, participant)
     step = current_step(runtime, participant.step_index)
     if step != wanted:
-        raise StepConflict(f"this participant is at step {describe(step)}, not {describe(wanted)}")
+        raise StepConflict(
+            f"this participant is at step {describe_step(step)}, not {describe_step(wanted)}"
+        )
 
 
 def trial_at(session: Session, participant_id: int, position: int) -> Row:
@@ -272,7 +274,7 @@ def validate_draft(
     check_active(runtime, participant)
     step = current_step(runtime, participant.step_index)
     if step.kind != StepKind.RANK or step.trial is None:
-        raise StepConflict(f"this participant is at step {describe(step)}, not ranking")
+        raise StepConflict(f"this participant is at step {describe_step(step)}, not ranking")
     ids = [object_id for object_id in ranking if object_id is not None]
     if len(ranking) > runtime.definition.ranking_size or len(set(ids)) != len(ids):
         raise InvalidAnswer("a draft lists distinct object ids, at most one per rank")
@@ -306,13 +308,14 @@ def submit_answer(
             _answer_fields(stored),
             same_body=same_body,
             same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
-            what=f"answer to step {step_index} ({describe(step)})",
+            what=f"answer to step {step_index} ({describe_step(step)})",
         )
     check_active(runtime, participant)
     if step_index != participant.step_index:
         raise StepConflict(
             f"this participant is at step {participant.step_index} "
-            f"({describe(current_step(runtime, participant.step_index))}), not step {step_index}"
+            f"({describe_step(current_step(runtime, participant.step_index))}), "
+            f"not step {step_index}"
         )
     if step.kind not in ANSWER_STEPS:
         raise InvalidAnswer(

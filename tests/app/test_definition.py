@@ -395,7 +395,7 @@ def test_section_settings_default_to_the_published_study_and_blocks_override_the
     study = load_definition(write(study_dir, CUSTOM))
     assert (study.section_cut, study.section_timing) == ("waypoints", "rest_to_rest")
     assert (study.section_playback, study.min_section_duration) == ("continue", 0.75)
-    assert study.sections_of("row") == ("waypoints", "rest_to_rest")
+    assert study.sectioning_of("row") == ("waypoints", "rest_to_rest")
     assert not study.plays_from_start(1)
     doc = copy.deepcopy(CUSTOM)
     mutate(doc, "study.section_cut", "arc_length")
@@ -404,8 +404,8 @@ def test_section_settings_default_to_the_published_study_and_blocks_override_the
     mutate(doc, "blocks[1].section_timing", "continuous")
     mutate(doc, "blocks[1].section_cut", "time")
     changed = load_definition(write(study_dir, doc, "changed.toml"))
-    assert changed.sections_of("cubes") == ("arc_length", "rest_to_rest")
-    assert changed.sections_of("row") == ("time", "continuous")
+    assert changed.sectioning_of("cubes") == ("arc_length", "rest_to_rest")
+    assert changed.sectioning_of("row") == ("time", "continuous")
     assert changed.min_section_duration == 1.0
     # from_start applies to the sections a ranking follows (here 1 of 2), not to the last.
     assert changed.plays_from_start(1) and not changed.plays_from_start(2)

@@ -48,7 +48,7 @@ def runtime(cache: Path) -> StudyRuntime:
 
 @pytest.fixture(scope="module")
 def motions(runtime: StudyRuntime) -> power.StudyMotions:
-    return power.study_motions(runtime)
+    return power.analysed_motions(runtime)
 
 
 def _same_tests(got: list[Any], expected: list[Any]) -> None:
