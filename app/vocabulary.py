@@ -44,7 +44,8 @@ class Activity(StrEnum):
 
 
 class StepKind(StrEnum):
-    """What a step of the participant's sequence is (stored as an answer's kind)."""
+    """What a step of the participant's sequence is (stored as an answer's kind), and what
+    page their state reports: DECLINED is the page after declining consent, in no sequence."""
 
     CONSENT = "consent"
     CHECK = "check"  # WebGL and window size
@@ -54,6 +55,7 @@ class StepKind(StrEnum):
     QUESTION = "question"
     DEMOGRAPHICS = "demographics"
     DONE = "done"
+    DECLINED = "declined"
 
 
 class EventKind(StrEnum):

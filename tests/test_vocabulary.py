@@ -1,14 +1,17 @@
 """Event kinds come from app.vocabulary.EventKind: no module of app/ logs, builds or compares an
-event by a string of its own (read from the syntax tree of every module)."""
+event by a string of its own (read from the syntax tree of every module). The REST API's spelled
+out choices are the vocabulary's."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+from typing import get_args
 
 import pytest
 
-from app.vocabulary import EventKind
+from app.schemas import ControlRequest
+from app.vocabulary import EventKind, StudyState
 
 ROOT = Path(__file__).resolve().parents[1]
 KIND_VALUES = frozenset(EventKind)
@@ -120,3 +123,8 @@ def test_no_module_of_the_app_names_an_event_kind_by_a_free_string() -> None:
         if (hits := free_event_kinds(path.read_text(encoding="utf-8")))
     }
     assert found == {}
+
+
+def test_the_apis_study_states_are_the_vocabularys() -> None:
+    # Written out in the schema so that the OpenAPI document keeps an inline enum.
+    assert get_args(ControlRequest.model_fields["state"].annotation) == tuple(StudyState)

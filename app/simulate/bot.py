@@ -18,14 +18,15 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from app.simulate.walker import SCREEN, answer_for
+from app.vocabulary import StepKind
 
 POLL_S = 0.02
 PLAY_TIMEOUT_S = 60.0
 # What the steps before the first section need (the walk below covers them fully).
 ANSWERS_BEFORE_PLAY: dict[str, dict[str, Any]] = {
-    "consent": {"agree": True},
-    "check": dict(SCREEN),
-    "instructions": {},
+    StepKind.CONSENT: {"agree": True},
+    StepKind.CHECK: dict(SCREEN),
+    StepKind.INSTRUCTIONS: {},
 }
 
 
@@ -133,7 +134,7 @@ def walk(
         state = _state(http, run.token)
         step = state["step"]
         run.steps += 1
-        if step["kind"] in ("done", "declined"):
+        if step["kind"] in (StepKind.DONE, StepKind.DECLINED):
             _require(bool(state["page"]["code"]), "the last page has no completion code")
             return run
         index = step["index"]
@@ -141,26 +142,26 @@ def walk(
         _expect_rejected(http, run, "answers", {"step": index + 1, "value": {}}, 409)
         if index > 0:
             _expect_rejected(http, run, "answers", {"step": index - 1, "value": {"x": 1}}, 409)
-        if step["kind"] == "consent":
+        if step["kind"] == StepKind.CONSENT:
             _expect_rejected(http, run, "answers", {"step": index, "value": {"agree": "yes"}}, 422)
             _submit(http, run, "answers", {"step": index, "value": {"agree": not decline}})
-        elif step["kind"] == "check":
+        elif step["kind"] == StepKind.CHECK:
             small = {**SCREEN, "width": 320, "height": 480}
             _expect_rejected(http, run, "answers", {"step": index, "value": small}, 422)
             no_gl = {**SCREEN, "webgl": False}
             _expect_rejected(http, run, "answers", {"step": index, "value": no_gl}, 422)
             _submit(http, run, "answers", {"step": index, "value": dict(SCREEN)})
-        elif step["kind"] == "instructions":
+        elif step["kind"] == StepKind.INSTRUCTIONS:
             _submit(http, run, "answers", {"step": index, "value": {}})
-        elif step["kind"] in ("question", "demographics"):
+        elif step["kind"] in (StepKind.QUESTION, StepKind.DEMOGRAPHICS):
             questions = state["page"]["questions"]
             bad = {q["id"]: _bad_answer_for(q) for q in questions}
             _expect_rejected(http, run, "answers", {"step": index, "value": bad}, 422)
             good = {q["id"]: answer_for(q) for q in questions}
-            if step["kind"] == "demographics":
+            if step["kind"] == StepKind.DEMOGRAPHICS:
                 good[questions[0]["id"]] = "Prefer not to say"
             _submit(http, run, "answers", {"step": index, "value": good})
-        elif step["kind"] == "play":
+        elif step["kind"] == StepKind.PLAY:
             _play(http, run, step)
         else:  # rank
             _rank(http, run, state, other)

@@ -26,6 +26,8 @@ from typing import Any
 
 import aiohttp
 
+from app.vocabulary import PlaybackState, StepKind
+
 # The page polls its state this often while a section plays or a ranking is made (study.js).
 PAGE_POLL_S = 0.4
 # Retries of a failed request: first wait, growth factor, longest wait (as the page).
@@ -187,7 +189,7 @@ class Walker:
         try:
             await self.enrol()
             state = await self.state()
-            while state["step"]["kind"] not in ("done", "declined"):
+            while state["step"]["kind"] not in (StepKind.DONE, StepKind.DECLINED):
                 if time.monotonic() > self.deadline:
                     raise GaveUp(f"still at step {state['step']} at the deadline")
                 state = await self.do_step(state)
@@ -201,9 +203,9 @@ class Walker:
     async def do_step(self, state: dict[str, Any]) -> dict[str, Any]:
         step = state["step"]
         kind = step["kind"]
-        if kind == "play":
+        if kind == StepKind.PLAY:
             return await self.play(state)
-        if kind == "rank":
+        if kind == StepKind.RANK:
             await self.think(state)
             ranking = await self.ranking_for(state)
             body = {"trial": step["trial"], "section": step["section"], "ranking": ranking}
@@ -212,11 +214,11 @@ class Walker:
                 self.run.rankings[(step["trial"], step["section"])] = stored["ranking"]
             return await self.state()
         value: dict[str, Any]
-        if kind == "consent":
+        if kind == StepKind.CONSENT:
             value = {"agree": True}
-        elif kind == "check":
+        elif kind == StepKind.CHECK:
             value = dict(SCREEN)
-        elif kind in ("question", "demographics"):
+        elif kind in (StepKind.QUESTION, StepKind.DEMOGRAPHICS):
             value = {q["id"]: answer_for(q) for q in state["page"]["questions"]}
         else:  # instructions
             value = {}
@@ -250,7 +252,8 @@ class Walker:
         body = {"trial": step["trial"], "section": step["section"]}
         pressed = time.monotonic()
         while state["step"] == step:
-            if state["playback"] == "idle":  # not queued (or cleared by a restart): press Play
+            # Not queued (or cleared by a restart): press Play.
+            if state["playback"] == PlaybackState.IDLE:
                 response = await self.request("play", "POST", self._api("/play"), body)
                 if response.status != 409:
                     expect_status(response, 202)
@@ -302,7 +305,7 @@ class Walker:
         end = time.monotonic() + self.think_s * self.rng.uniform(0.5, 1.5)
         while time.monotonic() < end:
             await asyncio.sleep(min(self.poll_s, max(0.0, end - time.monotonic())))
-            if state["step"]["kind"] == "rank":
+            if state["step"]["kind"] == StepKind.RANK:
                 await self.state()
 
 

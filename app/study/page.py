@@ -199,7 +199,7 @@ def participant_state(
         status=status,
         step=StepOut(
             index=step_index,
-            kind="declined" if declined else step.kind,
+            kind=StepKind.DECLINED if declined else step.kind,
             trial=step.trial,
             section=step.section,
             item=step.item,

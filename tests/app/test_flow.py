@@ -42,7 +42,7 @@ def test_default_step_counts() -> None:
         "demographics": 1,
         "done": 1,
     }
-    assert set(counts) == set(StepKind)
+    assert set(counts) == set(StepKind) - {StepKind.DECLINED}  # declining ends the sequence
 
 
 def test_without_practice() -> None:
