@@ -83,6 +83,14 @@ class EventRecord:
     kind: str
     detail: dict[str, Any]
 
+    @property
+    def clicked_label(self) -> str | None:
+        """The label of the object an object_clicked event names (None: another kind)."""
+        if self.kind != EventKind.OBJECT_CLICKED or not isinstance(self.detail, dict):
+            return None
+        label = self.detail.get("label")
+        return str(label) if label else None
+
 
 @dataclass(frozen=True)
 class ParticipantDetail:
