@@ -8,7 +8,7 @@ from typing import Any
 
 from app import crud
 from app.core.db import Database
-from app.viewer.camera import Vec3
+from app.viewer.camera import Camera
 from app.viewer.hub import is_preview_token
 from app.viewer.picks import PickBoard
 from app.vocabulary import EventKind
@@ -54,10 +54,14 @@ class ViewerEventLog:
             detail["label"] = label
         self._log(token, EventKind.OBJECT_CLICKED, detail)
 
-    def camera(self, token: str, client_id: int, position: Vec3, look_at: Vec3) -> None:
+    def camera(self, token: str, client_id: int, camera: Camera) -> None:
         """The camera moved (throttled by the viewer server)."""
         self._log(
             token,
             EventKind.CAMERA_CHANGED,
-            {"client": client_id, "position": list(position), "look_at": list(look_at)},
+            {
+                "client": client_id,
+                "position": list(camera.position),
+                "look_at": list(camera.look_at),
+            },
         )

@@ -53,7 +53,7 @@ CAMERA_SNAP_TOLERANCE_DEG = 0.5
 CAMERA_SAME_POSE_M = 1e-6
 
 PickCallback = Callable[[str, int], None]  # (token, object id)
-CameraCallback = Callable[[str, int, Vec3, Vec3], None]  # (token, client id, position, look_at)
+CameraCallback = Callable[[str, int, Camera], None]  # (token, client id, its camera)
 
 
 def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -> str:
@@ -138,7 +138,7 @@ class CameraThrottle:
 
     def __init__(
         self,
-        report: Callable[[Vec3, Vec3], None],
+        report: Callable[[Camera], None],
         interval_s: float = CAMERA_LOG_INTERVAL_S,
         *,
         clock: Callable[[], float] = time.monotonic,
@@ -147,15 +147,14 @@ class CameraThrottle:
         self._interval_s = interval_s
         self._clock = clock  # decides "within the interval"; the held pose waits on a timer
         self._lock = threading.Lock()
-        self._last_seen: tuple[Vec3, Vec3] | None = None
+        self._last_seen: Camera | None = None
         self._last_report_at = -float("inf")
-        self._pending: tuple[Vec3, Vec3] | None = None
+        self._pending: Camera | None = None
         self._timer: threading.Timer | None = None
         self._closed = False
 
-    def update(self, position: Vec3, look_at: Vec3) -> None:
+    def update(self, pose: Camera) -> None:
         """A camera message arrived (quick: safe inside viser callbacks)."""
-        pose = (position, look_at)
         with self._lock:
             if self._closed or self._same_as_last_seen(pose):
                 return
@@ -163,7 +162,7 @@ class CameraThrottle:
             wait = self._last_report_at + self._interval_s - self._clock()
             if wait <= 0 and self._timer is None:
                 self._last_report_at = self._clock()
-                due: tuple[Vec3, Vec3] | None = pose
+                due: Camera | None = pose
             else:
                 self._pending, due = pose, None
                 if self._timer is None:
@@ -171,10 +170,10 @@ class CameraThrottle:
                     self._timer.daemon = True
                     self._timer.start()
         if due is not None:
-            self._report(*due)
+            self._report(due)
 
     @property
-    def pending(self) -> tuple[Vec3, Vec3] | None:
+    def pending(self) -> Camera | None:
         """The pose held back for the end of the interval, if any."""
         with self._lock:
             return self._pending
@@ -188,12 +187,20 @@ class CameraThrottle:
                 self._timer = None
             pose, self._pending = self._pending, None
         if pose is not None:
-            self._report(*pose)
+            self._report(pose)
 
-    def _same_as_last_seen(self, pose: tuple[Vec3, Vec3]) -> bool:
-        if self._last_seen is None:
+    def _same_as_last_seen(self, pose: Camera) -> bool:
+        last = self._last_seen
+        if last is None:
             return False
-        return bool(np.allclose(pose, self._last_seen, rtol=0.0, atol=CAMERA_SAME_POSE_M))
+        return bool(
+            np.allclose(
+                (pose.position, pose.look_at),
+                (last.position, last.look_at),
+                rtol=0.0,
+                atol=CAMERA_SAME_POSE_M,
+            )
+        )
 
     def _flush(self) -> None:
         with self._lock:
@@ -202,7 +209,7 @@ class CameraThrottle:
             if pose is None or self._closed:
                 return
             self._last_report_at = self._clock()
-        self._report(*pose)
+        self._report(pose)
 
 
 class ViewerServer:
@@ -311,10 +318,10 @@ class ViewerServer:
             return None
         return lambda object_id: self._submit(on_pick, token, object_id)
 
-    def _camera_reporter(self, token: str, client_id: int) -> Callable[[Vec3, Vec3], None]:
-        def report(position: Vec3, look_at: Vec3) -> None:
+    def _camera_reporter(self, token: str, client_id: int) -> Callable[[Camera], None]:
+        def report(camera: Camera) -> None:
             if self._on_camera is not None:
-                self._submit(self._on_camera, token, client_id, position, look_at)
+                self._submit(self._on_camera, token, client_id, camera)
 
         return report
 
@@ -325,10 +332,9 @@ class ViewerServer:
 
         async def on_update(camera: viser.CameraHandle) -> None:
             # On viser's event loop, in message order: only quick work here.
-            position = _vec3(camera.position)
-            look_at = _vec3(camera.look_at)
-            throttle.update(position, look_at)
-            if locked and camera_drifted(view.camera.camera, Camera(position, look_at)):
+            seen = Camera(_vec3(camera.position), _vec3(camera.look_at))
+            throttle.update(seen)
+            if locked and camera_drifted(view.camera.camera, seen):
                 view.reset_camera()
 
         return on_update
@@ -361,7 +367,7 @@ class ViewerServer:
         self._events.shutdown(wait=True)
 
 
-def _ignore_camera(_position: Vec3, _look_at: Vec3) -> None:
+def _ignore_camera(_camera: Camera) -> None:
     """Previews' camera moves are nobody's: not reported."""
 
 

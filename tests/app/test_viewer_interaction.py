@@ -148,7 +148,7 @@ def camera_moved_to(position: tuple) -> Callable[[viewer_client.ServerMessage], 
 def until_reported(cameras: queue.Queue, position: tuple) -> list:
     """Camera reports, up to the first one of `position` (waits for it)."""
     reports = []
-    while not reports or reports[-1][3] != position:
+    while not reports or reports[-1][3].position != position:
         reports.append(cameras.get(timeout=WAIT_S))
     return reports
 
@@ -237,10 +237,12 @@ def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) 
 
     spans: dict[str, float] = {}
     reports, received = asyncio.run(scenario())
-    reports = [r for r in reports if r[3] != viewer_client.DEFAULT_POSITION]  # not the attach's
+    reports = [
+        r for r in reports if r[3].position != viewer_client.DEFAULT_POSITION
+    ]  # not attach's
     assert [r[1] for r in reports] == ["known-a"] * len(reports)
-    assert reports[0][3:] == poses[0]
-    assert reports[-1][3:] == poses[-1]  # where the camera came to rest
+    assert reports[0][3] == Camera(*poses[0])
+    assert reports[-1][3] == Camera(*poses[-1])  # where the camera came to rest
     # The first at once, then at most one per interval while the move lasted, and the last.
     assert len(reports) <= 2 + int(spans["move"] / CAMERA_LOG_INTERVAL_S)
     gaps = np.diff([r[0] for r in reports])
@@ -273,7 +275,7 @@ def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
     look_ats = [m["look_at"] for m in after_move if m["type"] == "SetCameraLookAtMessage"]
     assert positions and np.allclose(positions[-1], spec.position)
     assert look_ats and np.allclose(look_ats[-1], spec.look_at)
-    assert reported[-1][3] == moved  # the attempt is logged too
+    assert reported[-1][3] == Camera(moved, spec.look_at)  # the attempt is logged too
 
 
 def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Rig) -> None:
@@ -335,24 +337,22 @@ def test_camera_drift_tolerance() -> None:
 
 
 def test_the_camera_throttle_reports_first_and_last() -> None:
-    reports: queue.Queue[tuple[tuple, tuple]] = queue.Queue()
+    reports: queue.Queue[Camera] = queue.Queue()
     now = [100.0]  # the throttle's clock: "within the interval" is decided here, not raced
-    throttle = CameraThrottle(
-        lambda p, look: reports.put((p, look)), interval_s=0.2, clock=lambda: now[0]
-    )
+    throttle = CameraThrottle(reports.put, interval_s=0.2, clock=lambda: now[0])
     look = (0.0, 0.0, 0.0)
-    throttle.update((1.0, 0.0, 0.0), look)
-    throttle.update((1.0, 0.0, 0.0), look)  # unchanged: ignored
+    throttle.update(Camera((1.0, 0.0, 0.0), look))
+    throttle.update(Camera((1.0, 0.0, 0.0), look))  # unchanged: ignored
     for k in range(2, 5):
-        throttle.update((float(k), 0.0, 0.0), look)
-    assert drain(reports) == [((1.0, 0.0, 0.0), look)]
-    assert throttle.pending == ((4.0, 0.0, 0.0), look)
+        throttle.update(Camera((float(k), 0.0, 0.0), look))
+    assert drain(reports) == [Camera((1.0, 0.0, 0.0), look)]
+    assert throttle.pending == Camera((4.0, 0.0, 0.0), look)
     now[0] += 0.2
-    assert reports.get(timeout=WAIT_S) == ((4.0, 0.0, 0.0), look)  # at the interval's end
-    throttle.update((5.0, 0.0, 0.0), look)  # within the interval again: held back...
+    assert reports.get(timeout=WAIT_S) == Camera((4.0, 0.0, 0.0), look)  # at the interval's end
+    throttle.update(Camera((5.0, 0.0, 0.0), look))  # within the interval again: held back...
     throttle.close()  # ...and reported when the client goes away
-    assert drain(reports) == [((5.0, 0.0, 0.0), look)]
-    throttle.update((6.0, 0.0, 0.0), look)  # after close: neither reported nor held
+    assert drain(reports) == [Camera((5.0, 0.0, 0.0), look)]
+    throttle.update(Camera((6.0, 0.0, 0.0), look))  # after close: neither reported nor held
     assert drain(reports) == [] and throttle.pending is None
 
 
