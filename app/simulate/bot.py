@@ -114,7 +114,7 @@ def _submit(http: Client, run: BotRun, path: str, body: dict[str, Any]) -> None:
 
 def advance_to_first_play(http: Client, token: str) -> dict[str, Any]:
     """Answer consent, the screen check and the instructions; returns the play step."""
-    while (step := _state(http, token)["step"])["kind"] != "play":
+    while (step := _state(http, token)["step"])["kind"] != StepKind.PLAY:
         _require(step["kind"] in ANSWERS_BEFORE_PLAY, f"no play step before {step['kind']}")
         body = {"step": step["index"], "value": ANSWERS_BEFORE_PLAY[step["kind"]]}
         answer = http.post(f"/api/participants/{token}/answers", json=body)

@@ -262,7 +262,7 @@ class Walker:
             elif (
                 self.attach_viewer
                 and self.viewer is None
-                and state["playback"] == "waiting_for_viewer"
+                and state["playback"] == PlaybackState.WAITING_FOR_VIEWER
                 and state["viewers"] == 0
                 and time.monotonic() - pressed > VIEWER_GRACE_S
             ):  # held for a view (a section that starts anyway is "waiting" only briefly)
