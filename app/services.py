@@ -64,12 +64,8 @@ def camera_spec(definition: StudyDefinition, block: str | None = None) -> Camera
     """The study's camera for the 3D server: the block's own viewpoint, or the study's when
     `block` is None; the participant may move it if the study allows."""
     viewer = definition.viewer
-    position, look_at = (
-        (viewer.camera_position, viewer.camera_look_at)
-        if block is None
-        else definition.camera_of(block)
-    )
-    return CameraSpec(position=position, look_at=look_at, allow_control=viewer.allow_camera_control)
+    camera = viewer.camera if block is None else definition.camera_of(block)
+    return CameraSpec(camera, allow_control=viewer.allow_camera_control)
 
 
 def build_services(
@@ -155,7 +151,7 @@ def _viewer_server(
     assets = robot_assets(settings.mesh_ratio, str(settings.cache_dir))
     prepare_tiles(runtime.layouts.values(), definition.ranking_size)
     prepare_labels(
-        (runtime.layouts[block.name], camera_spec(definition, block.name))
+        (runtime.layouts[block.name], definition.camera_of(block.name))
         for block in definition.blocks
     )
     viser_client()  # unpacked now (0.1 s), not while the first viewer page waits

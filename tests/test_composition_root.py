@@ -72,8 +72,8 @@ def test_the_viewer_camera_is_the_definitions() -> None:
     definition = load_definition(None)
     viewer = definition.viewer
     study = camera_spec(definition)
-    assert (study.position, study.look_at) == (viewer.camera_position, viewer.camera_look_at)
+    assert study.camera == viewer.camera
     for block in definition.blocks:
         camera = camera_spec(definition, block.name)
-        assert (camera.position, camera.look_at) == definition.camera_of(block.name)
+        assert camera.camera == definition.camera_of(block.name)
         assert camera.allow_control == viewer.allow_camera_control

@@ -18,7 +18,7 @@ from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
 from app import crud
-from app.experimenter.pseudonym import row_id
+from app.experimenter.pseudonym import key_of_pseudonym
 from app.models import (
     Answer,
     AuditEntry,
@@ -31,7 +31,7 @@ from app.models import (
     utcnow,
 )
 from app.study import enrolment
-from app.vocabulary import ParticipantKind, ParticipantStatus, StudyState
+from app.vocabulary import EventKind, ParticipantKind, ParticipantStatus, StudyState
 
 MAX_REASON_LENGTH = 500
 RESUME_CODE_BYTES = 24
@@ -90,7 +90,12 @@ def exclude(session: Session, *, token: str, reason: str, at: datetime | None = 
     participant.excluded_at = at
     participant.exclusion_reason = reason
     session.add(
-        Event(participant_id=participant.id, at=at, kind="excluded", detail={"reason": reason})
+        Event(
+            participant_id=participant.id,
+            at=at,
+            kind=EventKind.EXCLUDED,
+            detail={"reason": reason},
+        )
     )
 
 
@@ -110,7 +115,7 @@ def make_resume_link(session: Session, *, token: str, at: datetime | None = None
         Event(
             participant_id=participant.id,
             at=at,
-            kind="resume_link_made",
+            kind=EventKind.RESUME_LINK_MADE,
             detail={"expires_at": expires.isoformat()},
         )
     )
@@ -127,7 +132,12 @@ def include(session: Session, *, token: str, reason: str, at: datetime | None = 
     participant.excluded_at = None
     participant.exclusion_reason = None
     session.add(
-        Event(participant_id=participant.id, at=at, kind="included", detail={"reason": reason})
+        Event(
+            participant_id=participant.id,
+            at=at,
+            kind=EventKind.INCLUDED,
+            detail={"reason": reason},
+        )
     )
 
 
@@ -139,14 +149,14 @@ def find_token(session: Session, *, token_or_external_id: str) -> str:
         raise ActionRefused("give the participant's token, participant id or external id")
     # External ids are stored as "PARAMETER:value" (e.g. "PROLIFIC_PID:5f3c..."); either works.
     escaped = key.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-    by_id = row_id(key)  # both an id and someone's external id: refused below, as ambiguous
+    by_key = key_of_pseudonym(key)  # also an external id: refused below, as ambiguous
     tokens = list(
         session.scalars(
             select(Participant.token).where(
                 (Participant.token == key)
                 | (Participant.external_id == key)
                 | Participant.external_id.like(f"%:{escaped}", escape="\\")
-                | (Participant.id == (by_id if by_id is not None else -1))
+                | (Participant.id == (by_key if by_key is not None else -1))
             )
         )
     )

@@ -18,12 +18,13 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.experimenter.exposure import MotionCut, motion_cuts
-from app.experimenter.pseudonym import participant_id as participant_pseudonym
+from app.experimenter.pseudonym import pseudonym_of
 from app.models import Event, Participant, Ranking, SectionPlay, Trial
 from app.study.runtime import PlayableMotion, StudyRuntime
+from app.viewer.camera import Camera, Vec3
 from app.viewer.hub import ViewState
 from app.viewer.previews import PreviewSection
-from app.vocabulary import ordinal
+from app.vocabulary import EventKind, ordinal
 from planners import (
     BASE_HEIGHT_IN_WORLD,
     CLUTTER_VARIANTS,
@@ -36,8 +37,6 @@ from planners import (
 from planners.legibility import DEFAULT_BETA
 from planners.motions import PF_XI_VARIANT
 
-Vec3 = tuple[float, float, float]
-CAMERA_EVENT = "camera_changed"
 # The clutteredness the study's planners use (the potential field is scaled by it).
 STUDY_XI_VARIANT = PF_XI_VARIANT
 XI_VARIANT_WORDS = {
@@ -116,7 +115,7 @@ class MotionPreview:
     legibility: float  # toward the target, against every other object on the table
     goal_scores: tuple[GoalScore, ...]  # layout order
     beta: float
-    camera: tuple[Vec3, Vec3]  # (position, look_at) of the block's camera, where the view opens
+    camera: Camera  # the block's camera, where the view opens
     cuts: tuple[MotionCut, ...] = ()  # where it pauses (exposure), gripper to target there
 
     @property
@@ -248,19 +247,17 @@ def build_preview(runtime: StudyRuntime, block: str, target_id: int, planner: st
 
 @dataclass(frozen=True)
 class CameraPose:
-    """A logged camera pose (world frame) and when it was logged."""
+    """A logged camera and when it was logged."""
 
     at: datetime
-    position: Vec3
-    look_at: Vec3
+    camera: Camera
 
 
 @dataclass(frozen=True)
 class ReplayCamera:
     """The camera a section is replayed with; `source` "logged" or "study" (the fallback)."""
 
-    position: Vec3
-    look_at: Vec3
+    camera: Camera
     source: str
     logged_at: datetime | None = None
 
@@ -323,7 +320,7 @@ def camera_during(
     if not seen:
         return fallback
     last = max(seen, key=lambda pose: pose.at)
-    return ReplayCamera(last.position, last.look_at, source="logged", logged_at=last.at)
+    return ReplayCamera(last.camera, source="logged", logged_at=last.at)
 
 
 def replay_sections(
@@ -355,8 +352,7 @@ def replay_sections(
 
 def study_camera(runtime: StudyRuntime, block: str) -> ReplayCamera:
     """The study's viewpoint for this block, where participants' views of its table start."""
-    position, look_at = runtime.definition.camera_of(block)
-    return ReplayCamera(tuple(position), tuple(look_at), source="study")  # type: ignore[arg-type]
+    return ReplayCamera(runtime.definition.camera_of(block), source="study")
 
 
 def _vec3(value: object) -> Vec3 | None:
@@ -376,19 +372,19 @@ def camera_poses(events: Iterable[tuple[datetime, dict]]) -> list[CameraPose]:
         position = _vec3(detail.get("position")) if isinstance(detail, dict) else None
         look_at = _vec3(detail.get("look_at")) if isinstance(detail, dict) else None
         if position is not None and look_at is not None:
-            poses.append(CameraPose(at, position, look_at))
+            poses.append(CameraPose(at, Camera(position, look_at)))
     return poses
 
 
 def load_replay(session: Session, runtime: StudyRuntime, token: str, position: int) -> Replay:
     """What participant `token` saw on trial `position` (reads only); PreviewNotFound if the
     participant or trial does not exist."""
-    participant_id = session.scalar(select(Participant.id).where(Participant.token == token))
-    if participant_id is None:
+    participant_key = session.scalar(select(Participant.id).where(Participant.token == token))
+    if participant_key is None:
         raise PreviewNotFound("unknown participant token")
     trial = session.execute(
         select(Trial.id, Trial.block, Trial.target_id, Trial.planner, Trial.is_practice).where(
-            Trial.participant_id == participant_id, Trial.position == position
+            Trial.participant_id == participant_key, Trial.position == position
         )
     ).one_or_none()
     if trial is None:
@@ -415,7 +411,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
         rankings[ranked.section] = ranked.ranking  # the newest one of a section wins
     events = session.execute(
         select(Event.at, Event.detail)
-        .where(Event.participant_id == participant_id, Event.kind == CAMERA_EVENT)
+        .where(Event.participant_id == participant_key, Event.kind == EventKind.CAMERA_CHANGED)
         .order_by(Event.at, Event.id)
     )
     poses = camera_poses((row.at, row.detail) for row in events)
@@ -432,7 +428,7 @@ def load_replay(session: Session, runtime: StudyRuntime, token: str, position: i
             poses=poses,
             fallback=study_camera(runtime, trial.block),
         ),
-        pseudonym=participant_pseudonym(participant_id),
+        pseudonym=pseudonym_of(participant_key),
     )
 
 
@@ -462,9 +458,7 @@ def replay_playback(replay: Replay) -> tuple[ViewState, dict[int, PreviewSection
         s.number: PreviewSection(
             number=s.number,
             arm_wxyz=motion.section_samples(s.number),
-            view=ViewState(
-                layout, motion.rest_before(s.number), camera=(s.camera.position, s.camera.look_at)
-            ),
+            view=ViewState(layout, motion.rest_before(s.number), camera=s.camera.camera),
             ranking_after=s.ranking,
         )
         for s in replay.sections

@@ -35,7 +35,7 @@ from app.experimenter.power.options import (
 )
 from app.experimenter.power.result import ALPHA, PowerResult, TestKey
 from app.simulate.batched_tests import batch_tests, cells_of
-from app.simulate.power_study import first_rank_distances, score_rankings, study_motions
+from app.simulate.power_study import analysed_motions, first_rank_distances, score_rankings
 from app.study.runtime import StudyRuntime
 from planners import ObserverParams
 from planners.observers import simulate_rankings
@@ -91,7 +91,7 @@ def power_curves(
     params = params if params is not None else OBSERVERS[observer]
     if not isinstance(params, ObserverParams):
         raise ValueError(f"params must be ObserverParams, got {type(params).__name__}")
-    motions = study_motions(runtime, view=params.view)
+    motions = analysed_motions(runtime, view=params.view)
     size = runtime.definition.ranking_size
     rng = np.random.default_rng(seed)
     started = time.perf_counter()

@@ -1,6 +1,6 @@
 """A study as arrays for simulated observers, and their rankings scored and tabled.
 
-``study_motions`` takes every analysed motion of a study once; simulated rankings of them are
+``analysed_motions`` takes every analysed motion of a study once; simulated rankings of them are
 scored as the export scores them (``app.experimenter.scores``: the rank-distance score, top-1
 correctness and the paper's "first rank") and laid out as the rows the analysis reads.
 """
@@ -36,7 +36,7 @@ class StudyMotions:
     planner_order: tuple[str, ...] = ()  # the definition's planners (H2: first vs second)
 
 
-def study_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
+def analysed_motions(runtime: StudyRuntime, *, view: str = "3d") -> StudyMotions:
     """Every analysed (block, target, planner) motion, seen up to each ranked cut.
 
     ``view`` "camera": each block's camera (world frame in the definition) turned into the base

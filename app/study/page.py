@@ -17,7 +17,7 @@ from app.schemas import ParticipantState, ProgressOut, StepOut, TrialOut
 from app.study.flow import Step
 from app.study.ownership import played_elsewhere
 from app.study.step_pages import StepPages
-from app.vocabulary import ParticipantStatus
+from app.vocabulary import ParticipantStatus, PlaybackState, StepKind
 
 
 def participant_state(
@@ -42,7 +42,7 @@ def participant_state(
     step = steps[index]
     declined = status == ParticipantStatus.DECLINED
     trial_info = None
-    playback = "idle"
+    playback = PlaybackState.IDLE
     if step.trial is not None and step.section is not None:
         trial = crud.get_trial_and_play(
             session, participant_id=participant_id, position=step.trial, section=step.section
@@ -55,11 +55,15 @@ def participant_state(
             objects=list(pages.objects[block]),
         )
         if (
-            step.kind == "play"
+            step.kind == StepKind.PLAY
             and play_id is not None
             and not played_elsewhere(play_process, process)
         ):
-            playback = "playing" if started_at is not None else "waiting_for_viewer"
+            playback = (
+                PlaybackState.PLAYING
+                if started_at is not None
+                else PlaybackState.WAITING_FOR_VIEWER
+            )
     total = len(steps) - 1
     return ParticipantState(
         token=token,
@@ -67,7 +71,7 @@ def participant_state(
         status=status,
         step=StepOut(
             index=step_index,
-            kind="declined" if declined else step.kind,
+            kind=StepKind.DECLINED if declined else step.kind,
             trial=step.trial,
             section=step.section,
             item=step.item,
@@ -80,6 +84,6 @@ def participant_state(
         page=pages.declined if declined else pages.pages[index],
         playback=playback,
         viewers=viewers,
-        picks=[list(p) for p in picks] if step.kind == "rank" else [],
+        picks=[list(p) for p in picks] if step.kind == StepKind.RANK else [],
         completed=status == ParticipantStatus.COMPLETED,
     )

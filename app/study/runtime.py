@@ -16,6 +16,7 @@ from app.study.assignment import assign_schedule
 from app.study.definition import StudyDefinition
 from app.study.flow import Step, build_steps
 from app.study.step_pages import StepPages, build_step_pages
+from app.vocabulary import StepKind
 from planners import (
     Baxter,
     Layout,
@@ -88,7 +89,7 @@ class StudyRuntime:
         trials = assign_schedule(self.definition, 0).trials
         total = 0.0
         for step in self.steps:
-            if step.kind != "play":
+            if step.kind != StepKind.PLAY:
                 continue
             assert step.trial is not None and step.section is not None
             trial = trials[step.trial]
@@ -106,7 +107,7 @@ def arm_rotations(baxter: Baxter, q_arm: np.ndarray) -> np.ndarray:
 
 def block_timing(definition: StudyDefinition, block: str, rate_hz: float) -> Timing:
     """How this block's motions are timed and cut (the block's settings, else the study's)."""
-    section_cut, section_timing = definition.sections_of(block)
+    section_cut, section_timing = definition.sectioning_of(block)
     return Timing(
         rate_hz=rate_hz,
         n_sections=definition.n_sections,

@@ -28,7 +28,7 @@ from app.study.flow import Step
 from app.study.ownership import played_elsewhere
 from app.study.runtime import StudyRuntime
 from app.viewer.hub import PlaybackHub, ViewState
-from app.vocabulary import ParticipantStatus
+from app.vocabulary import EventKind, ParticipantStatus, StepKind
 
 
 def current_step(runtime: StudyRuntime, step_index: int) -> Step:
@@ -36,11 +36,11 @@ def current_step(runtime: StudyRuntime, step_index: int) -> Step:
     return runtime.steps[min(step_index, len(runtime.steps) - 1)]
 
 
-def describe(step: Step) -> str:
+def describe_step(step: Step) -> str:
     """The step in words, for messages."""
-    if step.kind == "done":
+    if step.kind == StepKind.DONE:
         return "'done' (the study is complete)"
-    if step.kind in ("play", "rank"):
+    if step.kind in (StepKind.PLAY, StepKind.RANK):
         return f"'{step.kind}' of trial {step.trial}, section {step.section}"
     return f"'{step.kind}'" + (f" ({step.item})" if step.item else "")
 
@@ -60,7 +60,9 @@ def _require_step(runtime: StudyRuntime, participant: Row, wanted: Step) -> None
     check_active(runtime, participant)
     step = current_step(runtime, participant.step_index)
     if step != wanted:
-        raise StepConflict(f"this participant is at step {describe(step)}, not {describe(wanted)}")
+        raise StepConflict(
+            f"this participant is at step {describe_step(step)}, not {describe_step(wanted)}"
+        )
 
 
 def trial_at(session: Session, participant_id: int, position: int) -> Row:
@@ -82,14 +84,14 @@ def advance(session: Session, *, runtime: StudyRuntime, participant: Row, at: da
         session, participant_id=participant.id, step_index=index, step_started_at=at
     )
     step = runtime.steps[index]
-    if step.kind == "done" and participant.completed_at is None:
+    if step.kind == StepKind.DONE and participant.completed_at is None:
         crud.set_participant_status(
             session,
             participant_id=participant.id,
             status=ParticipantStatus.COMPLETED,
             completed_at=at,
         )
-        crud.add_event(session, participant_id=participant.id, kind="completed")
+        crud.add_event(session, participant_id=participant.id, kind=EventKind.COMPLETED)
     return step
 
 
@@ -108,11 +110,12 @@ def request_play(
     *,
     runtime: StudyRuntime,
     participant: Row,
-    trial: int,
+    position: int,
     section: int,
     process: str | None = None,
 ) -> PlayOrder | None:
-    """Record the request of the section the participant is due to watch, played by `process`.
+    """Record the request of the section (of the trial at schedule `position`) the participant
+    is due to watch, played by `process`.
 
     Returns the order to start with `start_playback` after the commit (the player's callbacks
     need the row), or None when the section is already queued or playing (a repeat).
@@ -122,9 +125,9 @@ def request_play(
     interrupted, and played again here. Should the other process still be playing it, its
     milestones name a play that is gone and are ignored.
     """
-    _require_step(runtime, participant, Step("play", trial, section))
-    row = trial_at(session, participant.id, trial)
-    existing = crud.get_play(session, trial_id=row.id, section=section)
+    _require_step(runtime, participant, Step(StepKind.PLAY, position, section))
+    trial = trial_at(session, participant.id, position)
+    existing = crud.get_play(session, trial_id=trial.id, section=section)
     if existing is not None:
         if existing.ended_at is not None or not played_elsewhere(existing.process, process):
             return None  # already queued or playing: the player holds it
@@ -132,13 +135,13 @@ def request_play(
         crud.add_event(
             session,
             participant_id=participant.id,
-            kind="playback_interrupted",
-            detail={"trial": trial, "section": section, "reason": "moved to another process"},
+            kind=EventKind.PLAYBACK_INTERRUPTED,
+            detail={"trial": position, "section": section, "reason": "moved to another process"},
         )
-    motion = runtime.motion(row.block, row.target_id, row.planner)
+    motion = runtime.motion(trial.block, trial.target_id, trial.planner)
     play_id = crud.create_play(
         session,
-        trial_id=row.id,
+        trial_id=trial.id,
         section=section,
         fractions=motion.play_fractions(section),
         process=process,
@@ -146,16 +149,16 @@ def request_play(
     crud.add_event(
         session,
         participant_id=participant.id,
-        kind="playback_requested",
-        detail={"trial": trial, "section": section},
+        kind=EventKind.PLAYBACK_REQUESTED,
+        detail={"trial": position, "section": section},
     )
     return PlayOrder(
         token=participant.token,
         play_id=play_id,
         view=ViewState(
-            layout=runtime.layouts[row.block],
+            layout=runtime.layouts[trial.block],
             arm_wxyz=motion.rest_before(section),
-            camera=runtime.definition.camera_of(row.block),
+            camera=runtime.definition.camera_of(trial.block),
         ),
         arm_wxyz=motion.section_samples(section),
     )
@@ -180,7 +183,7 @@ def submit_ranking(
     *,
     runtime: StudyRuntime,
     participant: Row,
-    trial: int,
+    position: int,
     section: int,
     ranking: list[int],
     client_response_time_ms: int | None,
@@ -191,21 +194,21 @@ def submit_ranking(
     Resending the stored ranking (or the same idempotency key) returns it again; anything else
     for a step that is not the current one is a StepConflict.
     """
-    row = trial_at(session, participant.id, trial)
-    stored = crud.get_ranking(session, trial_id=row.id, section=section)
+    trial = trial_at(session, participant.id, position)
+    stored = crud.get_ranking(session, trial_id=trial.id, section=section)
     if stored is not None:
         return _already_stored(
-            _ranking_fields(trial, stored),
+            _ranking_fields(position, stored),
             same_body=stored.ranking == ranking,
             same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
-            what=f"ranking of trial {trial}, section {section}",
+            what=f"ranking of trial {position}, section {section}",
         )
-    _require_step(runtime, participant, Step("rank", trial, section))
-    check_ranking(runtime, row.block, ranking, complete=True)
+    _require_step(runtime, participant, Step(StepKind.RANK, position, section))
+    check_ranking(runtime, trial.block, ranking, complete=True)
     now = utcnow()
     response_ms = _ms_since(participant.step_started_at, now)
     fields = {
-        "trial": trial,
+        "trial": position,
         "section": section,
         "ranking": ranking,
         "submitted_at": now,
@@ -213,7 +216,7 @@ def submit_ranking(
     }
     crud.create_ranking(
         session,
-        trial_id=row.id,
+        trial_id=trial.id,
         section=section,
         ranking=ranking,
         submitted_at=now,
@@ -239,13 +242,13 @@ def _already_stored(kept: dict[str, Any], *, same_body: bool, same_key: bool, wh
     raise SubmissionConflict(f"the {what} was given already; it is kept", stored=kept)
 
 
-def _ranking_fields(trial: int, row: Row) -> dict[str, Any]:
+def _ranking_fields(position: int, ranking: Row) -> dict[str, Any]:
     return {
-        "trial": trial,
-        "section": row.section,
-        "ranking": row.ranking,
-        "submitted_at": row.submitted_at,
-        "response_time_ms": row.response_time_ms,
+        "trial": position,
+        "section": ranking.section,
+        "ranking": ranking.ranking,
+        "submitted_at": ranking.submitted_at,
+        "response_time_ms": ranking.response_time_ms,
     }
 
 
@@ -280,8 +283,8 @@ def validate_draft(
     """
     check_active(runtime, participant)
     step = current_step(runtime, participant.step_index)
-    if step.kind != "rank" or step.trial is None:
-        raise StepConflict(f"this participant is at step {describe(step)}, not ranking")
+    if step.kind != StepKind.RANK or step.trial is None:
+        raise StepConflict(f"this participant is at step {describe_step(step)}, not ranking")
     trial = trial_at(session, participant.id, step.trial)
     check_ranking(runtime, trial.block, ranking, complete=False)
 
@@ -310,13 +313,14 @@ def submit_answer(
             _answer_fields(stored),
             same_body=same_body,
             same_key=idempotency_key is not None and stored.idempotency_key == idempotency_key,
-            what=f"answer to step {step_index} ({describe(step)})",
+            what=f"answer to step {step_index} ({describe_step(step)})",
         )
     check_active(runtime, participant)
     if step_index != participant.step_index:
         raise StepConflict(
             f"this participant is at step {participant.step_index} "
-            f"({describe(current_step(runtime, participant.step_index))}), not step {step_index}"
+            f"({describe_step(current_step(runtime, participant.step_index))}), "
+            f"not step {step_index}"
         )
     if step.kind not in ANSWER_STEPS:
         raise InvalidAnswer(
@@ -344,24 +348,24 @@ def submit_answer(
         client_response_time_ms=client_response_time_ms,
         idempotency_key=idempotency_key,
     )
-    if step.kind == "consent" and not normalised["agree"]:
+    if step.kind == StepKind.CONSENT and not normalised["agree"]:
         crud.set_participant_status(
             session,
             participant_id=participant.id,
             status=ParticipantStatus.DECLINED,
             completed_at=now,
         )
-        crud.add_event(session, participant_id=participant.id, kind="declined")
+        crud.add_event(session, participant_id=participant.id, kind=EventKind.DECLINED)
     else:
         advance(session, runtime=runtime, participant=participant, at=now)
     return Stored(fields, created=True)
 
 
-def _answer_fields(row: Row) -> dict[str, Any]:
+def _answer_fields(answer: Row) -> dict[str, Any]:
     return {
-        "step": row.step_index,
-        "kind": row.kind,
-        "value": row.value,
-        "submitted_at": row.submitted_at,
-        "response_time_ms": row.response_time_ms,
+        "step": answer.step_index,
+        "kind": answer.kind,
+        "value": answer.value,
+        "submitted_at": answer.submitted_at,
+        "response_time_ms": answer.response_time_ms,
     }

@@ -8,10 +8,10 @@ from typing import Any
 
 from app import crud
 from app.core.db import Database
+from app.viewer.camera import Camera
 from app.viewer.hub import is_preview_token
 from app.viewer.picks import PickBoard
-
-Vec3 = tuple[float, float, float]
+from app.vocabulary import EventKind
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,7 @@ class ViewerEventLog:
     # The label of an object of the table the participant sees now (for the log's readers).
     label_of: Callable[[str, int], str | None] = lambda _token, _object_id: None
 
-    def _log(self, token: str, kind: str, detail: dict[str, Any]) -> None:
+    def _log(self, token: str, kind: EventKind, detail: dict[str, Any]) -> None:
         if is_preview_token(token):
             return
 
@@ -39,7 +39,7 @@ class ViewerEventLog:
 
         self.db.call(write)
 
-    def viewer(self, token: str, kind: str, client_id: int) -> None:
+    def viewer(self, token: str, kind: EventKind, client_id: int) -> None:
         """A viewer attached or detached."""
         self._log(token, kind, {"client": client_id})
 
@@ -52,12 +52,16 @@ class ViewerEventLog:
         label = self.label_of(token, object_id)
         if label is not None:
             detail["label"] = label
-        self._log(token, "object_clicked", detail)
+        self._log(token, EventKind.OBJECT_CLICKED, detail)
 
-    def camera(self, token: str, client_id: int, position: Vec3, look_at: Vec3) -> None:
+    def camera(self, token: str, client_id: int, camera: Camera) -> None:
         """The camera moved (throttled by the viewer server)."""
         self._log(
             token,
-            "camera_changed",
-            {"client": client_id, "position": list(position), "look_at": list(look_at)},
+            EventKind.CAMERA_CHANGED,
+            {
+                "client": client_id,
+                "position": list(camera.position),
+                "look_at": list(camera.look_at),
+            },
         )

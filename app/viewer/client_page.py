@@ -15,6 +15,7 @@ import re
 from functools import lru_cache
 
 from app.viewer.antialias import ANTIALIAS_CHOICES, DEFAULT_ANTIALIAS
+from app.viewer.camera import Camera
 from app.viewer.client_bundle import VISER_CLIENT_HTML, viser_client
 
 STATIC_URL = "/static/viewer/"  # static/viewer/ as the server mounts it
@@ -30,13 +31,14 @@ ANTIALIAS_PATCH = f'<script src="{STATIC_URL}antialias.js" data-mode="{{mode}}">
 PRELOAD_URL = re.compile(r"/[A-Za-z0-9._/-]+")  # goes into an attribute: nothing to escape
 
 
-def camera_query(position: tuple[float, float, float], look_at: tuple[float, float, float]) -> str:
+def camera_query(camera: Camera) -> str:
     """The viewer page's query that opens viser's client at this camera (world frame).
 
     viser's client moves its camera to its initial pose once, when its controls are ready;
     that can come after the server has set the view's camera, which it then undoes. Naming the
     pose in the page's URL makes the initial pose the one wanted (URL parameters win).
     """
+    position, look_at = camera.position, camera.look_at
     numbers = [*position, *look_at]
     if len(numbers) != 6 or not all(isinstance(v, int | float) for v in numbers):
         raise ValueError("a camera is a position and a look-at point, 3 numbers each")

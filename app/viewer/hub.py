@@ -21,13 +21,15 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from app.viewer.camera import Camera
+from app.vocabulary import MilestoneKind
+
 log = logging.getLogger(__name__)
 
-Vec3 = tuple[float, float, float]
 # Experimenters' previews and replays are views of nobody: their ids start with this prefix,
 # whose "." never occurs in a participant token (URL-safe base64), so the two cannot collide.
 # The hub never asks `view_provider` (the database) about them and never emits their milestones.
@@ -63,11 +65,8 @@ class ClientView(Protocol):
     def show_path(self, points: np.ndarray | None) -> None:
         """Draw a planned gripper path over the table (world frame, Shape: (N, 3)); None: none."""
 
-    def set_camera(self, position: Vec3, look_at: Vec3) -> None:
+    def set_camera(self, camera: Camera) -> None:
         """Move this view's camera (world frame)."""
-
-
-MilestoneKind = Literal["started", "ended", "aborted"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +101,7 @@ class ViewState:
     layout: Any
     arm_wxyz: np.ndarray  # Shape: (7, 4)
     path: np.ndarray | None = None  # Shape: (N, 3), world frame
-    camera: tuple[Vec3, Vec3] | None = None  # (position, look_at), world frame
+    camera: Camera | None = None
 
 
 def _same_path(a: np.ndarray | None, b: np.ndarray | None) -> bool:
@@ -338,7 +337,7 @@ class PlaybackHub:
             playback, entry.playback = entry.playback, None
             entry.view = replace(entry.view, arm_wxyz=self._pose_of(playback, entry.view))
             if playback.record and playback.t0 is not None:
-                self._notify("aborted", token, playback.play_id, reason)
+                self._notify(MilestoneKind.ABORTED, token, playback.play_id, reason)
         return True
 
     def forget(self, token: str) -> None:
@@ -368,7 +367,7 @@ class PlaybackHub:
                 if path:
                     client.show_path(view.path)
                 if camera and view.camera is not None:
-                    client.set_camera(*view.camera)
+                    client.set_camera(view.camera)
             except Exception:  # a closing connection must not stop the others
                 log.exception("viewer path or camera update failed; detaching it")
                 self.detach(client)
@@ -391,7 +390,7 @@ class PlaybackHub:
 
     def _notify(
         self,
-        kind: Literal["started", "ended", "aborted"],
+        kind: MilestoneKind,
         token: str,
         play_id: int,
         reason: str = "",
@@ -459,14 +458,14 @@ class PlaybackHub:
                         playback.t0 = now if due is None else min(due, now) - GRID_SLACK_S
                         playback.last_index = 0
                         if playback.record:
-                            self._notify("started", token, playback.play_id)
+                            self._notify(MilestoneKind.STARTED, token, playback.play_id)
                     continue
                 if self._require_viewer and not attached:
                     # Nobody watches: the participant must see the whole section, so replay later.
                     entry.playback = None
                     if playback.record:
                         self._notify(
-                            "aborted",
+                            MilestoneKind.ABORTED,
                             token,
                             playback.play_id,
                             "viewer disconnected during playback",
@@ -484,7 +483,7 @@ class PlaybackHub:
                         entry.ranking = playback.ranking_after
                         self._push_ranking(list(entry.clients), entry.ranking)
                     if playback.record:
-                        self._notify("ended", token, playback.play_id)
+                        self._notify(MilestoneKind.ENDED, token, playback.play_id)
         for clients, pose in updates:
             self._push(clients, pose)
 

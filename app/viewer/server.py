@@ -26,9 +26,11 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 import viser
 
+from app.viewer.camera import Camera, Vec3
 from app.viewer.hub import PlaybackHub, is_preview_token
 from app.viewer.scene import CAMERA_UP, DEFAULT_CAMERA, CameraSpec, RobotAssets, ViserClientView
 from app.viewer.stream import STREAM_QUERY, ArmStreams
+from app.vocabulary import EventKind
 
 log = logging.getLogger(__name__)
 
@@ -50,9 +52,8 @@ CAMERA_SNAP_TOLERANCE_DEG = 0.5
 # Poses closer than this count as unchanged (the browser resends on resize, for instance).
 CAMERA_SAME_POSE_M = 1e-6
 
-Vec3 = tuple[float, float, float]
 PickCallback = Callable[[str, int], None]  # (token, object id)
-CameraCallback = Callable[[str, int, Vec3, Vec3], None]  # (token, client id, position, look_at)
+CameraCallback = Callable[[str, int, Camera], None]  # (token, client id, its camera)
 
 
 def client_request_path(server: viser.ViserServer, client: viser.ClientHandle) -> str:
@@ -113,15 +114,15 @@ def configure_lighting(scene: viser.SceneApi) -> None:
     )
 
 
-def camera_drifted(spec: CameraSpec, position: Vec3, look_at: Vec3) -> bool:
-    """True if the camera stands or looks noticeably away from the viewpoint of `spec`."""
-    position_error = np.linalg.norm(np.subtract(position, spec.position))
-    seen = np.subtract(look_at, position)
-    wanted = np.subtract(spec.look_at, spec.position)
-    norms = np.linalg.norm(seen) * np.linalg.norm(wanted)
+def camera_drifted(wanted: Camera, seen: Camera) -> bool:
+    """True if the camera `seen` stands or looks noticeably away from the viewpoint `wanted`."""
+    position_error = np.linalg.norm(np.subtract(seen.position, wanted.position))
+    seen_axis = np.subtract(seen.look_at, seen.position)
+    wanted_axis = np.subtract(wanted.look_at, wanted.position)
+    norms = np.linalg.norm(seen_axis) * np.linalg.norm(wanted_axis)
     if norms == 0.0:
         return True
-    cosine = np.clip(np.dot(seen, wanted) / norms, -1.0, 1.0)
+    cosine = np.clip(np.dot(seen_axis, wanted_axis) / norms, -1.0, 1.0)
     return bool(
         position_error > CAMERA_SNAP_TOLERANCE_M
         or np.degrees(np.arccos(cosine)) > CAMERA_SNAP_TOLERANCE_DEG
@@ -137,7 +138,7 @@ class CameraThrottle:
 
     def __init__(
         self,
-        report: Callable[[Vec3, Vec3], None],
+        report: Callable[[Camera], None],
         interval_s: float = CAMERA_LOG_INTERVAL_S,
         *,
         clock: Callable[[], float] = time.monotonic,
@@ -146,15 +147,14 @@ class CameraThrottle:
         self._interval_s = interval_s
         self._clock = clock  # decides "within the interval"; the held pose waits on a timer
         self._lock = threading.Lock()
-        self._last_seen: tuple[Vec3, Vec3] | None = None
+        self._last_seen: Camera | None = None
         self._last_report_at = -float("inf")
-        self._pending: tuple[Vec3, Vec3] | None = None
+        self._pending: Camera | None = None
         self._timer: threading.Timer | None = None
         self._closed = False
 
-    def update(self, position: Vec3, look_at: Vec3) -> None:
+    def update(self, pose: Camera) -> None:
         """A camera message arrived (quick: safe inside viser callbacks)."""
-        pose = (position, look_at)
         with self._lock:
             if self._closed or self._same_as_last_seen(pose):
                 return
@@ -162,7 +162,7 @@ class CameraThrottle:
             wait = self._last_report_at + self._interval_s - self._clock()
             if wait <= 0 and self._timer is None:
                 self._last_report_at = self._clock()
-                due: tuple[Vec3, Vec3] | None = pose
+                due: Camera | None = pose
             else:
                 self._pending, due = pose, None
                 if self._timer is None:
@@ -170,10 +170,10 @@ class CameraThrottle:
                     self._timer.daemon = True
                     self._timer.start()
         if due is not None:
-            self._report(*due)
+            self._report(due)
 
     @property
-    def pending(self) -> tuple[Vec3, Vec3] | None:
+    def pending(self) -> Camera | None:
         """The pose held back for the end of the interval, if any."""
         with self._lock:
             return self._pending
@@ -187,12 +187,20 @@ class CameraThrottle:
                 self._timer = None
             pose, self._pending = self._pending, None
         if pose is not None:
-            self._report(*pose)
+            self._report(pose)
 
-    def _same_as_last_seen(self, pose: tuple[Vec3, Vec3]) -> bool:
-        if self._last_seen is None:
+    def _same_as_last_seen(self, pose: Camera) -> bool:
+        last = self._last_seen
+        if last is None:
             return False
-        return bool(np.allclose(pose, self._last_seen, rtol=0.0, atol=CAMERA_SAME_POSE_M))
+        return bool(
+            np.allclose(
+                (pose.position, pose.look_at),
+                (last.position, last.look_at),
+                rtol=0.0,
+                atol=CAMERA_SAME_POSE_M,
+            )
+        )
 
     def _flush(self) -> None:
         with self._lock:
@@ -201,7 +209,7 @@ class CameraThrottle:
             if pose is None or self._closed:
                 return
             self._last_report_at = self._clock()
-        self._report(*pose)
+        self._report(pose)
 
 
 class ViewerServer:
@@ -214,7 +222,7 @@ class ViewerServer:
         port: int,
         hub: PlaybackHub,
         assets: RobotAssets,
-        on_viewer_event: Callable[[str, str, int], None] | None = None,
+        on_viewer_event: Callable[[str, EventKind, int], None] | None = None,
         camera: CameraSpec = DEFAULT_CAMERA,
         on_pick: PickCallback | None = None,
         on_camera: CameraCallback | None = None,
@@ -259,8 +267,8 @@ class ViewerServer:
     def _set_initial_camera(self) -> None:
         # Sent to every client before its first frame, so views open at the viewpoint.
         initial = self.server.initial_camera
-        initial.position = self._camera.position
-        initial.look_at = self._camera.look_at
+        initial.position = self._camera.camera.position
+        initial.look_at = self._camera.camera.look_at
         initial.up = CAMERA_UP
 
     def _connect(self, client: viser.ClientHandle) -> None:
@@ -279,7 +287,7 @@ class ViewerServer:
             return
         preview = is_preview_token(token)
         if preview:
-            camera = CameraSpec(self._camera.position, self._camera.look_at, allow_control=True)
+            camera = CameraSpec(self._camera.camera, allow_control=True)
             view = ViserClientView(client, self._assets, camera=camera, on_pick=None, stream=stream)
         else:
             view = ViserClientView(
@@ -291,7 +299,7 @@ class ViewerServer:
             )
         view_state, pose = snapshot
         if view_state.camera is not None:  # the block's (a replay's: the participant's) camera
-            view.set_camera(*view_state.camera)  # from the start, before the scene is laid out
+            view.set_camera(view_state.camera)  # from the start, before the scene is laid out
         view.build(view_state.layout, pose)
         throttle = CameraThrottle(
             _ignore_camera if preview else self._camera_reporter(token, client.client_id)
@@ -302,7 +310,7 @@ class ViewerServer:
             self._views[client.client_id] = (token, view, throttle)
         self._hub.attach(token, view)
         if self._on_viewer_event and not preview:
-            self._on_viewer_event(token, "viewer_attached", client.client_id)
+            self._on_viewer_event(token, EventKind.VIEWER_ATTACHED, client.client_id)
 
     def _pick_reporter(self, token: str) -> Callable[[int], None] | None:
         on_pick = self._on_pick
@@ -310,10 +318,10 @@ class ViewerServer:
             return None
         return lambda object_id: self._submit(on_pick, token, object_id)
 
-    def _camera_reporter(self, token: str, client_id: int) -> Callable[[Vec3, Vec3], None]:
-        def report(position: Vec3, look_at: Vec3) -> None:
+    def _camera_reporter(self, token: str, client_id: int) -> Callable[[Camera], None]:
+        def report(camera: Camera) -> None:
             if self._on_camera is not None:
-                self._submit(self._on_camera, token, client_id, position, look_at)
+                self._submit(self._on_camera, token, client_id, camera)
 
         return report
 
@@ -324,10 +332,9 @@ class ViewerServer:
 
         async def on_update(camera: viser.CameraHandle) -> None:
             # On viser's event loop, in message order: only quick work here.
-            position = _vec3(camera.position)
-            look_at = _vec3(camera.look_at)
-            throttle.update(position, look_at)
-            if locked and camera_drifted(view.camera, position, look_at):
+            seen = Camera(_vec3(camera.position), _vec3(camera.look_at))
+            throttle.update(seen)
+            if locked and camera_drifted(view.camera.camera, seen):
                 view.reset_camera()
 
         return on_update
@@ -353,14 +360,14 @@ class ViewerServer:
         throttle.close()
         self._hub.detach(view)
         if self._on_viewer_event and not is_preview_token(token):
-            self._on_viewer_event(token, "viewer_detached", client.client_id)
+            self._on_viewer_event(token, EventKind.VIEWER_DETACHED, client.client_id)
 
     def stop(self) -> None:
         self.server.stop()
         self._events.shutdown(wait=True)
 
 
-def _ignore_camera(_position: Vec3, _look_at: Vec3) -> None:
+def _ignore_camera(_camera: Camera) -> None:
     """Previews' camera moves are nobody's: not reported."""
 
 

@@ -51,7 +51,7 @@ def runtime(cache: Path) -> StudyRuntime:
 
 @pytest.fixture(scope="module")
 def motions(runtime: StudyRuntime) -> power_study.StudyMotions:
-    return power_study.study_motions(runtime)
+    return power_study.analysed_motions(runtime)
 
 
 def _same_tests(got: list[Any], expected: list[Any]) -> None:

@@ -23,6 +23,7 @@ from PIL import Image
 
 from app.simulate import viewer_client
 from app.viewer.antialias import ANTIALIAS_CHOICES
+from app.viewer.camera import Camera
 from app.viewer.client_bundle import LOADER_ID
 from app.viewer.client_page import HEAD_PATCH, LOCK_CAMERA_PATCH, viewer_html
 from app.viewer.hub import PlaybackHub, ViewState
@@ -142,7 +143,7 @@ def camera_moved_to(position: tuple) -> Callable[[viewer_client.ServerMessage], 
 def until_reported(cameras: queue.Queue, position: tuple) -> list:
     """Camera reports, up to the first one of `position` (waits for it)."""
     reports = []
-    while not reports or reports[-1][3] != position:
+    while not reports or reports[-1][3].position != position:
         reports.append(cameras.get(timeout=WAIT_S))
     return reports
 
@@ -231,10 +232,12 @@ def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) 
 
     spans: dict[str, float] = {}
     reports, received = asyncio.run(scenario())
-    reports = [r for r in reports if r[3] != viewer_client.DEFAULT_POSITION]  # not the attach's
+    reports = [
+        r for r in reports if r[3].position != viewer_client.DEFAULT_POSITION
+    ]  # not attach's
     assert [r[1] for r in reports] == ["known-a"] * len(reports)
-    assert reports[0][3:] == poses[0]
-    assert reports[-1][3:] == poses[-1]  # where the camera came to rest
+    assert reports[0][3] == Camera(*poses[0])
+    assert reports[-1][3] == Camera(*poses[-1])  # where the camera came to rest
     # The first at once, then at most one per interval while the move lasted, and the last.
     assert len(reports) <= 2 + int(spans["move"] / CAMERA_LOG_INTERVAL_S)
     gaps = np.diff([r[0] for r in reports])
@@ -243,7 +246,7 @@ def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) 
 
 
 def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
-    spec = locked_rig.server.camera
+    spec = locked_rig.server.camera.camera
     nudged = (spec.position[0] + 0.001, spec.position[1], spec.position[2])  # within tolerance
     moved = (spec.position[0] - 0.4, spec.position[1] + 0.3, spec.position[2])
 
@@ -267,7 +270,7 @@ def test_a_locked_camera_that_moved_is_put_back(locked_rig: Rig) -> None:
     look_ats = [m["look_at"] for m in after_move if m["type"] == "SetCameraLookAtMessage"]
     assert positions and np.allclose(positions[-1], spec.position)
     assert look_ats and np.allclose(look_ats[-1], spec.look_at)
-    assert reported[-1][3] == moved  # the attempt is logged too
+    assert reported[-1][3] == Camera(moved, spec.look_at)  # the attempt is logged too
 
 
 def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Rig) -> None:
@@ -275,27 +278,27 @@ def test_a_locked_camera_is_kept_at_the_camera_of_the_block_shown(locked_rig: Ri
     camera is put back there, not at the study's [viewer] camera."""
     layout = load_layout(LAYOUT)
     rest = locked_rig.hub.snapshot("known-a")[0].arm_wxyz  # type: ignore[index]
-    block_camera = ((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
+    block_camera = Camera((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
     moved = (1.5, 0.2, 1.0)
 
     async def scenario() -> tuple[list, list]:
         ws, _ = await attach(locked_rig, "known-a")
         locked_rig.hub.show("known-a", ViewState(layout, rest, camera=block_camera))
-        shown = await ws.receive_through(camera_moved_to(block_camera[0]), WAIT_S)
-        await ws.send(viewer_client.camera_message(*block_camera))
-        await ws.send(viewer_client.camera_message(moved, block_camera[1]))
-        after_move = await ws.receive_through(camera_moved_to(block_camera[0]), WAIT_S)
+        shown = await ws.receive_through(camera_moved_to(block_camera.position), WAIT_S)
+        await ws.send(viewer_client.camera_message(block_camera.position, block_camera.look_at))
+        await ws.send(viewer_client.camera_message(moved, block_camera.look_at))
+        after_move = await ws.receive_through(camera_moved_to(block_camera.position), WAIT_S)
         await ws.close()
         return camera_commands(shown), camera_commands(after_move)
 
     shown, after_move = asyncio.run(scenario())
     for commands in (shown, after_move):
         positions = [m["position"] for m in commands if m["type"] == "SetCameraPositionMessage"]
-        assert positions and np.allclose(positions[-1], block_camera[0])
+        assert positions and np.allclose(positions[-1], block_camera.position)
 
 
 def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
-    spec = locked_rig.server.camera
+    spec = locked_rig.server.camera.camera
 
     async def scenario() -> viewer_client.ServerMessage:
         ws = await viewer_client.open_viewer(locked_rig.url("known-a"))
@@ -312,41 +315,39 @@ def test_new_viewers_start_at_the_viewpoint(locked_rig: Rig) -> None:
 
 
 def test_camera_drift_tolerance() -> None:
-    spec = LOCKED
+    spec = LOCKED.camera
     x, y, z = spec.position
     ax, ay, az = spec.look_at
     distance = float(np.linalg.norm(np.subtract(spec.look_at, spec.position)))
-    assert not camera_drifted(spec, spec.position, spec.look_at)
-    assert not camera_drifted(spec, (x + 0.002, y, z), spec.look_at)
-    assert camera_drifted(spec, (x + 0.01, y, z), spec.look_at)
+    assert not camera_drifted(spec, spec)
+    assert not camera_drifted(spec, Camera((x + 0.002, y, z), spec.look_at))
+    assert camera_drifted(spec, Camera((x + 0.01, y, z), spec.look_at))
     # Turning in place swings look_at sideways by distance * tan(angle).
     for degrees, drifted in ((1.0, True), (0.2, False)):
         turned = (ax, ay + distance * np.tan(np.radians(degrees)), az)
-        assert camera_drifted(spec, spec.position, turned) is drifted
+        assert camera_drifted(spec, Camera(spec.position, turned)) is drifted
     # Sliding the orbit point along the line of sight changes nothing on screen.
-    beyond = tuple(np.add(spec.look_at, np.subtract(spec.look_at, spec.position)))
-    assert not camera_drifted(spec, spec.position, beyond)
+    bx, by, bz = np.add(spec.look_at, np.subtract(spec.look_at, spec.position))
+    assert not camera_drifted(spec, Camera(spec.position, (bx, by, bz)))
 
 
 def test_the_camera_throttle_reports_first_and_last() -> None:
-    reports: queue.Queue[tuple[tuple, tuple]] = queue.Queue()
+    reports: queue.Queue[Camera] = queue.Queue()
     now = [100.0]  # the throttle's clock: "within the interval" is decided here, not raced
-    throttle = CameraThrottle(
-        lambda p, look: reports.put((p, look)), interval_s=0.2, clock=lambda: now[0]
-    )
+    throttle = CameraThrottle(reports.put, interval_s=0.2, clock=lambda: now[0])
     look = (0.0, 0.0, 0.0)
-    throttle.update((1.0, 0.0, 0.0), look)
-    throttle.update((1.0, 0.0, 0.0), look)  # unchanged: ignored
+    throttle.update(Camera((1.0, 0.0, 0.0), look))
+    throttle.update(Camera((1.0, 0.0, 0.0), look))  # unchanged: ignored
     for k in range(2, 5):
-        throttle.update((float(k), 0.0, 0.0), look)
-    assert drain(reports) == [((1.0, 0.0, 0.0), look)]
-    assert throttle.pending == ((4.0, 0.0, 0.0), look)
+        throttle.update(Camera((float(k), 0.0, 0.0), look))
+    assert drain(reports) == [Camera((1.0, 0.0, 0.0), look)]
+    assert throttle.pending == Camera((4.0, 0.0, 0.0), look)
     now[0] += 0.2
-    assert reports.get(timeout=WAIT_S) == ((4.0, 0.0, 0.0), look)  # at the interval's end
-    throttle.update((5.0, 0.0, 0.0), look)  # within the interval again: held back...
+    assert reports.get(timeout=WAIT_S) == Camera((4.0, 0.0, 0.0), look)  # at the interval's end
+    throttle.update(Camera((5.0, 0.0, 0.0), look))  # within the interval again: held back...
     throttle.close()  # ...and reported when the client goes away
-    assert drain(reports) == [((5.0, 0.0, 0.0), look)]
-    throttle.update((6.0, 0.0, 0.0), look)  # after close: neither reported nor held
+    assert drain(reports) == [Camera((5.0, 0.0, 0.0), look)]
+    throttle.update(Camera((6.0, 0.0, 0.0), look))  # after close: neither reported nor held
     assert drain(reports) == [] and throttle.pending is None
 
 
@@ -410,7 +411,7 @@ def test_label_tiles_cover_no_other_object() -> None:
 
     for name in (LAYOUT, "cluttered-tools"):
         layout = load_layout(name)
-        camera = CameraSpec((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
+        camera = Camera((0.93, -0.45, 1.23), (0.5, -0.45, 0.8))
         spots = {i: s for i, s in label_spots(layout, camera).items() if not s.on_top}
         right, away = view_axes(camera)
         xy = {o.id: o.position[:2] for o in layout.objects}
@@ -521,16 +522,16 @@ def test_a_preview_viewer_reports_nothing_and_keeps_a_free_camera(bare_assets: R
     hub.start()
     preview = new_preview_id()
     path = np.linspace((0.2, -0.6, 1.0), (0.5, -0.3, 0.8), 10)
-    camera = ((1.9, -0.2, 1.4), (0.5, -0.4, 0.9))
+    camera = Camera((1.9, -0.2, 1.4), (0.5, -0.4, 0.9))
     hub.show(preview, ViewState(layout, rest, path=path, camera=camera))
     rig = Rig(server, hub, picks, cameras)
     moved = ((1.0, 1.0, 2.0), (0.0, 0.0, 0.5))
 
     def at_preview_camera(m: viewer_client.ServerMessage) -> bool:
-        return m["type"] == "SetCameraPositionMessage" and tuple(m["position"]) == camera[0]
+        return m["type"] == "SetCameraPositionMessage" and tuple(m["position"]) == camera.position
 
     def at_preview_look_at(m: viewer_client.ServerMessage) -> bool:  # (sent after the position)
-        return m["type"] == "SetCameraLookAtMessage" and tuple(m["look_at"]) == camera[1]
+        return m["type"] == "SetCameraLookAtMessage" and tuple(m["look_at"]) == camera.look_at
 
     async def scenario() -> tuple[list, list]:
         ws = await viewer_client.open_viewer(rig.url(preview))

@@ -83,7 +83,7 @@ def preview_page(
         preview=preview,
         preview_id=entry.preview_id if entry else None,
         viewer_on=viewer is not None,
-        camera_query=camera_query(*preview.camera) if preview else "",
+        camera_query=camera_query(preview.camera) if preview else "",
         labels_of=labels_of,
         xi_words=XI_VARIANT_WORDS,
         problem=problem,
@@ -124,7 +124,7 @@ def replay_page(
         preview=replay.preview,
         preview_id=entry.preview_id,
         viewer_on=viewer is not None,
-        camera_query=camera_query(*initial.camera) if initial.camera else "",
+        camera_query=camera_query(initial.camera) if initial.camera else "",
         labels_of=labels_of,
     )
 

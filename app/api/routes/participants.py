@@ -204,7 +204,7 @@ async def play_section(
             session,
             runtime=runtime,
             participant=participant,
-            trial=body.trial,
+            position=body.trial,
             section=body.section,
             process=process,
         )
@@ -232,7 +232,7 @@ async def submit_ranking(
             session,
             runtime=runtime,
             participant=participant_or_404(session, token, for_update=True),
-            trial=body.trial,
+            position=body.trial,
             section=body.section,
             ranking=body.ranking,
             client_response_time_ms=body.client_response_time_ms,
