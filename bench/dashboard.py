@@ -1,6 +1,6 @@
 """Dashboard benchmark: render times of the experimenter's pages with thousands of participants.
 
-Fills a fresh database with a synthetic population (app/simulate/population.py: every state,
+Fills a fresh database with a synthetic population (tests/support/population.py: every state,
 schedules as assigned, plays, rankings, answers, events), starts `python -m app serve` on it,
 signs in like a browser and times each page over TCP (median and slowest of several fetches).
 
@@ -31,11 +31,11 @@ import httpx  # noqa: E402
 
 from app.core.db import Database  # noqa: E402
 from app.models import utcnow  # noqa: E402
-from app.simulate.population import populate  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
 from app.study.definition_loader import load_definition  # noqa: E402
 from app.study.runtime import build_runtime  # noqa: E402
 from bench.scratch_db import fresh_database  # noqa: E402
+from tests.support.population import populate  # noqa: E402
 
 PASSWORD = "bench"
 GOAL_MS = 500.0  # a page an experimenter waits for

@@ -1,6 +1,6 @@
 """Export benchmark: time and peak memory of `python -m app export` with thousands of people.
 
-Fills a fresh database with a synthetic population (app/simulate/population.py), then runs the
+Fills a fresh database with a synthetic population (tests/support/population.py), then runs the
 export command as a separate process and reads its peak resident memory from the kernel; the
 dashboard's zip is the same export plus compression.
 
@@ -29,10 +29,10 @@ import time  # noqa: E402
 from app.core.db import Database  # noqa: E402
 from app.experimenter.export import zip_folder  # noqa: E402
 from app.models import utcnow  # noqa: E402
-from app.simulate.population import populate  # noqa: E402
 from app.study.definition_loader import load_definition  # noqa: E402
 from app.study.runtime import build_runtime  # noqa: E402
 from bench.scratch_db import fresh_database  # noqa: E402
+from tests.support.population import populate  # noqa: E402
 
 # Peak memory of the export process, measured by the kernel, printed by a wrapper.
 MEASURE = (

@@ -45,8 +45,8 @@ from dataclasses import dataclass, field  # noqa: E402
 
 import httpx  # noqa: E402
 
-from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 from app.simulate.server import ServerProcess, free_port  # noqa: E402
+from tests.support.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 
 VIEWPORT = {"width": 1280, "height": 800}
 ROBOT_SEEN = 0.05  # fraction of the settled frame's triangles: some robot mesh is drawn

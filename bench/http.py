@@ -10,7 +10,7 @@ reads, the server's CPU and the crowd's own (the scripted participants share the
         [--speed 50] [--think 0] [--definition PATH] [--processes 1 2] [--proxy]
 
 `--processes 2` runs two server processes on one PostgreSQL database behind Debian's nginx
-with the repository's configuration (deploy/nginx-scale.conf, app/simulate/proxy.py), each
+with the repository's configuration (deploy/nginx-scale.conf, tests/support/proxy.py), each
 participant always on the same process; the server CPU is the processes' sum, nginx's is
 printed apart. `--proxy` puts nginx in front of a single process too (what the proxy costs).
 
@@ -35,7 +35,6 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 
 from app.simulate.crowd import CrowdReport, crowd  # noqa: E402
-from app.simulate.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
 from bench.processes import (  # noqa: E402
     add_scale_options,
@@ -44,6 +43,7 @@ from bench.processes import (  # noqa: E402
     tree_cpu_seconds,
 )
 from bench.scratch_db import fresh_database  # noqa: E402
+from tests.support.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 
 GOAL_SUBMIT_P99_MS = 100.0
 

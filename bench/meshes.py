@@ -204,8 +204,8 @@ def side_by_side(left: bytes, right: bytes, captions: tuple[str, str]):  # type:
 def pictures(variants: list[Variant], folder: Path) -> list[Path]:
     from playwright.sync_api import sync_playwright
 
-    from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS
     from app.study.definition_loader import load_definition
+    from tests.support.chromium import CHROMIUM, CHROMIUM_ARGS
 
     if not CHROMIUM.exists():
         raise SystemExit(f"{CHROMIUM} is missing (apt-get install chromium)")

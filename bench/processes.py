@@ -1,5 +1,5 @@
 """What the server benchmarks share about the processes they start: CPU seconds from /proc, and
-the options that put several study processes behind nginx (app/simulate/proxy.py)."""
+the options that put several study processes behind nginx (tests/support/proxy.py)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Viewer benchmark: scene bytes per client, server CPU with N live viewers, time to first frame.
 
 Starts `python -m app serve` on a scratch database (a fresh one for every viewer count), then
-1. one scripted viser client (app/simulate/viewer_client.py) counts the bytes it receives until its
+1. one scripted viser client (tests/support/viewer_client.py) counts the bytes it receives until its
    scene is complete;
 2. N scripted clients watch sections 1-3 of their own participant's first motion at the same
    time, while the server process's CPU time is read from /proc and each client counts the
@@ -19,7 +19,7 @@ Starts `python -m app serve` on a scratch database (a fresh one for every viewer
         [--processes 1 2] [--proxy] [--database sqlite|postgresql]
 
 `--processes 2` runs two server processes on one PostgreSQL database behind Debian's nginx with
-the repository's configuration (deploy/nginx-scale.conf, app/simulate/proxy.py): every viewer
+the repository's configuration (deploy/nginx-scale.conf, tests/support/proxy.py): every viewer
 and its participant's requests reach the process its token hashes to. The server CPU is the
 processes' sum, nginx's (master and workers) is printed apart. `--proxy` puts nginx in front of
 a single process too. PostgreSQL: STUDY_BENCH_POSTGRES_URL, else STUDY_TEST_POSTGRES_URL (the
@@ -59,10 +59,6 @@ sys.path.insert(0, str(ROOT))
 import httpx  # noqa: E402
 import numpy as np  # noqa: E402
 
-from app.simulate import viewer_client  # noqa: E402
-from app.simulate.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa: E402
-from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
-from app.simulate.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
 from bench.processes import (  # noqa: E402
     add_scale_options,
@@ -71,6 +67,10 @@ from bench.processes import (  # noqa: E402
     tree_cpu_seconds,
 )
 from bench.scratch_db import fresh_database  # noqa: E402
+from tests.support import viewer_client  # noqa: E402
+from tests.support.bot import ANSWERS_BEFORE_PLAY, advance_to_first_play  # noqa: E402
+from tests.support.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+from tests.support.proxy import ProxyUnavailable, ScaledOut  # noqa: E402
 
 QUIET_S = 1.5  # no message for this long: the scene is complete
 SECTION_QUIET_S = 0.5  # no frame for this long after a play: the section has ended

@@ -1,6 +1,6 @@
 """The README's dashboard screenshots: the paper's study with a synthetic crowd of 400 people.
 
-Starts `python -m app serve` on a scratch database filled by app/simulate/population.py (their
+Starts `python -m app serve` on a scratch database filled by tests/support/population.py (their
 rankings are random draws, so the pictures show the dashboard, not results), signs in in
 Debian's Chromium and saves docs/dashboard-overview.png, docs/dashboard-participant.png,
 docs/dashboard-analysis.png and docs/dashboard-pilot.png (a power simulation run from the page).
@@ -23,11 +23,11 @@ from playwright.sync_api import sync_playwright  # noqa: E402
 from app.core.db import Database  # noqa: E402
 from app.core.migrate import upgrade_to_head  # noqa: E402
 from app.models import utcnow  # noqa: E402
-from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
-from app.simulate.population import populate  # noqa: E402
 from app.simulate.server import ServerProcess  # noqa: E402
 from app.study.definition_loader import load_definition  # noqa: E402
 from app.study.runtime import build_runtime  # noqa: E402
+from tests.support.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+from tests.support.population import populate  # noqa: E402
 
 PEOPLE = 400
 PASSWORD = "screenshots"

@@ -1,25 +1,46 @@
-"""Shared fixtures: a migrated database per test, app settings, an in-process client."""
+"""Shared fixtures: a migrated database per test, app settings, an in-process client, the live
+server, and every study's runtime planned once per test run.
+
+Markers: tests under tests/browser/ are `browser`, under tests/load/ `load` (added here, by
+folder); `slow` is marked on each expensive test. `make check` runs the rest.
+"""
 
 from __future__ import annotations
 
 import shutil
-import threading
-import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack
 from pathlib import Path
+from typing import Any
 
 import pytest
-import uvicorn
 from fastapi.testclient import TestClient
 
 from app.core.config import Settings
 from app.core.migrate import upgrade_to_head
 from app.main import create_app
-from app.simulate.server import free_port
+from app.study.definition import DEFAULT_DEFINITION_PATH
+from app.study.definition_loader import load_definition
+from app.study.runtime import StudyRuntime, build_runtime
+from tests.support.live import LiveServer, serve_in_thread
+from tests.support.paths import SMALL_STUDY
+from tests.support.plan_cache import RUN_CACHE, exclusive, run_folder
+from tests.support.settings import small_study_settings, with_viewer
 
-ADMIN_PASSWORD = "test-admin-password"
-SMALL_STUDY = Path(__file__).parent / "app" / "small_study.toml"
+TESTS = Path(__file__).resolve().parent
+MARKS_BY_FOLDER = {"browser": pytest.mark.browser, "load": pytest.mark.load}
+RATE_HZ = 30.0  # Settings' playback_hz: the served studies' motions are the same entries
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark each test by its folder (tests/browser/ `browser`, tests/load/ `load`); put the tests
+    of the one PostgreSQL database into one xdist group (`--dist loadgroup`: one at a time)."""
+    for item in items:
+        folder = item.path.resolve().relative_to(TESTS).parts[0]
+        if folder in MARKS_BY_FOLDER:
+            item.add_marker(MARKS_BY_FOLDER[folder])
+        if item.get_closest_marker("postgresql"):
+            item.add_marker(pytest.mark.xdist_group("postgresql"))
 
 
 @pytest.fixture(scope="session")
@@ -37,23 +58,56 @@ def database_url(tmp_path: Path, migrated_template: Path) -> str:
     return f"sqlite:///{path}"
 
 
-def small_study_settings(database_url: str, cache_dir: Path) -> Settings:
-    """Fast settings without the 3D server: a small study, sections 50x faster, no viewer."""
-    return Settings(
-        definition=SMALL_STUDY,
-        database_url=database_url,
-        admin_password=ADMIN_PASSWORD,
-        viewer_enabled=False,
-        require_viewer=False,
-        playback_speed=50.0,
-        cache_dir=cache_dir,
-    )
+@pytest.fixture(scope="session")
+def plan_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The run's cache (planned motions, decimated meshes), shared by every test and worker."""
+    folder = run_folder(tmp_path_factory, RUN_CACHE)
+    (folder / "motions").mkdir(exist_ok=True)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def study_runtimes(plan_cache: Path) -> Callable[[Path], StudyRuntime]:
+    """A study file's runtime, its motions planned once per run (from the plan cache after)."""
+    built: dict[Path, StudyRuntime] = {}
+
+    def runtime_of(definition: Path) -> StudyRuntime:
+        if definition not in built:
+            with exclusive(plan_cache, definition.stem):
+                built[definition] = build_runtime(
+                    load_definition(definition), rate_hz=RATE_HZ, cache_dir=plan_cache
+                )
+        return built[definition]
+
+    return runtime_of
+
+
+@pytest.fixture(scope="module")
+def runtime(
+    request: pytest.FixtureRequest, study_runtimes: Callable[[Path], StudyRuntime]
+) -> StudyRuntime:
+    """The default study's runtime, or that of the study the module's `pytest.mark.study(path)`
+    names."""
+    marker = request.node.get_closest_marker("study")
+    return study_runtimes(Path(marker.args[0]) if marker else DEFAULT_DEFINITION_PATH)
 
 
 @pytest.fixture
-def settings(database_url: str, tmp_path: Path) -> Settings:
+def cache_dir(tmp_path: Path, plan_cache: Path) -> Path:
+    """The test's own cache folder (the power job's files) with the run's planned motions."""
+    folder = tmp_path / "cache"
+    folder.mkdir()
+    (folder / "motions").symlink_to(plan_cache / "motions", target_is_directory=True)
+    return folder
+
+
+@pytest.fixture
+def settings(
+    database_url: str, cache_dir: Path, study_runtimes: Callable[[Path], StudyRuntime]
+) -> Settings:
     """Fast settings without the 3D server: a small study, sections 50x faster, no viewer."""
-    return small_study_settings(database_url, tmp_path / "cache")
+    study_runtimes(SMALL_STUDY)  # planned before any app plans it
+    return small_study_settings(database_url, cache_dir)
 
 
 @pytest.fixture
@@ -62,38 +116,21 @@ def client(settings: Settings) -> Iterator[TestClient]:
         yield test_client
 
 
-@contextmanager
-def serve_in_thread(settings: Settings, *, timeout_s: float = 120) -> Iterator[str]:
-    """Run the real server (uvicorn) on a free port; yields 'host:port'."""
-    port = free_port()
-    app = create_app(settings.model_copy(update={"port": port}))
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + timeout_s
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "server did not start"
-        time.sleep(0.05)
-    try:
-        yield f"127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)
+@pytest.fixture
+def live_server(settings: Settings, plan_cache: Path) -> Iterator[LiveServer]:
+    """Serves the test's settings over TCP (uvicorn in a thread) until the test ends; each call
+    starts a server and returns its base URL ("http://127.0.0.1:PORT").
 
+    `viewer_speed`: the real 3D server on, each section waiting for a viewer and played this
+    much faster than real time; other keywords change the settings (`definition=...`).
+    """
+    with ExitStack() as servers:
 
-@pytest.fixture(scope="session")
-def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One cache (meshes, motions) for every test that starts the 3D server."""
-    return tmp_path_factory.mktemp("mesh-cache")
+        def serve(*, viewer_speed: float | None = None, **changes: Any) -> str:
+            served = settings
+            if viewer_speed is not None:
+                served = with_viewer(served, plan_cache, playback_speed=viewer_speed)
+            address = servers.enter_context(serve_in_thread(served.model_copy(update=changes)))
+            return f"http://{address}"
 
-
-def with_viewer(settings: Settings, cache_dir: Path, *, playback_speed: float) -> Settings:
-    """The settings with the real 3D server on, each section waiting for a viewer."""
-    return settings.model_copy(
-        update={
-            "viewer_enabled": True,
-            "require_viewer": True,
-            "playback_speed": playback_speed,
-            "cache_dir": cache_dir,
-        }
-    )
+        yield serve

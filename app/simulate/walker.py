@@ -272,7 +272,7 @@ class Walker:
 
     async def _watch(self) -> None:
         """Be the participant's 3D view: connect as viser's client does and read every frame."""
-        from app.simulate.viewer_client import SUBPROTOCOL, camera_message  # imports viser
+        from app.simulate.viewer_attach import SUBPROTOCOL, camera_message  # imports viser
 
         wait = RETRY_FIRST_S
         while True:

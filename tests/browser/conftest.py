@@ -1,36 +1,34 @@
-"""Browser tests' fixtures: a live server with the 3D view, and one Chromium per module."""
+"""Browser tests' fixtures: the live server with the 3D view, and one Chromium per module."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
-from app.core.config import Settings
-from app.simulate.chromium import CHROMIUM, CHROMIUM_ARGS
-from tests.conftest import serve_in_thread, with_viewer
+from tests.support.chromium import CHROMIUM, CHROMIUM_ARGS
+from tests.support.live import LiveServer
+from tests.support.paths import CLUTTERED_STUDY
 
-CLUTTERED_STUDY = Path(__file__).resolve().parent / "cluttered_study.toml"
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser
 
 
 @pytest.fixture
-def server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
+def server(live_server: LiveServer) -> str:
     """The small study served over TCP with the 3D view on, playback 4x."""
-    with serve_in_thread(with_viewer(settings, mesh_cache, playback_speed=4.0)) as address:
-        yield f"http://{address}"
+    return live_server(viewer_speed=4.0)
 
 
 @pytest.fixture
-def cluttered_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
+def cluttered_server(live_server: LiveServer) -> str:
     """The cluttered test study (both tables) served over TCP with the 3D view on, playback 4x."""
-    study = settings.model_copy(update={"definition": CLUTTERED_STUDY})
-    with serve_in_thread(with_viewer(study, mesh_cache, playback_speed=4.0)) as address:
-        yield f"http://{address}"
+    return live_server(viewer_speed=4.0, definition=CLUTTERED_STUDY)
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
+def browser() -> Iterator[Browser]:
     """Debian's Chromium, headless (skips the test where Playwright or Chromium is missing)."""
     if not CHROMIUM.exists():
         pytest.skip("Debian chromium is not installed")

@@ -22,10 +22,11 @@ import httpx
 import pytest
 
 from app.core.config import Settings
-from app.simulate.bot import advance_to_first_play, walk
-from app.simulate.chromium import CHROMIUM
-from tests.browser.pages import STATE_TIMEOUT_S, STEP_TIMEOUT_MS, VIEWPORT, shot, until, wait_step
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread, small_study_settings, with_viewer
+from tests.support.bot import advance_to_first_play, walk
+from tests.support.chromium import CHROMIUM
+from tests.support.live import serve_in_thread
+from tests.support.pages import STATE_TIMEOUT_S, STEP_TIMEOUT_MS, VIEWPORT, shot, until, wait_step
+from tests.support.settings import ADMIN_PASSWORD, small_study_settings, with_viewer
 
 pytest.importorskip("playwright.sync_api")
 axe_package = pytest.importorskip("axe_playwright_python")
@@ -95,11 +96,11 @@ def folder(tmp_path_factory: pytest.TempPathFactory, migrated_template: Path) ->
 
 
 @pytest.fixture(scope="module")
-def study_settings(folder: Path, mesh_cache: Path) -> Settings:
+def study_settings(folder: Path, plan_cache: Path) -> Settings:
     """The small study with the 3D server on (sections play without a viewer, so scripted
     participants can walk it over HTTP), no limit on enrolments."""
     small = small_study_settings(f"sqlite:///{folder / 'study.db'}", folder / "cache")
-    return with_viewer(small, mesh_cache, playback_speed=50.0).model_copy(
+    return with_viewer(small, plan_cache, playback_speed=50.0).model_copy(
         update={"require_viewer": False, "enrol_rate_per_minute": 0}
     )
 

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pytest
 
-from app.simulate.chromium import CHROMIUM
-from tests.browser.pages import STEP_TIMEOUT_MS, VIEWPORT, shot
+from tests.support.chromium import CHROMIUM
+from tests.support.pages import STEP_TIMEOUT_MS, VIEWPORT, shot
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser
+
 
 pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
@@ -23,8 +29,8 @@ REDOC_LOGO = "https://cdn.redoc.ly/redoc/logo-mini.svg"
         ("/redoc", "h1:has-text('Legible motion study')", "text=Store the ranking"),
     ],
 )
-def test_the_api_docs_need_no_other_host(  # type: ignore[no-untyped-def]
-    server: str, browser, path: str, rendered: str, operations: str
+def test_the_api_docs_need_no_other_host(
+    server: str, browser: Browser, path: str, rendered: str, operations: str
 ) -> None:
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()

@@ -10,18 +10,18 @@ uncluttered-view.png).
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
-from app.simulate.chromium import CHROMIUM
 from app.study.definition_loader import load_definition
 from app.viewer.labels import LABEL_LIFT, label_spots, lid_z, table_top_z
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, load_layout
-from tests.browser.conftest import CLUTTERED_STUDY
-from tests.browser.pages import (
+from tests.support.chromium import CHROMIUM
+from tests.support.pages import (
     STEP_TIMEOUT_MS,
     VIEWPORT,
     play_section,
@@ -31,6 +31,11 @@ from tests.browser.pages import (
     until,
     wait_step,
 )
+from tests.support.paths import CLUTTERED_STUDY
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Page
+
 
 CLICK_TIMEOUT_MS = 10_000
 
@@ -38,13 +43,13 @@ pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
 
 
-def ranked(page) -> list[int | None]:  # type: ignore[no-untyped-def]
+def ranked(page: Page) -> list[int | None]:
     return page.eval_on_selector_all(
         "#ranking select", "sels => sels.map(s => s.value === '' ? null : Number(s.value))"
     )
 
 
-def wait_ranked(page, object_id: int, present: bool) -> None:  # type: ignore[no-untyped-def]
+def wait_ranked(page: Page, object_id: int, present: bool) -> None:
     page.wait_for_function(
         "([id, present]) => [...document.querySelectorAll('#ranking select')]"
         ".some(s => s.value == id) === present",
@@ -53,7 +58,9 @@ def wait_ranked(page, object_id: int, present: bool) -> None:  # type: ignore[no
     )
 
 
-def test_every_cluttered_object_is_picked_where_it_is_seen(cluttered_server: str, browser) -> None:  # type: ignore[no-untyped-def]
+def test_every_cluttered_object_is_picked_where_it_is_seen(
+    cluttered_server: str, browser: Browser
+) -> None:
     import httpx
 
     definition = load_definition(CLUTTERED_STUDY)

@@ -7,17 +7,21 @@ Screenshots go to test-artifacts/dashboard/.
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import httpx
 import pytest
 
-from app.core.config import Settings
-from app.simulate.bot import walk
-from app.simulate.chromium import CHROMIUM
-from tests.browser.pages import changed_pixels, red_pixels, screenshot_when, until
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread, with_viewer
+from tests.support.bot import walk
+from tests.support.chromium import CHROMIUM
+from tests.support.live import LiveServer
+from tests.support.pages import changed_pixels, red_pixels, screenshot_when, until
+from tests.support.settings import ADMIN_PASSWORD
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Locator, Page
+
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "dashboard"
 VIEWPORT = {"width": 1400, "height": 900}
@@ -30,21 +34,17 @@ pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium i
 
 
 @pytest.fixture
-def dashboard_server(settings: Settings, mesh_cache: Path) -> Iterator[str]:
+def dashboard_server(live_server: LiveServer) -> str:
     """The small study with the 3D server on; participants' sections play without a viewer."""
-    served = with_viewer(settings, mesh_cache, playback_speed=4.0).model_copy(
-        update={"require_viewer": False}
-    )
-    with serve_in_thread(served) as address:
-        yield f"http://{address}"
+    return live_server(viewer_speed=4.0, require_viewer=False)
 
 
-def shot(page, name: str) -> None:  # type: ignore[no-untyped-def]
+def shot(page: Page, name: str) -> None:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
 
 
-def frame_shows_the_robot(page) -> int:  # type: ignore[no-untyped-def]
+def frame_shows_the_robot(page: Page) -> int:
     """Red pixels of the 3D frame once the robot is in it (waits for them)."""
     frame = page.locator("iframe.viewer-frame")
     frame.wait_for(timeout=TIMEOUT_MS)
@@ -54,7 +54,7 @@ def frame_shows_the_robot(page) -> int:  # type: ignore[no-untyped-def]
     return red_pixels(shown)
 
 
-def play_and_see_the_arm_move(page) -> None:  # type: ignore[no-untyped-def]
+def play_and_see_the_arm_move(page: Page) -> None:
     """Play section 1 and wait until the 3D frame differs from its still picture."""
     frame = page.locator("iframe.viewer-frame")
     still = frame.screenshot()
@@ -65,12 +65,14 @@ def play_and_see_the_arm_move(page) -> None:  # type: ignore[no-untyped-def]
     )
 
 
-def _loaded(image) -> bool:  # type: ignore[no-untyped-def]
+def _loaded(image: Locator) -> bool:
     box = image.bounding_box()
     return box is not None and box["height"] > 150
 
 
-def test_an_experimenter_works_the_dashboard_in_chromium(dashboard_server: str, browser) -> None:  # type: ignore[no-untyped-def]
+def test_an_experimenter_works_the_dashboard_in_chromium(
+    dashboard_server: str, browser: Browser
+) -> None:
     with httpx.Client(base_url=dashboard_server, timeout=30) as http:
         completer = walk(http, url_params={"PROLIFIC_PID": "5f1a2b3c"})
         walk(http, decline=True)

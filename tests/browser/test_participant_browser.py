@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import json
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
 from app.core.config import Settings
-from app.simulate.chromium import CHROMIUM
 from app.vocabulary import ordinal
 from planners import BASE_HEIGHT_IN_WORLD, load_layout
-from tests.browser.pages import (
+from tests.support.chromium import CHROMIUM
+from tests.support.pages import (
     ARTIFACTS,
     STEP_TIMEOUT_MS,
     VIEWPORT,
@@ -30,7 +31,11 @@ from tests.browser.pages import (
     until,
     wait_step,
 )
-from tests.conftest import ADMIN_PASSWORD
+from tests.support.settings import ADMIN_PASSWORD
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser
+
 
 FOV_Y_DEG = 75.0  # viser's (three.js) default vertical field of view
 
@@ -56,8 +61,8 @@ def screen_point(
 
 
 def test_a_participant_takes_the_study_in_chromium(
-    server: str, browser, settings: Settings
-) -> None:  # type: ignore[no-untyped-def]
+    server: str, browser: Browser, settings: Settings
+) -> None:
     import httpx
 
     from app.study.definition_loader import load_definition

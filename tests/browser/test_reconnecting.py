@@ -6,12 +6,13 @@ under the security headers without a single CSP violation."""
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
 import httpx
 import pytest
 
-from app.simulate.chromium import CHROMIUM
-from tests.browser.pages import (
+from tests.support.chromium import CHROMIUM
+from tests.support.pages import (
     VIEWPORT,
     play_section,
     red_pixels,
@@ -20,13 +21,17 @@ from tests.browser.pages import (
     until,
     wait_step,
 )
-from tests.conftest import ADMIN_PASSWORD
+from tests.support.settings import ADMIN_PASSWORD
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Route
+
 
 pytest.importorskip("playwright.sync_api")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
 
 
-def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) -> None:  # type: ignore[no-untyped-def]
+def test_failed_submissions_are_retried_with_the_same_key(server: str, browser: Browser) -> None:
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
     console: list[str] = []
@@ -34,7 +39,7 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
 
     consent_bodies: list[dict] = []
 
-    def flaky_consent(route) -> None:  # type: ignore[no-untyped-def]
+    def flaky_consent(route: Route) -> None:
         consent_bodies.append(json.loads(route.request.post_data or "{}"))
         if len(consent_bodies) == 1:
             route.abort("internetdisconnected")  # no connection at all
@@ -72,7 +77,7 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
     # The first ranking reaches the server and is stored, but its response is lost.
     ranking_bodies: list[dict] = []
 
-    def lost_response(route) -> None:  # type: ignore[no-untyped-def]
+    def lost_response(route: Route) -> None:
         ranking_bodies.append(json.loads(route.request.post_data or "{}"))
         if len(ranking_bodies) == 1:
             route.fetch()  # delivered to the server...
@@ -93,7 +98,7 @@ def test_failed_submissions_are_retried_with_the_same_key(server: str, browser) 
 
     # Section 2 is ranked in another tab just before this page's ranking arrives: the server
     # keeps the first (409 with it) and the page says which ranking counts.
-    def ranked_elsewhere_first(route) -> None:  # type: ignore[no-untyped-def]
+    def ranked_elsewhere_first(route: Route) -> None:
         body = json.loads(route.request.post_data or "{}")
         other = {**body, "ranking": [5, 4, 3, 2, 1], "idempotency_key": "another-tab-key"}
         httpx.post(route.request.url, json=other).raise_for_status()

@@ -5,17 +5,17 @@ study's overview camera would put them."""
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
-from app.simulate.chromium import CHROMIUM
 from app.study.definition_loader import load_definition
 from app.viewer.projection import project
 from app.viewer.scene import world_from_base
 from planners import OBJECT_SIZE, Layout, load_layout
-from tests.browser.conftest import CLUTTERED_STUDY
-from tests.browser.pages import (
+from tests.support.chromium import CHROMIUM
+from tests.support.pages import (
     STEP_TIMEOUT_MS,
     VIEWPORT,
     play_section,
@@ -24,7 +24,12 @@ from tests.browser.pages import (
     shot,
     wait_step,
 )
-from tests.conftest import ADMIN_PASSWORD
+from tests.support.paths import CLUTTERED_STUDY
+from tests.support.settings import ADMIN_PASSWORD
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser
+
 
 # An object is "where the camera puts it" when the pixels around that spot have its colour.
 COLOUR_DISTANCE = 60.0
@@ -69,7 +74,9 @@ def objects_in_place(png: bytes, layout: Layout, camera: tuple) -> int:
     return found
 
 
-def test_a_replay_plays_from_the_participants_camera(cluttered_server: str, browser) -> None:  # type: ignore[no-untyped-def]
+def test_a_replay_plays_from_the_participants_camera(
+    cluttered_server: str, browser: Browser
+) -> None:
     definition = load_definition(CLUTTERED_STUDY)
     layout = load_layout(definition.block("cluttered").layout)
     theirs = definition.camera_of("cluttered")

@@ -19,11 +19,12 @@ from pathlib import Path
 import httpx
 
 from app.core.backup import backup_sqlite
-from app.simulate.crowd import crowd
-from app.simulate.server import REPO_ROOT
-from app.simulate.walker import Walker
-from tests.load.checkpoints import Checkpoints, held
-from tests.load.stored import read_stored
+from app.simulate.crowd import CrowdReport, crowd
+from app.simulate.walker import ParticipantRun, Walker
+from tests.support.checkpoints import Checkpoints, held
+from tests.support.load import ServerFactory
+from tests.support.paths import REPO_ROOT
+from tests.support.stored import read_stored
 
 PARTICIPANTS = 20
 # Before which of the load study's 18 rankings the crowd waits for a backup to start.
@@ -54,7 +55,9 @@ def counts_in(path: Path) -> tuple[int, int]:
         return int(participants), int(rankings)
 
 
-def test_backups_while_participants_work_and_a_restore(tmp_path: Path, server_factory) -> None:  # type: ignore[no-untyped-def]
+def test_backups_while_participants_work_and_a_restore(
+    tmp_path: Path, server_factory: ServerFactory
+) -> None:
     from app.core.migrate import upgrade_to_head
 
     live = tmp_path / "live" / "study.db"
@@ -64,7 +67,7 @@ def test_backups_while_participants_work_and_a_restore(tmp_path: Path, server_fa
     server = server_factory(url)
     server.start()
     checkpoints = Checkpoints(BACKUP_CHECKPOINTS, PARTICIPANTS)
-    done: dict[str, object] = {}
+    done: dict[str, tuple[list[ParticipantRun], CrowdReport]] = {}
     walkers = threading.Thread(
         target=lambda: done.update(
             result=crowd(
@@ -104,7 +107,7 @@ def test_backups_while_participants_work_and_a_restore(tmp_path: Path, server_fa
         checkpoints.release_all()
         walkers.join(timeout=300)
     assert not walkers.is_alive(), "somebody got stuck"
-    _runs, report = done["result"]  # type: ignore[misc]
+    _runs, report = done["result"]
     assert report.finished == PARTICIPANTS and report.status_5xx == 0 and report.errors == ()
     assert rankings_seen == sorted(rankings_seen)
 

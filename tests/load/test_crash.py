@@ -9,8 +9,9 @@ import threading
 
 from app.simulate.crowd import CrowdReport, crowd
 from app.simulate.walker import ParticipantRun, Walker
-from tests.load.checkpoints import Checkpoints, held
-from tests.load.stored import check_acknowledged, read_stored
+from tests.support.checkpoints import Checkpoints, held
+from tests.support.load import ServerFactory
+from tests.support.stored import check_acknowledged, read_stored
 
 CRASH_PARTICIPANTS = 16
 # The crowd waits before these of its 18 rankings for the test to kill the server: however fast
@@ -20,7 +21,7 @@ KILLS = len(KILL_CHECKPOINTS)
 DEADLINE_S = 300.0
 
 
-def test_killed_servers_lose_nothing(backend_url: str, server_factory) -> None:  # type: ignore[no-untyped-def]
+def test_killed_servers_lose_nothing(backend_url: str, server_factory: ServerFactory) -> None:
     server = server_factory(backend_url)
     server.start()
     checkpoints = Checkpoints(KILL_CHECKPOINTS, CRASH_PARTICIPANTS)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from app.simulate.crowd import crowd
-from tests.load.conftest import PARTICIPANTS
-from tests.load.stored import check_acknowledged, read_stored
+from tests.support.load import PARTICIPANTS, ServerFactory
+from tests.support.stored import check_acknowledged, read_stored
 
 DEADLINE_S = 240.0
 
 
-def test_a_crowd_walks_the_study_at_once(backend_url: str, server_factory) -> None:  # type: ignore[no-untyped-def]
+def test_a_crowd_walks_the_study_at_once(backend_url: str, server_factory: ServerFactory) -> None:
     with server_factory(backend_url) as server:
         runs, report = crowd(
             server.base_url,

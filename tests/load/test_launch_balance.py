@@ -12,6 +12,7 @@ from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
 from app.models import Participant
+from tests.support.load import ServerFactory
 
 LAUNCH = 40  # as a recruitment platform's launch: all within a second
 
@@ -40,7 +41,7 @@ def _orders(database_url: str) -> Counter[tuple[str, ...]]:
 
 def test_forty_at_once_get_twenty_of_each_order_and_the_next_one_the_21st(
     backend_url: str,
-    server_factory,  # type: ignore[no-untyped-def]
+    server_factory: ServerFactory,
 ) -> None:
     with server_factory(backend_url) as server:
         assert asyncio.run(_enrol(server.base_url, LAUNCH)) == [201] * LAUNCH

@@ -30,13 +30,14 @@ from alembic import command
 from sqlalchemy import create_engine, text
 
 from app.core.migrate import alembic_config, upgrade_to_head
-from app.simulate import viewer_client
-from app.simulate.proxy import ProxyUnavailable, ScaledOut, nginx_binary
 from app.simulate.server import ServerProcess
 from app.simulate.walker import ParticipantRun, Walker
-from tests.load.checkpoints import Checkpoints, held
-from tests.load.conftest import ARTIFACTS, POSTGRES_URL, server_env
-from tests.load.stored import check_acknowledged, read_stored
+from tests.support import viewer_client
+from tests.support.checkpoints import Checkpoints, held
+from tests.support.databases import ON_POSTGRESQL, POSTGRES_URL
+from tests.support.load import ARTIFACTS, server_env
+from tests.support.proxy import ProxyUnavailable, ScaledOut, nginx_binary
+from tests.support.stored import check_acknowledged, read_stored
 
 SCALE_PARTICIPANTS = int(os.environ.get("STUDY_TEST_SCALE_PARTICIPANTS", "40"))
 WITH_VIEWER = 10  # the first ones open their 3D view through the proxy
@@ -166,12 +167,13 @@ def _events(database_url: str, kind: str) -> list[tuple[str, Any]]:
         engine.dispose()
 
 
-def test_a_crowd_through_the_proxy_stays_with_one_process_each(mesh_cache: Path) -> None:
+@ON_POSTGRESQL
+def test_a_crowd_through_the_proxy_stays_with_one_process_each(plan_cache: Path) -> None:
     url = _needs_postgres_and_nginx()
     command.downgrade(alembic_config(url), "base")  # both processes migrate it as they start
     env = server_env(
         url,
-        mesh_cache,
+        plan_cache,
         STUDY_VIEWER_ENABLED="true",
         STUDY_REQUIRE_VIEWER="false",  # only some participants open a view
         STUDY_SECRET_KEY="scale-test-secret",
@@ -240,12 +242,13 @@ def test_a_crowd_through_the_proxy_stays_with_one_process_each(mesh_cache: Path)
     )
 
 
-def test_a_process_restarting_behind_the_proxy_keeps_its_participants(mesh_cache: Path) -> None:
+@ON_POSTGRESQL
+def test_a_process_restarting_behind_the_proxy_keeps_its_participants(plan_cache: Path) -> None:
     """The proxy never moves anybody: while one process restarts its participants' requests
     fail (the page retries them), then they go on there; only its own sections are cleared."""
     url = _needs_postgres_and_nginx()
     command.downgrade(alembic_config(url), "base")
-    env = server_env(url, mesh_cache, STUDY_SECRET_KEY="scale-test-secret")
+    env = server_env(url, plan_cache, STUDY_SECRET_KEY="scale-test-secret")
     try:
         scaled = ScaledOut(env, 2, log_dir=ARTIFACTS, log_prefix="test_scale_restart")
     except ProxyUnavailable as exc:
@@ -327,8 +330,9 @@ def _playback(http: httpx.Client, token: str) -> str:
     return str(http.get(f"/api/participants/{token}").json()["playback"])
 
 
+@ON_POSTGRESQL
 def test_a_restart_clears_only_its_own_sections_and_a_stopped_process_is_taken_over(
-    mesh_cache: Path,
+    plan_cache: Path,
 ) -> None:
     """Each section waits for a 3D view that never comes, so it stays unfinished: a restart
     of one process clears its own, not the other's; the sections of a process that stopped
@@ -340,7 +344,7 @@ def test_a_restart_clears_only_its_own_sections_and_a_stopped_process_is_taken_o
     command.downgrade(alembic_config(backend_url), "base")
     upgrade_to_head(backend_url)
     env = server_env(
-        backend_url, mesh_cache, STUDY_VIEWER_ENABLED="true", STUDY_REQUIRE_VIEWER="true"
+        backend_url, plan_cache, STUDY_VIEWER_ENABLED="true", STUDY_REQUIRE_VIEWER="true"
     )
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     a, b = (

@@ -32,7 +32,7 @@ RED_LINKS = ("lower_shoulder", "upper_elbow", "lower_elbow", "upper_forearm", "g
 
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory: pytest.TempPathFactory):
-    return tmp_path_factory.mktemp("mesh_cache")
+    return tmp_path_factory.mktemp("plan_cache")
 
 
 @pytest.fixture(scope="module")
