@@ -1,4 +1,4 @@
-# Quick start: `make run` (install, migrate, serve) and `make test`.
+# Quick start: `make run` (install, migrate, serve), `make check` (the quick tests), `make test`.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 CHROMIUM := /usr/bin/chromium
 NGINX := /usr/sbin/nginx
 
-.PHONY: run test lint bench clean
+.PHONY: run test check lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,8 +29,16 @@ $(NGINX):
 		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nginx >/dev/null; \
 	else echo "Debian nginx is missing: the scale-out test will be skipped"; fi
 
+# Every test (CI: .ci/run calls it), on two workers; the PostgreSQL tests one at a time.
+PYTEST_WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
+
 test: $(STAMP) $(CHROMIUM) $(NGINX)
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
+
+# The inner loop: everything but the browser, load and slow tests.
+check: $(STAMP)
+	$(PYTEST) -m "not browser and not load and not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check app planners tests bench docs

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import io
 import queue
 import re
@@ -21,6 +22,7 @@ import websockets
 from PIL import Image
 
 from app.study.definition import ANTIALIAS_CHOICES
+from app.viewer import server as viewer_server
 from app.viewer.client_bundle import LOADER_ID
 from app.viewer.hub import PlaybackHub, ViewState
 from app.viewer.relay import (
@@ -42,7 +44,6 @@ from app.viewer.scene import (
     tile_png,
 )
 from app.viewer.server import (
-    CAMERA_LOG_INTERVAL_S,
     CLOSE_NOT_A_VIEWER,
     CameraThrottle,
     ViewerServer,
@@ -217,33 +218,34 @@ def test_a_click_reaches_only_the_clicking_participant(free_rig: Rig) -> None:
 
 
 # -- camera --------------------------------------------------------------------------------------
-def test_camera_moves_are_reported_throttled_with_the_final_pose(free_rig: Rig) -> None:
+def test_camera_moves_are_reported_throttled_with_the_final_pose(
+    free_rig: Rig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Through the server: a viewer's first pose is reported at once, the moves after it within
+    the interval are held back, and the pose the camera came to rest at is reported when the
+    viewer goes. The interval here outlasts the test, so what is held does not depend on how
+    fast the machine is (the interval's own timing: the throttle's test above)."""
+    monkeypatch.setattr(
+        viewer_server, "CameraThrottle", functools.partial(CameraThrottle, interval_s=3600.0)
+    )
     poses = [((1.5 + 0.02 * k, -0.45, 1.5), (0.45, -0.45, 0.9)) for k in range(8)]
 
-    async def scenario() -> list[viewer_client.ServerMessage]:
+    async def scenario() -> tuple[tuple, list[viewer_client.ServerMessage], list]:
         ws, _ = await attach(free_rig, "known-a")
-        await asyncio.sleep(CAMERA_LOG_INTERVAL_S + 0.1)  # the first pose may have been reported
-        drain(free_rig.cameras)
-        started = time.monotonic()
-        for position, look_at in poses:  # one move over at least 0.35 s
+        for position, look_at in poses:
             await ws.send(viewer_client.camera_message(position, look_at))
-            await asyncio.sleep(0.05)
-        spans["move"] = time.monotonic() - started
-        reports = await asyncio.to_thread(until_reported, free_rig.cameras, poses[-1][0])
+        first = await asyncio.to_thread(free_rig.cameras.get, timeout=WAIT_S)
         received = await ws.receive_all(QUIET_S)
+        held = drain(free_rig.cameras)  # every later move is held back while the viewer stays
         await ws.close()
-        return reports, received
+        last = await asyncio.to_thread(until_reported, free_rig.cameras, poses[-1][0])
+        return first, received, held + last
 
-    spans: dict[str, float] = {}
-    reports, received = asyncio.run(scenario())
-    reports = [r for r in reports if r[3] != viewer_client.DEFAULT_POSITION]  # not the attach's
-    assert [r[1] for r in reports] == ["known-a"] * len(reports)
-    assert reports[0][3:] == poses[0]
-    assert reports[-1][3:] == poses[-1]  # where the camera came to rest
-    # The first at once, then at most one per interval while the move lasted, and the last.
-    assert len(reports) <= 2 + int(spans["move"] / CAMERA_LOG_INTERVAL_S)
-    gaps = np.diff([r[0] for r in reports])
-    assert np.all(gaps >= CAMERA_LOG_INTERVAL_S - 0.05)
+    first, received, after = asyncio.run(scenario())
+    # The first pose the viewer reported: the attaching one, or (if that one attached without a
+    # report) the first move.
+    assert first[1] == "known-a" and first[3] in (viewer_client.DEFAULT_POSITION, poses[0][0])
+    assert [r[1:2] + r[3:] for r in after] == [("known-a", *poses[-1])]  # the pose at rest
     assert camera_commands(received) == []  # a free camera is left alone
 
 
