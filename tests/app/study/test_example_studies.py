@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from app.study.definition_loader import load_definition
-from app.study.runtime import build_runtime
+from app.study.runtime import StudyRuntime
 from tests.support.paths import REPO_ROOT
 
 REPO = REPO_ROOT
@@ -25,9 +26,11 @@ def test_the_readme_names_example_studies_that_exist() -> None:
 
 
 @pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.name)
-def test_an_example_study_loads_and_every_motion_plays(path: Path, tmp_path: Path) -> None:
+def test_an_example_study_loads_and_every_motion_plays(
+    path: Path, study_runtimes: Callable[[Path], StudyRuntime]
+) -> None:
     definition = load_definition(path)
-    runtime = build_runtime(definition, rate_hz=30.0, cache_dir=tmp_path)  # raises if one fails
+    runtime = study_runtimes(path)  # raises if one fails
     assert len(runtime.motions) >= definition.n_trials - 1  # the practice may be a study motion
     assert runtime.watch_seconds() > 0
 
