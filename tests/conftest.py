@@ -1,5 +1,5 @@
 """Shared fixtures: a migrated database per test, app settings, an in-process client, the live
-server, and every study's runtime planned once per test run.
+server, and every study's runtime planned once (tests/support/plan_cache.py).
 
 Markers: tests under tests/browser/ are `browser`, under tests/load/ `load` (added here, by
 folder); `slow` is marked on each expensive test. `make check` runs the rest.
@@ -24,7 +24,7 @@ from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime, build_runtime
 from tests.support.live import LiveServer, serve_in_thread
 from tests.support.paths import SMALL_STUDY
-from tests.support.plan_cache import RUN_CACHE, exclusive, run_folder
+from tests.support.plan_cache import PLAN_CACHE, exclusive
 from tests.support.settings import small_study_settings, with_viewer
 
 TESTS = Path(__file__).resolve().parent
@@ -59,16 +59,16 @@ def database_url(tmp_path: Path, migrated_template: Path) -> str:
 
 
 @pytest.fixture(scope="session")
-def plan_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The run's cache (planned motions, decimated meshes), shared by every test and worker."""
-    folder = run_folder(tmp_path_factory, RUN_CACHE)
-    (folder / "motions").mkdir(exist_ok=True)
-    return folder
+def plan_cache() -> Path:
+    """The tests' cache (planned motions, decimated meshes) under data/cache/, shared by every
+    test and worker: each study is planned once."""
+    (PLAN_CACHE / "motions").mkdir(parents=True, exist_ok=True)
+    return PLAN_CACHE
 
 
 @pytest.fixture(scope="session")
 def study_runtimes(plan_cache: Path) -> Callable[[Path], StudyRuntime]:
-    """A study file's runtime, its motions planned once per run (from the plan cache after)."""
+    """A study file's runtime, its motions planned once (then read from the plan cache)."""
     built: dict[Path, StudyRuntime] = {}
 
     def runtime_of(definition: Path) -> StudyRuntime:

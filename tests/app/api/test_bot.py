@@ -51,7 +51,8 @@ def test_bot_walks_the_small_study_over_real_http(live_server: LiveServer) -> No
         assert len(run.rankings) == 4 and len(run.answers) == 5
 
 
-@pytest.mark.usefixtures("runtime")  # the default study planned once per run
+@pytest.mark.usefixtures("runtime")  # the default study planned (once) before the app plans it
+@pytest.mark.slow
 def test_bot_walks_the_whole_default_study(settings: Settings) -> None:
     default = settings.model_copy(update={"definition": None})
     with TestClient(create_app(default)) as client:

@@ -243,6 +243,7 @@ def _run_app(args: list[str], env: dict[str, str]) -> subprocess.CompletedProces
     )
 
 
+@pytest.mark.slow
 def test_the_export_command(settings: Settings, tmp_path: Path) -> None:
     env = {
         "STUDY_DATABASE_URL": settings.database_url,

@@ -38,7 +38,7 @@ EQUAL_EXPOSURE = REPO / "studies" / "equal-exposure.toml"
 
 @pytest.fixture
 def cache(cache_dir: Path, runtime: StudyRuntime) -> Path:
-    """The test's cache, the default study planned in it (once per run)."""
+    """The test's cache, with the default study's planned motions."""
     return cache_dir
 
 

@@ -37,7 +37,7 @@ ROOT = REPO_ROOT
 
 @pytest.fixture
 def cache(cache_dir: Path, runtime: StudyRuntime) -> Path:
-    """The test's cache, the default study planned in it (once per run)."""
+    """The test's cache, with the default study's planned motions."""
     return cache_dir
 
 
@@ -92,6 +92,7 @@ def test_scores_are_the_exports_scores(runtime: StudyRuntime, motions: power.Stu
                 assert first[p, m, s] == pytest.approx(table[ids[0]], abs=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None)
 @given(
     n=st.one_of(st.integers(1, 20), st.integers(45, 60)),  # permutation, exact, normal
@@ -140,6 +141,7 @@ def test_mann_whitney_rows_are_the_analysis_mann_whitney(sizes, rows, seed, valu
     _same_tests(got, expected)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [4, 12, 30, 60])
 def test_batch_tests_are_the_analysis_tests_of_the_rows(
     motions: power.StudyMotions, n: int
@@ -249,6 +251,7 @@ def _command(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_the_power_command(database_url: str, cache: Path, tmp_path: Path) -> None:
     env = _env(database_url, cache)
     done = _command("--n", "5", "10", "--runs", "6", "--seed", "3", "--out", str(tmp_path / "o"),
@@ -310,6 +313,7 @@ def test_the_power_command_refuses_bad_arguments(
     assert status == 2 and "not migrated" in err
 
 
+@pytest.mark.slow
 def test_the_pilot_page_runs_stores_and_shows_a_simulation(settings: Settings, cache: Path) -> None:
     study = settings.model_copy(update={"definition": DEFAULT_DEFINITION_PATH, "cache_dir": cache})
     with TestClient(create_app(study)) as client:

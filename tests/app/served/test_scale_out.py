@@ -180,6 +180,7 @@ def test_a_section_this_process_plays_is_not_taken_over(settings: Settings) -> N
 
 
 @ON_POSTGRESQL
+@pytest.mark.slow
 def test_processes_starting_at_once_migrate_one_after_the_other() -> None:
     """Three `serve`s on one empty PostgreSQL database: one migrates, the others wait for it
     and find it done. (Processes: Alembic's context is global, migrations in threads would

@@ -11,9 +11,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from app.simulate.server import ServerProcess
 from tests.support.paths import SMALL_STUDY
 from tests.support.settings import ADMIN_PASSWORD
+
+pytestmark = pytest.mark.slow
 
 CHECKS = ",".join(
     [

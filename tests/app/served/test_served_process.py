@@ -27,6 +27,8 @@ from tests.support.admin_session import csrf_token, sign_in, signed_link
 from tests.support.paths import SMALL_STUDY
 from tests.support.settings import ADMIN_PASSWORD
 
+pytestmark = pytest.mark.slow
+
 ADMIN = ("admin", ADMIN_PASSWORD)
 SCREEN = {"webgl": True, "width": 1400, "height": 900}
 # uvicorn's client address prefix ("127.0.0.1:54321 - "), as its websocket and access lines had.

@@ -21,6 +21,8 @@ from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime
 from tests.support.paths import REPO_ROOT
 
+pytestmark = pytest.mark.slow
+
 PEOPLE = 40
 ROW = re.compile(r"^(\S+)\s+(\S+)\s+(\d+)\s+(\d+)\s+(\d\.\d{3})$", re.MULTILINE)
 

@@ -88,6 +88,7 @@ def _agrees(stdout: str, rankings: Counter, correct: Counter) -> None:
         assert top1 == pytest.approx(correct[key] / n, abs=5e-4 + 1e-9)  # printed to 3 places
 
 
+@pytest.mark.slow
 def test_the_command_serves_the_study_walks_participants_and_summarises(tmp_path: Path) -> None:
     kept = tmp_path / "simulated.db"
     env = {
@@ -367,6 +368,7 @@ def test_bad_arguments_exit_2_with_a_message(
     assert err.startswith("error: ") and message in err
 
 
+@pytest.mark.slow
 def test_a_server_that_cannot_start_is_reported_with_its_words(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -33,6 +33,7 @@ def test_the_runtime_refuses_an_invalid_motion(tmp_path: Path) -> None:
         build_runtime(definition, rate_hz=30.0, cache_dir=tmp_path / "cache")
 
 
+@pytest.mark.slow
 def test_the_server_does_not_start_and_names_the_motion(tmp_path: Path) -> None:
     env = {
         **os.environ,
