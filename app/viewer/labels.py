@@ -14,7 +14,7 @@ label as a lid on its top instead: a square on a block, a disc on a can, as larg
 object (up to LID_MAX_SIZE where its top is too small to read). No object can hide a lid, since
 none stands taller than another and the camera looks down on them all.
 
-tests/app/test_labels.py checks every shipped layout from every block camera of the shipped
+tests/app/viewer/test_labels.py checks every shipped layout from every block camera of the shipped
 studies. Pure numpy: the scene (app/viewer/scene.py) adds the tiles.
 """
 
@@ -37,7 +37,7 @@ Vec3 = tuple[float, float, float]
 # of a 1400 x 850 window, the letter on it about 17 px.
 LABEL_VIEW_HEIGHT = 0.028
 # The readable minimum: no tile is lower on screen than this share of the view's height (20 px
-# of an 850 px-high view, the letter on it about 14 px); tests/app/test_labels.py holds every
+# of an 850 px-high view, the letter on it about 14 px); tests/app/viewer/test_labels.py holds every
 # block camera of the shipped studies to it.
 MIN_LABEL_VIEW_HEIGHT = 0.024
 LABEL_SHRINK_STEPS = 4  # heights tried from the first down to the minimum

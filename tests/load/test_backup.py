@@ -2,7 +2,7 @@
 
 The backup is `python -m app backup --out FILE`; the restore is what the README says: stop the
 server, put the backup in the database's place (without the old -wal and -shm files), start.
-The crowd is held at checkpoints (tests/load/checkpoints.py), so the backups always run while
+The crowd is held at checkpoints (tests/support/checkpoints.py), so the backups always run while
 it is mid-study however slow the machine, and each backup's content can be bounded exactly.
 """
 

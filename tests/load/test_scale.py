@@ -337,7 +337,7 @@ def test_a_restart_clears_only_its_own_sections_and_a_stopped_process_is_taken_o
     """Each section waits for a 3D view that never comes, so it stays unfinished: a restart
     of one process clears its own, not the other's; the sections of a process that stopped
     for good are taken over by the other one, and play there. (PostgreSQL: a second process
-    on one SQLite file refuses to start, tests/app/test_served_process.py.)"""
+    on one SQLite file refuses to start, tests/app/served/test_served_process.py.)"""
     if not POSTGRES_URL:
         pytest.skip("STUDY_TEST_POSTGRES_URL is not set")
     backend_url = POSTGRES_URL

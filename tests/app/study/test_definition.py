@@ -270,7 +270,7 @@ def test_default_study_is_the_papers() -> None:
     assert study.layout_names == {"uncluttered": "uncluttered-row", "cluttered": "cluttered-tools"}
     assert study.practice == PracticeDef("uncluttered", 3, "straight_line")
     assert study.viewer == ViewerDef((1.6, -0.45, 1.8), (0.45, -0.45, 0.95), False, 1000, 600)
-    for block in study.blocks:  # each block frames its own table (tests/app/test_cameras.py)
+    for block in study.blocks:  # each block frames its own table (tests/app/viewer/test_cameras.py)
         assert block.camera is not None
         assert study.camera_of(block.name) == (
             block.camera.camera_position,

@@ -3,7 +3,7 @@ reads, keeps every object on screen and the whole robot a participant watches: t
 and the moving arm, from shoulder to gripper, at every sample of every motion. It shows the
 objects apart from each other. Pinhole projection as viser draws it (75 deg vertical field of
 view) in a 16:10 view and in a narrower one (the browser tests' 3D pane); no browser needed.
-The labels on the table are checked from the same cameras in tests/app/test_labels.py.
+The labels on the table are checked from the same cameras in tests/app/viewer/test_labels.py.
 """
 
 from __future__ import annotations

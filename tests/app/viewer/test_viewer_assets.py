@@ -1,6 +1,7 @@
 """The robot's mesh data as one cached HTTP asset, and what viser's client does with the GLBs.
 
-The live route (ETag, 304, gzip) is exercised in tests/app/test_viewer.py with the real server.
+The live route (ETag, 304, gzip) is exercised in tests/app/viewer/test_viewer.py with the real
+server.
 """
 
 from __future__ import annotations

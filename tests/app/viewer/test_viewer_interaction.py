@@ -411,7 +411,7 @@ def test_labels_are_tiles_on_the_table_from_the_first_frame(free_rig: Rig) -> No
 
 def test_label_tiles_cover_no_other_object() -> None:
     """Every tile on the table lies clear of every other object's footprint and of every other
-    tile (tests/app/test_labels.py checks what the camera sees of them)."""
+    tile (tests/app/viewer/test_labels.py checks what the camera sees of them)."""
     from app.viewer.scene import label_spots, view_axes
     from planners import OBJECT_SIZE
 
