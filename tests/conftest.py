@@ -22,6 +22,7 @@ from app.main import create_app
 from app.study.definition import DEFAULT_DEFINITION_PATH
 from app.study.definition_loader import load_definition
 from app.study.runtime import StudyRuntime, build_runtime
+from planners.meshes import robot_visuals
 from tests.support.live import LiveServer, serve_in_thread
 from tests.support.paths import SMALL_STUDY
 from tests.support.plan_cache import PLAN_CACHE, exclusive
@@ -130,7 +131,11 @@ def live_server(settings: Settings, plan_cache: Path) -> Iterator[LiveServer]:
             served = settings
             if viewer_speed is not None:
                 served = with_viewer(served, plan_cache, playback_speed=viewer_speed)
-            address = servers.enter_context(serve_in_thread(served.model_copy(update=changes)))
+            served = served.model_copy(update=changes)
+            if served.viewer_enabled:
+                with exclusive(plan_cache, "meshes"):  # decimated once, then read by every server
+                    robot_visuals(ratio=served.mesh_ratio, cache_dir=served.cache_dir)
+            address = servers.enter_context(serve_in_thread(served))
             return f"http://{address}"
 
         yield serve
