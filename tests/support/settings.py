@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pydantic import SecretStr
+
 from app.core.config import Settings
 from tests.support.paths import SMALL_STUDY
 
@@ -15,7 +17,7 @@ def small_study_settings(database_url: str, cache_dir: Path) -> Settings:
     return Settings(
         definition=SMALL_STUDY,
         database_url=database_url,
-        admin_password=ADMIN_PASSWORD,
+        admin_password=SecretStr(ADMIN_PASSWORD),
         viewer_enabled=False,
         require_viewer=False,
         playback_speed=50.0,
