@@ -33,6 +33,7 @@ axe_package = pytest.importorskip("axe_playwright_python")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "accessibility"
+POWER_TIMEOUT_MS = 240_000  # as test_power waits for the power job
 AXE_SCRIPT = (Path(axe_package.__file__).parent / "axe.min.js").read_text(encoding="utf-8")
 WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
 # The violations (rule, impact, help, every target's selector) and how many rules passed.
@@ -311,7 +312,9 @@ def test_every_dashboard_page_passes_axe(
         page.fill("input[name=sizes]", "4 8")
         page.fill("input[name=runs]", "3")
         page.click("button:has-text('Simulate')")
-        page.wait_for_selector("h2:has-text('Stored simulations')", timeout=STEP_TIMEOUT_MS)
+        # The simulation runs in a lowered-priority process: on a busy machine it gets the CPU
+        # last, so its result may take minutes (a hang still fails).
+        page.wait_for_selector("h2:has-text('Stored simulations')", timeout=POWER_TIMEOUT_MS)
         audit.page(page, "d16-pilot-with-a-simulation")
 
         page.click("nav >> text=Study")
