@@ -250,7 +250,8 @@ def imported_modules(package: str) -> dict[str, set[str]]:
 @pytest.mark.parametrize(
     ("package", "forbidden"),
     [
-        ("planners", ("app",)),
+        ("planners", ("app", "tests")),
+        ("app", ("tests",)),  # the tests' own helpers (tests/support) never ship in the product
         ("app/experimenter", ("fastapi", "starlette", "uvicorn", "app.api", "app.main")),
         # The viewer is below the study; the power job runs the simulation as a child process.
         ("app/viewer", ("app.study",)),

@@ -32,7 +32,8 @@ import pytest
 
 from app.core.migrate import is_at_head
 from app.simulate.server import free_port
-from tests.conftest import ADMIN_PASSWORD, SMALL_STUDY
+from tests.support.paths import SMALL_STUDY
+from tests.support.settings import ADMIN_PASSWORD
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD_CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]

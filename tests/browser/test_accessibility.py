@@ -22,16 +22,18 @@ import httpx
 import pytest
 
 from app.core.config import Settings
-from app.simulate.bot import advance_to_first_play, walk
-from app.simulate.chromium import CHROMIUM
-from tests.browser.pages import STATE_TIMEOUT_S, STEP_TIMEOUT_MS, VIEWPORT, shot, until, wait_step
-from tests.conftest import ADMIN_PASSWORD, serve_in_thread, small_study_settings, with_viewer
+from tests.support.bot import advance_to_first_play, walk
+from tests.support.chromium import CHROMIUM
+from tests.support.live import serve_in_thread
+from tests.support.pages import STATE_TIMEOUT_S, STEP_TIMEOUT_MS, VIEWPORT, shot, until, wait_step
+from tests.support.settings import ADMIN_PASSWORD, small_study_settings, with_viewer
 
 pytest.importorskip("playwright.sync_api")
 axe_package = pytest.importorskip("axe_playwright_python")
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian chromium is not installed")
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "accessibility"
+POWER_TIMEOUT_MS = 240_000  # as test_power waits for the power job
 AXE_SCRIPT = (Path(axe_package.__file__).parent / "axe.min.js").read_text(encoding="utf-8")
 WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
 # The violations (rule, impact, help, every target's selector) and how many rules passed.
@@ -95,11 +97,11 @@ def folder(tmp_path_factory: pytest.TempPathFactory, migrated_template: Path) ->
 
 
 @pytest.fixture(scope="module")
-def study_settings(folder: Path, mesh_cache: Path) -> Settings:
+def study_settings(folder: Path, plan_cache: Path) -> Settings:
     """The small study with the 3D server on (sections play without a viewer, so scripted
     participants can walk it over HTTP), no limit on enrolments."""
     small = small_study_settings(f"sqlite:///{folder / 'study.db'}", folder / "cache")
-    return with_viewer(small, mesh_cache, playback_speed=50.0).model_copy(
+    return with_viewer(small, plan_cache, playback_speed=50.0).model_copy(
         update={"require_viewer": False, "enrol_rate_per_minute": 0}
     )
 
@@ -310,7 +312,9 @@ def test_every_dashboard_page_passes_axe(
         page.fill("input[name=sizes]", "4 8")
         page.fill("input[name=runs]", "3")
         page.click("button:has-text('Simulate')")
-        page.wait_for_selector("h2:has-text('Stored simulations')", timeout=STEP_TIMEOUT_MS)
+        # The simulation runs in a lowered-priority process: on a busy machine it gets the CPU
+        # last, so its result may take minutes (a hang still fails).
+        page.wait_for_selector("h2:has-text('Stored simulations')", timeout=POWER_TIMEOUT_MS)
         audit.page(page, "d16-pilot-with-a-simulation")
 
         page.click("nav >> text=Study")
