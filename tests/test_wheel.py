@@ -24,7 +24,7 @@ import time
 import tomllib
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
@@ -32,6 +32,7 @@ import pytest
 
 from app.core.migrate import is_at_head
 from app.simulate.server import free_port
+from app.study.runtime import StudyRuntime
 from tests.support.paths import SMALL_STUDY
 from tests.support.settings import ADMIN_PASSWORD
 
@@ -156,13 +157,19 @@ def test_the_installed_package_reads_only_its_own_files(installed: Path, tmp_pat
 
 
 @pytest.fixture
-def served(installed: Path, tmp_path: Path, mesh_cache: Path) -> Iterator[str]:
+def served(
+    installed: Path,
+    tmp_path: Path,
+    cache_dir: Path,
+    study_runtimes: Callable[[Path], StudyRuntime],
+) -> Iterator[str]:
     """`python -m app serve` of the installed package, from an empty folder, on a new database."""
+    study_runtimes(SMALL_STUDY)  # planned once per run: the server reads its motions
     port = free_port()
     env = _clean_env(
         STUDY_DATABASE_URL=f"sqlite:///{tmp_path / 'study.db'}",
         STUDY_DEFINITION=str(SMALL_STUDY),
-        STUDY_CACHE_DIR=str(mesh_cache),
+        STUDY_CACHE_DIR=str(cache_dir),
         STUDY_ADMIN_PASSWORD=ADMIN_PASSWORD,
         STUDY_ENROL_RATE_PER_MINUTE="0",
         STUDY_HOST="127.0.0.1",
