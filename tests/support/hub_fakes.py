@@ -1,5 +1,6 @@
 """Stand-ins for what the playback hub talks to: a viewer that records what it was sent, a
-listener that records milestones, and arm poses that tell their samples apart."""
+listener that records milestones (and one that ignores them), and arm poses that tell their
+samples apart."""
 
 from __future__ import annotations
 
@@ -24,6 +25,13 @@ class FakeClient:
 
     def show_ranking(self, ranking: list[int]) -> None:
         self.rankings.append(list(ranking))
+
+
+class Silent:
+    """A listener that stores nothing and tells the hub of no view."""
+
+    def record(self, milestones: Sequence[Milestone]) -> dict[str, ViewState]:
+        return {}
 
 
 class Recorder:

@@ -348,10 +348,7 @@ def test_a_replay_shows_the_participants_sections_and_rankings(client: TestClien
 
 def test_idle_previews_are_forgotten_and_their_number_is_bounded() -> None:
     from app.viewer.hub import PlaybackHub, ViewState
-
-    class Silent:
-        def record(self, milestones: object) -> dict:
-            return {}
+    from tests.support.hub_fakes import Silent
 
     now = [0.0]
     hub = PlaybackHub(

@@ -47,6 +47,7 @@ from app.viewer.server import (
 )
 from planners import load_layout
 from tests.support import viewer_client
+from tests.support.hub_fakes import Silent
 from tests.support.paths import REPO_ROOT
 
 LAYOUT = "uncluttered-row"  # objects 1..5, labelled A..E
@@ -57,17 +58,12 @@ LOCKED = CameraSpec(allow_control=False)
 FREE = CameraSpec(allow_control=True)
 
 
-class Silent:
-    def record(self, milestones: object) -> dict:
-        return {}
-
-
 @dataclass
 class Rig:
     server: ViewerServer
     hub: PlaybackHub
     picks: queue.Queue[tuple[str, int]]
-    cameras: queue.Queue[tuple[float, str, int, tuple, tuple]]  # (time, token, client, pos, look)
+    cameras: queue.Queue[tuple[float, str, int, Camera]]  # (time, token, client, camera)
 
     def url(self, token: str) -> str:
         return f"ws://127.0.0.1:{self.server.port}/p/{token}"
@@ -89,7 +85,7 @@ def start_rig(assets: RobotAssets, camera: CameraSpec) -> Rig:
         view_provider=lambda token: ViewState(layout, rest) if token.startswith("known") else None,
     )
     picks: queue.Queue[tuple[str, int]] = queue.Queue()
-    cameras: queue.Queue[tuple[float, str, int, tuple, tuple]] = queue.Queue()
+    cameras: queue.Queue[tuple[float, str, int, Camera]] = queue.Queue()
     server = ViewerServer(
         host="127.0.0.1",
         port=0,

@@ -9,11 +9,7 @@ import numpy as np
 import pytest
 
 from app.viewer.hub import PlaybackHub, ViewState
-
-
-class Silent:
-    def record(self, milestones: object) -> dict:
-        return {}
+from tests.support.hub_fakes import Silent
 
 
 class RankingClient:

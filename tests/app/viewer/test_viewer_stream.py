@@ -34,15 +34,11 @@ from app.viewer.stream import (
 )
 from planners import load_layout
 from tests.support import viewer_client
+from tests.support.hub_fakes import Silent
 
 WAIT_S = 30.0  # what a test waits for may take this long on a busy machine before it fails
 POLL_S = 0.1  # how often a wait looks at the hub's state while no frame comes
 ORIENTATION = "SetOrientationMessage"
-
-
-class Silent:
-    def record(self, milestones: object) -> dict:
-        return {}
 
 
 @dataclass
